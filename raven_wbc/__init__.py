@@ -30,8 +30,9 @@ from raven_wbc.exceptions import (
     StateError,
     UnknownNameError,
 )
+from raven_wbc.feet import Foot, JointStop, RavenFoot
 from raven_wbc.forces import ExternalForces, external_forces, spring_torques
-from raven_wbc.model import RobotModel, load_raven
+from raven_wbc.model import RavenModel, RobotModel, load_raven
 from raven_wbc.params import RavenParams, parameter_table
 
 __version__ = "0.1.0"
@@ -46,13 +47,17 @@ __all__ = [
     "DynamicsTerms",
     "Element",
     "ExternalForces",
+    "Foot",
     "FootContact",
     "FrameNotFoundError",
     "InfeasibleStackError",
+    "JointStop",
     "ModelError",
     "Phase",
     "QPError",
     "RavenError",
+    "RavenFoot",
+    "RavenModel",
     "RavenParams",
     "RobotModel",
     "SimulationError",

@@ -10,9 +10,14 @@ A foot's *phase* is the set of its active elements; the paper's three are FLAT =
 tip}, PIVOT = {tip, stop} and FLIGHT = {}. Other sets (TIP, HEEL, ...) occur in passive runs
 and at touchdown and are named too (:class:`Phase`).
 
-Each active set gives an *independent* set of constraint rows (full row rank): a point gives
-its x (y in 3D) and z rows, except that with both points of a rigid toe on the ground the tip
-gives only its z (and y) row -- its x row would repeat the joint point's. The stop gives one
+Each active set gives its constraint rows: a point gives its x (y in 3D) and z rows, except
+that with both points of a rigid toe on the ground the tip gives only its z (and y) row -- its
+x row would repeat the joint point's. One foot's rows are independent. With both feet of the
+3D model down they are not: each leg moves in its own sagittal plane, so the feet's lateral
+rows all depend on the base's lateral, roll and yaw rates, and one combination of them (the
+yaw "twist") appears twice. The forces are then statically indeterminate; the dynamics
+(:func:`raven_wbc.dynamics.solve_kkt`) and the HQP both take the *minimum-norm* distribution,
+which is unique, symmetric for a symmetric robot, and linear in the torques. The stop gives one
 row on the toe coordinate. Forces follow the ground-reaction convention: the generalized
 force on the robot is ``J^T f``, a point's z row carries its normal force (>= 0) and the stop
 row carries the stop's reaction (>= 0).
@@ -29,17 +34,10 @@ import numpy as np
 import pinocchio as pin
 
 from raven_wbc.exceptions import UnknownNameError
+from raven_wbc.feet import Element
 from raven_wbc.model import RobotModel
 
 WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-
-
-class Element(str, Enum):
-    """A unilateral contact element of a foot."""
-
-    JOINT_POINT = "joint_point"
-    TIP = "tip"
-    STOP = "stop"
 
 
 class Phase(str, Enum):
@@ -230,7 +228,7 @@ def contact_constraints(
     ``pin.updateFramePlacements``) first. ``cache`` (a dict the caller owns) keeps the
     friction-pyramid and normal-row indices per row layout between calls.
     """
-    mu = robot.params.contact.friction_coefficient if mu is None else mu
+    mu = robot.friction_coefficient if mu is None else mu
     blocks: list[np.ndarray] = []
     gblocks: list[np.ndarray] = []
     drift: list[np.ndarray] = []
@@ -240,7 +238,7 @@ def contact_constraints(
     model = robot.model
     for i, (foot, fc) in enumerate(zip(robot.feet, state.feet, strict=True)):
         sliding = fc.friction_direction is not None
-        for element, fid in ((J_, foot.toe_joint_frame), (T_, foot.toe_tip_frame)):
+        for element, fid in foot.points:
             if element not in fc.active:
                 continue
             sel: _Selection
@@ -264,13 +262,13 @@ def contact_constraints(
             drift.append(acc[rows_of])
             err.append((pos - target)[rows_of])
             kinds.extend(RowKind(i, element, ax) for ax in axes_of)
-        if S_ in fc.active:
+        if S_ in fc.active and foot.stop is not None:
             row = np.zeros((1, robot.nv))
-            row[0, foot.toe_v] = -1.0
+            row[0, foot.stop.v] = -1.0
             blocks.append(row)
             gblocks.append(row)
             drift.append(np.zeros(1))
-            err.append(np.array([robot.params.leg.toe_stop - q[foot.toe_q]]))
+            err.append(np.array([foot.stop.position - q[foot.stop.q]]))
             kinds.append(RowKind(i, S_, "stop"))
     m = len(kinds)
     if m == 0:
@@ -289,16 +287,6 @@ def contact_constraints(
     force_map = np.concatenate(gblocks)
     drift_v = np.concatenate(drift)
     err_v = np.concatenate(err)
-    if len(robot.feet) > 1 and m > 1:
-        # Normal and stop rows first, so that a dependent set drops tangential rows only.
-        rank = {"z": 0, "stop": 0, "x": 1, "y": 2}
-        order = sorted(range(m), key=lambda k: rank[kinds[k].axis])
-        keep = sorted(order[k] for k in independent_rows(jacobian[order]))
-        if len(keep) < m:
-            jacobian, force_map = jacobian[keep], force_map[keep]
-            drift_v, err_v = drift_v[keep], err_v[keep]
-            kinds = [kinds[k] for k in keep]
-            m = len(kinds)
     key = (tuple(kinds), mu)
     cached = cache.get(key) if cache is not None else None
     if cached is None:
@@ -317,28 +305,6 @@ _Z: _Selection = (slice(2, 3), ("z",))
 _XZ: _Selection = (slice(0, 3, 2), ("x", "z"))
 _YZ: _Selection = (slice(1, 3), ("y", "z"))
 _XYZ: _Selection = (slice(0, 3), ("x", "y", "z"))
-
-
-def independent_rows(rows: np.ndarray, tolerance: float = 1e-4) -> list[int]:
-    """Indices of a maximal independent subset of ``rows``, chosen greedily in order.
-
-    With two feet on the ground the 3D model's lateral rows are structurally dependent (each
-    leg moves in its own sagittal plane, so both feet's lateral motions depend only on the
-    base's lateral, roll and yaw rates). The dropped rows carry statically indeterminate
-    forces, like the split of friction between two points of one toe.
-    """
-    basis: list[np.ndarray] = []
-    keep: list[int] = []
-    for k, row in enumerate(rows):
-        norm = float(np.linalg.norm(row))
-        residual = row.copy()
-        for b in basis:
-            residual -= (b @ residual) * b
-        rnorm = float(np.linalg.norm(residual))
-        if norm > 0.0 and rnorm > tolerance * norm:
-            basis.append(residual / rnorm)
-            keep.append(k)
-    return keep
 
 
 PYRAMID_FACES = 8
@@ -439,10 +405,14 @@ def initial_contact(
     )
     feet = []
     for foot, h in zip(robot.feet, heights, strict=True):
-        anchors = {
-            J_: data.oMf[foot.toe_joint_frame].translation.copy(),
-            T_: data.oMf[foot.toe_tip_frame].translation.copy(),
-        }
+        missing = phase.elements - foot.elements
+        if missing:
+            raise UnknownNameError(
+                f"phase of foot {foot.name!r} (it has no {sorted(e.value for e in missing)})",
+                phase.value,
+                [p.value for p in Phase if p.elements <= foot.elements],
+            )
+        anchors = {e: data.oMf[fid].translation.copy() for e, fid in foot.points}
         feet.append(
             FootContact(
                 phase.elements, {e: p for e, p in anchors.items() if e in phase.elements}, h
@@ -452,6 +422,14 @@ def initial_contact(
 
 
 def max_constraint_rows(robot: RobotModel) -> int:
-    """Largest number of rows any contact state gives (for fixed-size QPs)."""
+    """Largest number of rows any contact state gives (for fixed-size QPs).
+
+    A foot's first point gives one row per axis (2 planar, 3 in 3D), a second point one row
+    fewer (its x repeats the first's), the stop one row.
+    """
     per_point = len(_axes(robot))
-    return len(robot.feet) * (2 * per_point - 1 + 1)
+    rows = 0
+    for foot in robot.feet:
+        n = len(foot.points)
+        rows += per_point * n - max(n - 1, 0) + (1 if foot.stop is not None else 0)
+    return rows

@@ -83,6 +83,68 @@ class ConstrainedDynamics:
     contact_acceleration: np.ndarray
 
 
+DEPENDENCE_TOLERANCE = 1e-10
+"""Singular values of a Delassus matrix below this fraction of the largest count as zero.
+
+The 3D model's structural dependencies (both feet down) show up at 1e-13 to 1e-16; physical
+near-singularities at 1e-10 carry forces of no meaning either."""
+
+
+def minimum_norm_solve(matrix: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """Minimum-norm least-squares solution of ``matrix @ x = rhs`` (SVD, relative cut-off).
+
+    ``rhs`` may be a vector or a matrix of right-hand sides (one per column).
+
+    Returns:
+        (x, the part of ``rhs`` outside the range of ``matrix``, the rank used). With
+        dependent contact rows the drift terms are consistent and only round-off and
+        Baumgarte terms of dependent rows fall outside the range.
+
+    Raises:
+        np.linalg.LinAlgError: the matrix is zero or not finite.
+    """
+    u, sv, vt = np.linalg.svd(matrix)
+    if not sv.size or not np.isfinite(sv).all() or sv[0] <= 0.0:
+        raise np.linalg.LinAlgError("zero or non-finite Delassus matrix")
+    rank = int(np.sum(sv > DEPENDENCE_TOLERANCE * sv[0]))
+    coeffs = u[:, :rank].T @ rhs
+    x = vt[:rank].T @ (coeffs / (sv[:rank, None] if coeffs.ndim == 2 else sv[:rank]))
+    return x, rhs - u[:, :rank] @ coeffs, rank
+
+
+class DelassusSolution(NamedTuple):
+    """Forces from a Delassus system (see :func:`solve_delassus`).
+
+    Attributes:
+        forces: f (m,) or (m, k) for k right-hand sides.
+        inconsistent: the part of the right-hand side outside D's range (zero if regular).
+        dependent: True if D was treated as singular (dependent rows: minimum-norm forces).
+    """
+
+    forces: np.ndarray
+    inconsistent: np.ndarray
+    dependent: bool
+
+
+def solve_delassus(delassus: np.ndarray, rhs: np.ndarray, *, symmetric: bool) -> DelassusSolution:
+    """Contact forces from the Delassus system D f = rhs (one or several right-hand sides).
+
+    A well-conditioned symmetric D (sticking contacts) is solved by Cholesky; otherwise (sliding
+    feet make D unsymmetric; dependent rows make it singular) by :func:`minimum_norm_solve`.
+    The simulator and the HQP both call this, so that they take the same decision and the same
+    forces at the same state.
+    """
+    if symmetric:
+        chol = eigenpy.LLT(delassus)
+        if chol.info() == eigenpy.ComputationInfo.Success:
+            pivots = np.diag(np.asarray(chol.matrixL())) ** 2
+            if pivots.min() > 1e-8 * pivots.max():  # clearly regular: no SVD needed
+                sol = np.asarray(chol.solve(rhs)).reshape(rhs.shape)
+                return DelassusSolution(sol, np.zeros_like(rhs), False)
+    forces, inconsistent, rank = minimum_norm_solve(delassus, rhs)
+    return DelassusSolution(forces, inconsistent, rank < delassus.shape[0])
+
+
 def solve_kkt(
     mass: np.ndarray,
     rhs_dyn: np.ndarray,
@@ -94,11 +156,14 @@ def solve_kkt(
 
     G is the force map (default G = J; it differs on sliding contacts). Uses the Schur
     complement: with the Delassus matrix D = J M^-1 G^T, f = D^-1 (rhs_con - J M^-1 rhs_dyn)
-    and x = M^-1 (rhs_dyn + G^T f).
+    and x = M^-1 (rhs_dyn + G^T f). If the rows are dependent (the 3D model's two feet) D is
+    singular and f is the minimum-norm solution D^+ (...): the statically indeterminate part of
+    the forces is zero. The part of ``rhs_con`` outside D's range (round-off, Baumgarte terms
+    of dependent rows) is then not enforced and not counted in the residual.
 
     Raises:
-        DynamicsError: M is not positive definite, J is rank deficient (D singular), the
-            result is not finite, or the relative residual exceeds :data:`KKT_TOLERANCE`.
+        DynamicsError: M is not positive definite, the result is not finite, or the relative
+            residual exceeds :data:`KKT_TOLERANCE`.
     """
     m = jacobian.shape[0]
     try:
@@ -110,23 +175,16 @@ def solve_kkt(
             forces = np.zeros(0)
         else:
             gmap = jacobian if force_map is None else force_map
-            both = gmap is jacobian
+            both = gmap is jacobian or np.array_equal(gmap, jacobian)
             parts = [rhs_dyn, jacobian.T] if both else [rhs_dyn, jacobian.T, gmap.T]
             cols = np.column_stack(parts)
             sol = np.asarray(llt.solve(cols)).reshape(mass.shape[0], -1)
             minv_b, minv_jt = sol[:, 0], sol[:, 1 : 1 + m]
             minv_gt = minv_jt if both else sol[:, 1 + m :]
-            delassus = jacobian @ minv_jt
-            chol = eigenpy.LLT(delassus)  # fails if J is rank deficient
-            pivots = np.diag(np.asarray(chol.matrixL())) ** 2
-            ok = chol.info() == eigenpy.ComputationInfo.Success
-            if not ok or pivots.min() <= 1e-12 * pivots.max():
-                raise np.linalg.LinAlgError("singular Delassus matrix")
             rhs_f = rhs_con - jacobian @ minv_b
-            if both:
-                forces = np.asarray(chol.solve(rhs_f)).reshape(-1)
-            else:
-                forces = np.linalg.solve(jacobian @ minv_gt, rhs_f)
+            delassus = jacobian @ minv_jt if both else jacobian @ minv_gt
+            forces, inconsistent, _ = solve_delassus(delassus, rhs_f, symmetric=both)
+            rhs_con = rhs_con - inconsistent
             x = minv_b + minv_gt @ forces
     except np.linalg.LinAlgError as exc:
         raise DynamicsError(
@@ -200,7 +258,7 @@ def unilateral_dynamics(
         release order).
     """
     released: list[tuple[int, Element, float]] = []
-    mu = robot.params.contact.friction_coefficient if mu is None else mu
+    mu = robot.friction_coefficient if mu is None else mu
     for _ in range(5 * len(state.feet) + 1):
         cons = contact_constraints(robot, data, q, v, state, mu, cache)
         result = constrained_dynamics(robot, terms, cons, generalized_force, baumgarte=baumgarte)

@@ -20,7 +20,7 @@ import numpy as np
 import pinocchio as pin
 
 from raven_wbc.exceptions import StateError
-from raven_wbc.model import RobotModel
+from raven_wbc.model import RavenModel, RobotModel
 
 WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -47,7 +47,7 @@ class ExternalForces(NamedTuple):
     tail_world: np.ndarray
 
 
-def spring_torques(robot: RobotModel, q: np.ndarray) -> np.ndarray:
+def spring_torques(robot: RavenModel, q: np.ndarray) -> np.ndarray:
     """Ankle and toe spring torques as a generalized force (N m).
 
     tau_ankle = -k_a (q_ankle - q_ankle_rest), tau_toe = -k_t q_toe (deflection from rest),
@@ -64,7 +64,7 @@ def spring_torques(robot: RobotModel, q: np.ndarray) -> np.ndarray:
     return out
 
 
-def spring_energy(robot: RobotModel, q: np.ndarray) -> float:
+def spring_energy(robot: RavenModel, q: np.ndarray) -> float:
     """Elastic energy stored in the ankle and toe springs (J)."""
     leg = robot.params.leg
     n = robot.leg_multiplicity
@@ -77,7 +77,7 @@ def spring_energy(robot: RobotModel, q: np.ndarray) -> float:
     return energy
 
 
-def spring_energy_series(robot: RobotModel, configurations: np.ndarray) -> np.ndarray:
+def spring_energy_series(robot: RavenModel, configurations: np.ndarray) -> np.ndarray:
     """:func:`spring_energy` of every row of ``configurations`` (N, nq) at once (J)."""
     leg = robot.params.leg
     n = robot.leg_multiplicity
@@ -91,7 +91,7 @@ def spring_energy_series(robot: RobotModel, configurations: np.ndarray) -> np.nd
     return energy
 
 
-def thrust_magnitude(robot: RobotModel, throttle: float) -> float:
+def thrust_magnitude(robot: RavenModel, throttle: float) -> float:
     """Propeller thrust (N) at ``throttle`` in [0, 1]: T_max * throttle ** thrust_exponent."""
     if not 0.0 <= throttle <= 1.0 or not math.isfinite(throttle):
         raise StateError("throttle", f"{throttle!r} is outside [0, 1]")
@@ -107,7 +107,7 @@ def _point_force_to_generalized(
 
 
 def thrust_force(
-    robot: RobotModel, data: pin.Data, throttle: float
+    robot: RavenModel, data: pin.Data, throttle: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Propeller force: (generalized force (nv,), world force (3,) in N).
 
@@ -146,7 +146,7 @@ def lift_drag_coefficients(
 
 
 def _surface_force(
-    robot: RobotModel,
+    robot: RavenModel,
     data: pin.Data,
     frame_id: int,
     area: float,
@@ -175,7 +175,7 @@ def _surface_force(
 
 
 def aero_forces(
-    robot: RobotModel, data: pin.Data, wind_world: np.ndarray | None = None
+    robot: RavenModel, data: pin.Data, wind_world: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Wing and tail lift and drag: (generalized force (nv,), wing world (3,), tail world (3,)).
 
@@ -219,7 +219,14 @@ def external_forces(
     aero: bool = True,
     wind_world: np.ndarray | None = None,
 ) -> ExternalForces:
-    """All non-motor generalized forces at (q, v) (``data`` holds the kinematics of q, v)."""
+    """All non-motor generalized forces at (q, v) (``data`` holds the kinematics of q, v).
+
+    RAVEN's springs, thrust and aerodynamics; zero for any other robot (no springs, no
+    propulsion, ``throttle`` ignored).
+    """
+    if not isinstance(robot, RavenModel):
+        zero, zero3 = np.zeros(robot.nv), np.zeros(3)
+        return ExternalForces(zero, zero, zero, zero, zero3, zero3, zero3)
     spring = spring_torques(robot, q)
     if throttle > 0.0:
         thrust, thrust_w = thrust_force(robot, data, throttle)
@@ -234,7 +241,7 @@ def external_forces(
     )
 
 
-def propeller_power(robot: RobotModel, thrust: float) -> float:
+def propeller_power(robot: RavenModel, thrust: float) -> float:
     """Electrical power (W) drawn by the propeller at static thrust ``thrust`` (N).
 
     Momentum theory: P_ideal = T^1.5 / sqrt(2 rho A); divided by the figure of merit and the

@@ -16,13 +16,14 @@ Both come from the same URDF (:mod:`raven_wbc.urdf`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
 from raven_wbc.exceptions import FrameNotFoundError, ModelError, StateError, UnknownNameError
+from raven_wbc.feet import Element, Foot, JointStop, RavenFoot
 from raven_wbc.params import RavenParams
 from raven_wbc.urdf import LEG_SIDES, raven_urdf
 
@@ -32,86 +33,107 @@ BODY_FRAMES = ("base", "body_com", "wing_force_point", "tail_force_point", "thru
 LEG_FRAMES = ("hip_point", "hip", "ankle", "toe", "toe_joint_point", "toe_tip", "back_claw")
 
 
-@dataclass(frozen=True)
-class Foot:
-    """Indices of one foot (a leg's toe) in a model.
-
-    Attributes:
-        name: ``"leg"`` in the planar model, ``"left"`` / ``"right"`` in 3D.
-        toe_joint_frame: frame id of the toe joint point (first FLAT contact point).
-        toe_tip_frame: frame id of the toe tip (second FLAT contact point, PIVOT point).
-        toe_q: index of the toe deflection in q.
-        toe_v: index of the toe deflection rate in v.
-        hip_q: index of the hip angle in q.
-        ankle_q: index of the ankle angle in q.
-        hip_v: index of the hip joint in v.
-        ankle_v: index of the ankle joint in v.
-    """
-
-    name: str
-    toe_joint_frame: int
-    toe_tip_frame: int
-    toe_q: int
-    toe_v: int
-    hip_q: int
-    ankle_q: int
-    hip_v: int
-    ankle_v: int
-
-
 class RobotModel:
-    """A Pinocchio model of RAVEN with its named frames, feet and initial pose.
+    """A legged robot in Pinocchio: model, feet, actuated joints, limits and a nominal pose.
 
-    Attributes:
-        kind: ``"planar"`` or ``"3d"``.
+    The controllers, the simulator and the tasks work with this class; :class:`RavenModel`
+    adds RAVEN's parameters, springs and propulsion, and :mod:`raven_wbc.robots` builds it for
+    example-robot-data robots.
+
+    Args:
         model: the ``pin.Model``.
-        params: the :class:`~raven_wbc.params.RavenParams` it was built from.
-        q0: the paper's initial pose with the toes flat on the ground (z = 0).
-        feet: one :class:`Foot` (planar) or two (3D, left then right).
-        contact_frames: names of the frames held in the FLAT phase.
-        actuated_v: velocity indices of the actuated joints (hips and ankles).
-        leg_multiplicity: legs lumped into each modelled leg (2 planar, 1 in 3D).
+        feet: the feet (contact points and stops).
+        actuated_joints: names of the actuated joints (1-DoF joints), in torque order.
+        q0: nominal configuration (feet on the ground at z = 0).
+        name: robot name.
+        kind: ``"planar"`` (RAVEN's sagittal model) or ``"3d"`` (free flyer).
+        friction_coefficient: Coulomb friction of the feet on the ground.
+        torque_limit: stall torque of each actuated joint (N m); default the model's
+            ``effortLimit``.
+        speed_limit: joint speed limit (rad/s); default the model's ``velocityLimit``.
+        speed_droop: True for a DC motor's envelope (torque falls linearly to zero at the
+            speed limit, :mod:`raven_wbc.actuators`); False for a box ``|tau| <= limit``.
+        leg_multiplicity: legs lumped into each modelled leg (2 in RAVEN's planar model).
+        torque_scale: weakened actuators, {joint name: fraction in (0, 1]}.
+        visual_model: ``pin.GeometryModel`` of the visual meshes for meshcat (None: none).
+
+    Raises:
+        ModelError: inconsistent sizes, unknown joint names, bad limits.
     """
 
-    def __init__(self, kind: str, model: pin.Model, params: RavenParams, urdf_text: str) -> None:
+    def __init__(
+        self,
+        model: pin.Model,
+        feet: Sequence[Foot],
+        actuated_joints: Sequence[str],
+        q0: np.ndarray,
+        *,
+        name: str,
+        kind: str = "3d",
+        friction_coefficient: float,
+        torque_limit: np.ndarray | None = None,
+        speed_limit: np.ndarray | None = None,
+        speed_droop: bool = False,
+        leg_multiplicity: int = 1,
+        torque_scale: dict[str, float] | None = None,
+        visual_model: pin.GeometryModel | None = None,
+    ) -> None:
+        self.name = name
         self.kind = kind
         self.model = model
-        self.params = params
-        self.urdf_text = urdf_text
-        self.leg_multiplicity = 2 if kind == "planar" else 1
+        self.feet: Sequence[Foot] = list(feet)
+        self.leg_multiplicity = leg_multiplicity
+        self.visual_model = visual_model
         self._frame_ids: dict[str, int] = {}
         for i, frame in enumerate(model.frames):
             self._frame_ids.setdefault(frame.name, i)
-        prefixes = [""] if kind == "planar" else [f"{s}_" for s in LEG_SIDES]
-        names = ["leg"] if kind == "planar" else list(LEG_SIDES)
-        self.feet: list[Foot] = []
-        for name, pre in zip(names, prefixes, strict=True):
-            toe_joint = model.getJointId(pre + "toe")
-            self.feet.append(
-                Foot(
-                    name=name,
-                    toe_joint_frame=self.frame_id(pre + "toe_joint_point"),
-                    toe_tip_frame=self.frame_id(pre + "toe_tip"),
-                    toe_q=model.idx_qs[toe_joint],
-                    toe_v=model.idx_vs[toe_joint],
-                    hip_q=model.idx_qs[model.getJointId(pre + "hip")],
-                    ankle_q=model.idx_qs[model.getJointId(pre + "ankle")],
-                    hip_v=model.idx_vs[model.getJointId(pre + "hip")],
-                    ankle_v=model.idx_vs[model.getJointId(pre + "ankle")],
-                )
-            )
-        self.contact_frames = [
-            model.frames[fid].name
-            for f in self.feet
-            for fid in (f.toe_joint_frame, f.toe_tip_frame)
-        ]
-        self.actuated_v = np.array([i for f in self.feet for i in (f.hip_v, f.ankle_v)])
-        self.actuated_names = [f"{pre}{j}" for pre in prefixes for j in ("hip", "ankle")]
+        missing = [j for j in actuated_joints if not model.existJointName(j)]
+        if missing:
+            raise ModelError(f"actuated joints {missing} are not joints of the model")
+        joint_ids = [model.getJointId(j) for j in actuated_joints]
+        if any(model.nvs[j] != 1 for j in joint_ids):
+            raise ModelError("actuated joints must have one degree of freedom each")
+        self.actuated_names = list(actuated_joints)
+        self.actuated_q = np.array([model.idx_qs[j] for j in joint_ids], dtype=int)
+        self.actuated_v = np.array([model.idx_vs[j] for j in joint_ids], dtype=int)
         self.selection = np.zeros((len(self.actuated_v), model.nv))
         self.selection[np.arange(len(self.actuated_v)), self.actuated_v] = 1.0
-        self.q0 = self.initial_configuration()
+        self.contact_frames = [model.frames[fid].name for f in self.feet for _, fid in f.points]
+        if not (friction_coefficient >= 0.0 and math.isfinite(friction_coefficient)):
+            raise ModelError(f"friction coefficient must be >= 0, got {friction_coefficient}")
+        self.friction_coefficient = float(friction_coefficient)
+        na = len(self.actuated_v)
+        self.torque_limit = self._limits(torque_limit, model.effortLimit, "torque_limit")
+        self.speed_limit = self._limits(speed_limit, model.velocityLimit, "speed_limit")
+        self.speed_droop = speed_droop
+        self.torque_scale = self._torque_scale(torque_scale or {})
+        """Fraction (na,) of the stall torque each actuator has (1: nominal; a weak motor < 1)."""
+        self.q0 = np.asarray(q0, dtype=float).copy()
+        if self.q0.shape != (model.nq,):
+            raise ModelError(f"q0 has shape {self.q0.shape}, expected ({model.nq},)")
         self.lower_triangle = np.tril_indices(model.nv, -1)
         """Indices of the strict lower triangle of an nv x nv matrix (M symmetrization)."""
+        assert self.torque_limit.shape == (na,)
+
+    def _limits(self, given: np.ndarray | None, default: np.ndarray, label: str) -> np.ndarray:
+        values = (
+            np.asarray(default, dtype=float)[self.actuated_v]
+            if given is None
+            else np.broadcast_to(np.asarray(given, dtype=float), (len(self.actuated_v),)).copy()
+        )
+        if not np.all(np.isfinite(values)) or np.any(values <= 0):
+            raise ModelError(f"{label} must be finite and > 0 for every actuated joint: {values}")
+        return values
+
+    def _torque_scale(self, scale: dict[str, float]) -> np.ndarray:
+        out = np.ones(len(self.actuated_v))
+        for name, value in scale.items():
+            if name not in self.actuated_names:
+                raise UnknownNameError("actuated joint", name, self.actuated_names)
+            if not (isinstance(value, int | float) and 0.0 < value <= 1.0):
+                raise ModelError(f"torque scale of {name} must be in (0, 1], got {value!r}")
+            out[self.actuated_names.index(name)] = float(value)
+        return out
 
     # ------------------------------------------------------------------ frames and sizes
     @property
@@ -146,6 +168,141 @@ class RobotModel:
             if f.name == name:
                 return f
         raise UnknownNameError("foot", name, [f.name for f in self.feet])
+
+    # ------------------------------------------------------------------ validation
+    def check_configuration(
+        self, q: np.ndarray, *, name: str = "q", limits: bool = True, tolerance: float = 1e-6
+    ) -> np.ndarray:
+        """Validate a configuration: shape, finite values, unit quaternion, joint limits.
+
+        Returns:
+            ``q`` as a float array.
+
+        Raises:
+            StateError: with what was wrong and what is valid.
+        """
+        q = self._check_vector(q, self.nq, name)
+        if self.free_flyer:
+            norm = float(np.linalg.norm(q[3:7]))
+            if abs(norm - 1.0) > 1e-6:
+                raise StateError(name, f"base quaternion q[3:7] has norm {norm:.6g}, must be 1")
+        if limits:
+            lo, hi = self.model.lowerPositionLimit, self.model.upperPositionLimit
+            bad = np.flatnonzero((q < lo - tolerance) | (q > hi + tolerance))
+            if bad.size:
+                i = int(bad[0])
+                raise StateError(
+                    name,
+                    f"q[{i}] = {q[i]:.6g} is outside its joint limits [{lo[i]:.6g}, {hi[i]:.6g}]",
+                )
+        return q
+
+    def check_velocity(self, v: np.ndarray, *, name: str = "v") -> np.ndarray:
+        """Validate a velocity (or acceleration) vector: shape nv, finite."""
+        return self._check_vector(v, self.nv, name)
+
+    def check_torque(self, tau: np.ndarray, *, name: str = "tau") -> np.ndarray:
+        """Validate an actuated-torque vector: one entry per hip and ankle, finite."""
+        return self._check_vector(tau, len(self.actuated_v), name)
+
+    @staticmethod
+    def _check_vector(x: np.ndarray, size: int, name: str) -> np.ndarray:
+        try:
+            arr = np.asarray(x, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise StateError(name, f"is not a numeric vector ({exc})") from None
+        if arr.shape != (size,):
+            raise StateError(name, f"has shape {arr.shape}, expected ({size},)")
+        if not np.all(np.isfinite(arr)):
+            raise StateError(
+                name, f"contains NaN or inf at indices {np.flatnonzero(~np.isfinite(arr)).tolist()}"
+            )
+        return arr
+
+    @property
+    def free_flyer(self) -> bool:
+        """True if the root joint is a free flyer (q[3:7] is the base quaternion)."""
+        return self.model.njoints > 1 and self.model.joints[1].shortname() == "JointModelFreeFlyer"
+
+    def __repr__(self) -> str:
+        return (
+            f"{type(self).__name__}(name={self.name!r}, kind={self.kind!r}, nq={self.nq}, "
+            f"nv={self.nv}, mass={self.total_mass:.4f} kg, feet={[f.name for f in self.feet]})"
+        )
+
+
+class RavenModel(RobotModel):
+    """RAVEN: the paper's planar sagittal model or the 3D free flyer, with its parameters.
+
+    Attributes:
+        params: the :class:`~raven_wbc.params.RavenParams` it was built from.
+        urdf_text: the URDF it was loaded from.
+        feet: one :class:`~raven_wbc.feet.RavenFoot` (planar) or two (3D, left then right).
+        q0: the paper's initial pose with the toes flat on the ground (z = 0).
+    """
+
+    feet: list[RavenFoot]
+
+    def __init__(
+        self,
+        kind: str,
+        model: pin.Model,
+        params: RavenParams,
+        urdf_text: str,
+        torque_scale: dict[str, float] | None = None,
+    ) -> None:
+        self.params = params
+        self.urdf_text = urdf_text
+        prefixes = [""] if kind == "planar" else [f"{s}_" for s in LEG_SIDES]
+        names = ["leg"] if kind == "planar" else list(LEG_SIDES)
+        frame_ids = {f.name: i for i, f in reversed(list(enumerate(model.frames)))}
+
+        def fid(name: str) -> int:
+            if name not in frame_ids:
+                raise FrameNotFoundError(name, frame_ids)
+            return frame_ids[name]
+
+        feet = []
+        for name, pre in zip(names, prefixes, strict=True):
+            toe_joint = model.getJointId(pre + "toe")
+            hip, ankle = model.getJointId(pre + "hip"), model.getJointId(pre + "ankle")
+            toe_q, toe_v = model.idx_qs[toe_joint], model.idx_vs[toe_joint]
+            feet.append(
+                RavenFoot(
+                    name=name,
+                    points=(
+                        (Element.JOINT_POINT, fid(pre + "toe_joint_point")),
+                        (Element.TIP, fid(pre + "toe_tip")),
+                    ),
+                    stop=JointStop(toe_q, toe_v, params.leg.toe_stop),
+                    toe_q=toe_q,
+                    toe_v=toe_v,
+                    hip_q=model.idx_qs[hip],
+                    ankle_q=model.idx_qs[ankle],
+                    hip_v=model.idx_vs[hip],
+                    ankle_v=model.idx_vs[ankle],
+                )
+            )
+        self.feet = feet
+        self.kind = kind
+        self.model = model
+        act = params.actuator
+        multiplicity = 2 if kind == "planar" else 1
+        super().__init__(
+            model,
+            feet,
+            [f"{pre}{j}" if kind == "3d" else j for pre in prefixes for j in ("hip", "ankle")],
+            self.initial_configuration(),
+            name="raven",
+            kind=kind,
+            friction_coefficient=params.contact.friction_coefficient,
+            torque_limit=np.full(2 * len(feet), act.joint_stall_torque * multiplicity),
+            speed_limit=np.full(2 * len(feet), act.joint_speed_limit),
+            speed_droop=True,
+            leg_multiplicity=multiplicity,
+            torque_scale=torque_scale,
+        )
+        self.feet = feet
 
     # ------------------------------------------------------------------ configurations
     def configuration(
@@ -196,56 +353,6 @@ class RobotModel:
         base = np.concatenate([lin, [0.0, -pitchd, 0.0]])
         return np.concatenate([base, [hipd, ankled, toed] * len(self.feet)])
 
-    # ------------------------------------------------------------------ validation
-    def check_configuration(
-        self, q: np.ndarray, *, name: str = "q", limits: bool = True, tolerance: float = 1e-6
-    ) -> np.ndarray:
-        """Validate a configuration: shape, finite values, unit quaternion, joint limits.
-
-        Returns:
-            ``q`` as a float array.
-
-        Raises:
-            StateError: with what was wrong and what is valid.
-        """
-        q = self._check_vector(q, self.nq, name)
-        if self.kind == "3d":
-            norm = float(np.linalg.norm(q[3:7]))
-            if abs(norm - 1.0) > 1e-6:
-                raise StateError(name, f"base quaternion q[3:7] has norm {norm:.6g}, must be 1")
-        if limits:
-            lo, hi = self.model.lowerPositionLimit, self.model.upperPositionLimit
-            bad = np.flatnonzero((q < lo - tolerance) | (q > hi + tolerance))
-            if bad.size:
-                i = int(bad[0])
-                raise StateError(
-                    name,
-                    f"q[{i}] = {q[i]:.6g} is outside its joint limits [{lo[i]:.6g}, {hi[i]:.6g}]",
-                )
-        return q
-
-    def check_velocity(self, v: np.ndarray, *, name: str = "v") -> np.ndarray:
-        """Validate a velocity (or acceleration) vector: shape nv, finite."""
-        return self._check_vector(v, self.nv, name)
-
-    def check_torque(self, tau: np.ndarray, *, name: str = "tau") -> np.ndarray:
-        """Validate an actuated-torque vector: one entry per hip and ankle, finite."""
-        return self._check_vector(tau, len(self.actuated_v), name)
-
-    @staticmethod
-    def _check_vector(x: np.ndarray, size: int, name: str) -> np.ndarray:
-        try:
-            arr = np.asarray(x, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise StateError(name, f"is not a numeric vector ({exc})") from None
-        if arr.shape != (size,):
-            raise StateError(name, f"has shape {arr.shape}, expected ({size},)")
-        if not np.all(np.isfinite(arr)):
-            raise StateError(
-                name, f"contains NaN or inf at indices {np.flatnonzero(~np.isfinite(arr)).tolist()}"
-            )
-        return arr
-
     # ------------------------------------------------------------------ planar <-> 3D
     def to_3d(
         self, q: np.ndarray, v: np.ndarray | None = None
@@ -257,12 +364,6 @@ class RobotModel:
         q3 = robot3d.configuration(*q)
         v3 = None if v is None else robot3d.velocity(q3, *v)
         return q3, v3
-
-    def __repr__(self) -> str:
-        return (
-            f"RobotModel(kind={self.kind!r}, nq={self.nq}, nv={self.nv}, "
-            f"mass={self.total_mass:.4f} kg, feet={[f.name for f in self.feet]})"
-        )
 
 
 def _build_3d(urdf_text: str) -> pin.Model:
@@ -344,8 +445,12 @@ def _build_planar(model3d: pin.Model) -> pin.Model:
 
 
 def load_raven(
-    kind: str = "planar", params: RavenParams | None = None, *, urdf_path: str | Path | None = None
-) -> RobotModel:
+    kind: str = "planar",
+    params: RavenParams | None = None,
+    *,
+    urdf_path: str | Path | None = None,
+    torque_scale: dict[str, float] | None = None,
+) -> RavenModel:
     """Load RAVEN.
 
     Args:
@@ -354,6 +459,9 @@ def load_raven(
         params: parameters; the default is :class:`~raven_wbc.params.RavenParams`. The URDF is
             generated from them unless ``urdf_path`` is given.
         urdf_path: a URDF file to load instead (it must name RAVEN's joints and frames).
+        torque_scale: weakened actuators, {actuated joint name: fraction of the stall torque
+            in (0, 1]} (e.g. ``{"left_hip": 0.7, "left_ankle": 0.7}``: one leg 30 % weaker).
+            The simulator saturates with it and the controllers plan with it.
 
     Raises:
         UnknownNameError: ``kind`` is not ``planar`` or ``3d``.
@@ -372,7 +480,7 @@ def load_raven(
     model3d = _build_3d(urdf_text)
     _check_raven_urdf(model3d)
     model = model3d if kind == "3d" else _build_planar(model3d)
-    return RobotModel(kind, model, params, urdf_text)
+    return RavenModel(kind, model, params, urdf_text, torque_scale)
 
 
 def wrap_angle(angle: float) -> float:

@@ -63,7 +63,7 @@ def plot_takeoff(run: TakeoffRun, path: str | Path) -> Path:
         ax2.plot(t, log.v[:, 2], "C1", label="pitch rate (rad/s)")
         ax2.set_ylabel("rad/s")
     ax.set(xlabel="t (s)", ylabel="deg", title="Pitch and pitch rate")
-    act_q = [i for f in robot.feet for i in (f.hip_q, f.ankle_q)]
+    act_q = list(robot.actuated_q)
     toe_q = [f.toe_q for f in robot.feet]
     ax = axes[1, 1]
     for name, i in zip(robot.actuated_names, act_q, strict=True):

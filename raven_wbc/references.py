@@ -32,7 +32,7 @@ import pinocchio as pin
 from raven_wbc.contact import ContactState, FootContact
 from raven_wbc.controllers.base import RobotState
 from raven_wbc.exceptions import ConfigError
-from raven_wbc.model import RobotModel
+from raven_wbc.model import RavenModel
 from raven_wbc.tasks.base import TaskReference, constant_reference
 
 TAKEOFF_TASKS = (
@@ -46,6 +46,7 @@ TAKEOFF_TASKS = (
     "hip_z",
     "angular_momentum",
     "lateral",
+    "roll_yaw",
 )
 """Task names a take-off reference provides references for."""
 PHASES = ("PUSH", "RELEASE", "FLIGHT")
@@ -119,7 +120,7 @@ class TakeoffReference:
         q0: the initial configuration (holds are taken relative to it).
     """
 
-    def __init__(self, robot: RobotModel, spec: TakeoffSpec, q0: np.ndarray) -> None:
+    def __init__(self, robot: RavenModel, spec: TakeoffSpec, q0: np.ndarray) -> None:
         self.robot = robot
         self.spec = spec
         self.data = robot.model.createData()
@@ -137,7 +138,9 @@ class TakeoffReference:
                 )
             )
         )
-        self._act_q = np.array([i for f in robot.feet for i in (f.hip_q, f.ankle_q)])
+        rpy0 = pin.rpy.matrixToRpy(self.data.oMf[robot.frame_id("base")].rotation)
+        self.roll_yaw0 = np.array([rpy0[0], rpy0[2]])
+        self._act_q = robot.actuated_q
         self.posture0 = q0[self._act_q].copy()
         self.phase = "PUSH"
         self.phase_times: dict[str, float] = {"PUSH": 0.0}
@@ -198,7 +201,8 @@ class TakeoffReference:
         refs = {
             "pitch": constant_reference(self.pitch0),
             "angular_momentum": constant_reference(0.0),
-            "lateral": constant_reference(self.hip0[1]),  # 3D: hold the hip's lateral position
+            "lateral": constant_reference(self.com0[1]),  # 3D: hold the CoM lateral position
+            "roll_yaw": constant_reference(self.roll_yaw0),  # 3D: hold the initial roll, yaw
         }
         if phase == "PUSH" and spec.legs == "push":
             a = spec.acceleration

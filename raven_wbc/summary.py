@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from raven_wbc.model import RobotModel
+from raven_wbc.model import RavenModel
 from raven_wbc.params import GRAVITY
 from raven_wbc.sim.log import SimLog
 
@@ -33,6 +33,11 @@ class TakeoffSummary:
     takeoff_speed_mps: float
     takeoff_pitch_deg: float
     takeoff_pitch_rate_radps: float
+    takeoff_roll_rate_radps: float
+    takeoff_yaw_rate_radps: float
+    takeoff_roll_deg: float
+    feet_liftoff_s: dict[str, float | None]
+    first_foot_off: str | None
     takeoff_height_m: float
     max_joint_speed_degps: dict[str, float]
     max_abs_torque_Nm: dict[str, float]
@@ -99,8 +104,48 @@ def takeoff_instant(log: SimLog, min_flight: float = 0.02) -> float | None:
     return None
 
 
+def feet_liftoff_times(log: SimLog, takeoff: float | None) -> dict[str, float | None]:
+    """When each foot last left the ground before the take-off instant (s; None: never).
+
+    A foot leaves when its last point lifts off; the latest such lift-off at or before the
+    take-off instant counts (earlier bounces of the toe are superseded).
+    """
+    feet = [str(f) for f in log.meta.get("feet", [])]
+    out: dict[str, float | None] = {f: None for f in feet}
+    if takeoff is None:
+        return out
+    for e in log.events:
+        if (
+            e.kind == "liftoff"
+            and e.time_s <= takeoff + 1e-12
+            and e.phase_after
+            in (
+                "FLIGHT",
+                "FLIGHT_STOP",
+            )
+        ):
+            out[e.foot] = e.time_s
+    return out
+
+
+def first_foot_off(liftoffs: dict[str, float | None]) -> str | None:
+    """The foot that left first (``"both"`` within 1 ms of each other, None if none left).
+
+    One foot returns its own name (the planar model's merged ``leg``).
+    """
+    times = {f: t for f, t in liftoffs.items() if t is not None}
+    if not times:
+        return None
+    if len(times) == 1:
+        return next(iter(times))
+    ordered = sorted(times.items(), key=lambda kv: kv[1])
+    if ordered[1][1] - ordered[0][1] < 1e-3:
+        return "both"
+    return ordered[0][0]
+
+
 def summarize(
-    robot: RobotModel,
+    robot: RavenModel,
     log: SimLog,
     *,
     scenario: str,
@@ -125,6 +170,7 @@ def summarize(
     q_off = _interp(t, log.q, t_off)
     v_off = _interp(t, log.v, t_off)
     n = robot.leg_multiplicity
+    roll = roll_rate = yaw_rate = 0.0
     if robot.kind == "planar":
         pitch, pitch_rate = float(q_off[2]), float(v_off[2])
     else:
@@ -132,7 +178,11 @@ def summarize(
 
         rot = pin.Quaternion(q_off[3:7] / np.linalg.norm(q_off[3:7])).toRotationMatrix()
         pitch = math.atan2(rot[2, 0], rot[0, 0])
-        pitch_rate = float(-(rot @ v_off[3:6])[1])
+        omega = rot @ v_off[3:6]  # world angular velocity of the body (rad/s)
+        pitch_rate = float(-omega[1])
+        roll_rate, yaw_rate = float(omega[0]), float(omega[2])
+        roll = math.atan2(rot[2, 1], rot[2, 2])
+    liftoffs = feet_liftoff_times(log, t_off if took_off else None)
     height = float(com[2] - log.com[0][2])
     speed = float(math.hypot(vcom[0], vcom[2]))
     mass = robot.total_mass
@@ -145,7 +195,7 @@ def summarize(
         0.0, np.maximum(log.tau_command - log.torque_upper, log.torque_lower - log.tau_command)
     )
     excess = float(excess_all[upto].max(initial=0.0)) / n
-    act_q = np.array([i for f in robot.feet for i in (f.hip_q, f.ankle_q)])
+    act_q = robot.actuated_q
     lo = robot.model.lowerPositionLimit[act_q]
     hi = robot.model.upperPositionLimit[act_q]
     qa = log.q[:, act_q]
@@ -166,7 +216,7 @@ def summarize(
     e_in = float(np.sum(power[upto] * dt[upto]))
     e_out = 0.5 * mass * speed**2 + mass * GRAVITY * height
     accel = speed / t_off if took_off and t_off > 0 else float("nan")
-    mu = float(log.meta.get("friction", robot.params.contact.friction_coefficient))
+    mu = float(log.meta.get("friction", robot.friction_coefficient))
     return TakeoffSummary(
         scenario=scenario,
         controller=controller,
@@ -176,6 +226,11 @@ def summarize(
         takeoff_speed_mps=speed,
         takeoff_pitch_deg=math.degrees(pitch),
         takeoff_pitch_rate_radps=pitch_rate,
+        takeoff_roll_rate_radps=roll_rate,
+        takeoff_yaw_rate_radps=yaw_rate,
+        takeoff_roll_deg=math.degrees(roll),
+        feet_liftoff_s=liftoffs,
+        first_foot_off=first_foot_off(liftoffs),
         takeoff_height_m=height,
         max_joint_speed_degps={
             k: float(np.degrees(s)) for k, s in zip(joint_keys, speeds, strict=True)

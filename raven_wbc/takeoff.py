@@ -17,7 +17,7 @@ from raven_wbc.contact import ContactState
 from raven_wbc.controllers.base import ControlCommand, RobotState
 from raven_wbc.controllers.definition import ControllerDefinition, build_controller
 from raven_wbc.io import write_json_atomic
-from raven_wbc.model import RobotModel
+from raven_wbc.model import RavenModel
 from raven_wbc.references import TakeoffReference
 from raven_wbc.sim.log import SimLog
 from raven_wbc.sim.scenario import Scenario
@@ -80,7 +80,7 @@ class TakeoffRun:
     """A finished run: scenario, robot, the log and its summary."""
 
     scenario: Scenario
-    robot: RobotModel
+    robot: RavenModel
     controller_name: str
     log: SimLog
     summary: TakeoffSummary
@@ -89,7 +89,7 @@ class TakeoffRun:
 
 def make_controller(
     scenario: Scenario,
-    robot: RobotModel,
+    robot: RavenModel,
     controller: str | Path | ControllerDefinition | None,
     q0: np.ndarray,
     contact0: ContactState,
@@ -137,7 +137,9 @@ def run_takeoff(
         from dataclasses import replace
 
         settings = replace(settings, friction=sc.friction)
-    sim = Simulator(robot, settings, controller=recorder, throttle=sc.throttle_schedule())
+    sim = Simulator(
+        robot, settings, controller=recorder, throttle=sc.throttle_schedule(), pushes=sc.pushes
+    )
     log = sim.run(q0, v0, contact0)
     log.meta.update({"scenario": sc.name, "controller": definition.name})
     summary = summarize(

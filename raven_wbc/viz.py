@@ -43,13 +43,14 @@ import pinocchio as pin
 
 from raven_wbc.exceptions import ModelError, RavenError, StateError, UnknownNameError
 from raven_wbc.io import write_text_atomic
-from raven_wbc.model import RobotModel
+from raven_wbc.model import RavenModel, RobotModel
 
 __all__ = [
     "LAYOUTS",
     "animation_html",
     "pose_html",
     "raven_visual_model",
+    "visual_model",
     "scene_animation_html",
     "scene_html",
 ]
@@ -99,7 +100,23 @@ class _Part:
 # ---------------------------------------------------------------------------------- RAVEN
 
 
-def raven_visual_model(robot: RobotModel) -> tuple[pin.Model, pin.GeometryModel]:
+def visual_model(robot: RobotModel) -> tuple[pin.Model, pin.GeometryModel]:
+    """The model and visual geometry that draw ``robot``.
+
+    RAVEN: :func:`raven_visual_model`. Any other robot: its own model and the
+    ``visual_model`` it was loaded with (example-robot-data meshes).
+
+    Raises:
+        ModelError: the robot has no visual geometry.
+    """
+    if isinstance(robot, RavenModel):
+        return raven_visual_model(robot)
+    if robot.visual_model is None:
+        raise ModelError(f"robot {robot.name!r} has no visual model to draw")
+    return robot.model, robot.visual_model
+
+
+def raven_visual_model(robot: RavenModel) -> tuple[pin.Model, pin.GeometryModel]:
     """Build the 3D model of RAVEN and its visual geometry, used to draw either kind of robot.
 
     Args:
@@ -127,10 +144,12 @@ def raven_visual_model(robot: RobotModel) -> tuple[pin.Model, pin.GeometryModel]
     return model3d, visual
 
 
-def _raven_q3d(robot: RobotModel, q: np.ndarray, name: str) -> np.ndarray:
-    """Validate one RAVEN configuration and return the 3D configuration that draws it."""
+def _drawn_q(robot: RobotModel, q: np.ndarray, name: str) -> np.ndarray:
+    """Validate one configuration and return the one that draws it (RAVEN planar: in 3D)."""
     q = robot.check_configuration(q, name=name, limits=False)
-    return q if robot.kind == "3d" else np.asarray(robot.to_3d(q)[0], dtype=float)
+    if isinstance(robot, RavenModel) and robot.kind == "planar":
+        return np.asarray(robot.to_3d(q)[0], dtype=float)
+    return q
 
 
 def pose_html(
@@ -163,9 +182,9 @@ def pose_html(
     """
     labels, qs = _split_configurations(configurations)
     qs3 = [
-        _raven_q3d(robot, q, f"configurations[{lab!r}]") for lab, q in zip(labels, qs, strict=True)
+        _drawn_q(robot, q, f"configurations[{lab!r}]") for lab, q in zip(labels, qs, strict=True)
     ]
-    model3d, visual = raven_visual_model(robot)
+    model3d, visual = visual_model(robot)
     return scene_html(
         model3d,
         visual,
@@ -206,8 +225,8 @@ def animation_html(
     """
     times, configurations = _check_run(times, configurations, robot.nq, fps)
     picks = _decimation(times, fps)
-    qs3 = np.array([_raven_q3d(robot, configurations[i], f"configurations[{i}]") for i in picks])
-    model3d, visual = raven_visual_model(robot)
+    qs3 = np.array([_drawn_q(robot, configurations[i], f"configurations[{i}]") for i in picks])
+    model3d, visual = visual_model(robot)
     # Already decimated: hand over one sample per frame, on the frame grid.
     frame_times = times[0] + np.arange(len(picks)) / fps
     return scene_animation_html(

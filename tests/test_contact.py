@@ -142,14 +142,51 @@ def test_planar_rows_per_phase(planar, random_state, phase):
     assert cons.normal_rows.tolist() == normal
 
 
+def indeterminate_force_modes(cons) -> np.ndarray:
+    """Orthonormal force patterns (columns) with no generalized effect: the left null space."""
+    u, sv, _ = np.linalg.svd(cons.jacobian)
+    rank = int(np.sum(sv > 1e-10 * sv[0]))
+    return u[:, rank:]
+
+
 @pytest.mark.parametrize("phase", PHASES, ids=lambda p: p.value)
-def test_rows_have_full_row_rank(robot, random_state, phase):
+def test_one_foot_rows_have_full_row_rank(robot, random_state, phase):
     for _ in range(3):
         q, v = random_state(robot)
-        cons = constraints_at(robot, q, v, rw.initial_contact(robot, q, phase))
+        state = rw.initial_contact(robot, q, phase)
+        one_foot = rw.ContactState((state.feet[0],) + (FootContact(),) * (len(state.feet) - 1))
+        cons = constraints_at(robot, q, v, one_foot)
         assert cons.size <= max_constraint_rows(robot)
         if cons.size:
             assert np.linalg.matrix_rank(cons.jacobian) == cons.size
+
+
+def foot_resultants(cons, forces: np.ndarray) -> np.ndarray:
+    """World force resultant (3,) of each foot's point rows (2, 3)."""
+    out = np.zeros((2, 3))
+    for k, f in zip(cons.kinds, forces, strict=True):
+        if k.axis in ("x", "y", "z"):
+            out[k.foot, "xyz".index(k.axis)] += f
+    return out
+
+
+@pytest.mark.parametrize("phase", PHASES, ids=lambda p: p.value)
+def test_dependent_rows_only_hide_a_squeeze_between_the_feet(robot3d, random_state, phase):
+    """Both 3D feet down: a force pattern the robot cannot feel (J^T f = 0) nets to equal and
+    opposite forces on the feet along the body's lateral axis -- the legs have no lateral
+    joint, so the feet's spacing is rigid -- plus, at most, a twist within each foot."""
+    for _ in range(3):
+        q, v = random_state(robot3d)
+        cons = constraints_at(robot3d, q, v, rw.initial_contact(robot3d, q, phase))
+        if not cons.size:
+            continue
+        modes = indeterminate_force_modes(cons)
+        assert modes.shape[1] <= 2
+        rot = pin.Quaternion(q[3:7]).toRotationMatrix()
+        for mode in modes.T:
+            left, right = foot_resultants(cons, mode)
+            np.testing.assert_allclose(left, -right, atol=1e-12)
+            np.testing.assert_allclose(np.cross(left, rot[:, 1]), 0.0, atol=1e-12)
 
 
 def test_3d_single_foot_rows(robot3d, random_state):
@@ -167,17 +204,25 @@ def test_3d_single_foot_rows(robot3d, random_state):
     ]
 
 
-def test_3d_symmetric_double_stance_drops_only_lateral_rows(robot3d):
-    """At the symmetric q0 the left and right lateral rows coincide; what is dropped is
-    lateral, every point keeps its normal row."""
-    q = robot3d.q0
-    cons = constraints_at(robot3d, q, np.zeros(12), rw.initial_contact(robot3d, q, "FLAT"))
-    assert cons.size == np.linalg.matrix_rank(cons.jacobian)
-    kept = {(k.foot, k.element, k.axis) for k in cons.kinds}
-    for foot in (0, 1):
-        for element in (Element.JOINT_POINT, Element.TIP):
-            assert (foot, element, "z") in kept
-        assert (foot, Element.JOINT_POINT, "x") in kept
+def test_3d_double_stance_keeps_every_row_and_its_forces_are_symmetric(robot3d):
+    """At the symmetric q0 both feet keep all five rows; the lateral rows are dependent and
+    the dynamics returns the minimum-norm forces: mirror images on the two feet, no lateral
+    squeeze, and nothing along the indeterminate modes."""
+    q, v = robot3d.q0, np.zeros(12)
+    data = robot3d.model.createData()
+    terms = rw.compute_terms(robot3d, data, q, v)
+    state = rw.initial_contact(robot3d, q, "FLAT")
+    cons = rw.contact_constraints(robot3d, data, q, v, state)
+    assert cons.size == 10
+    assert np.linalg.matrix_rank(cons.jacobian) < cons.size
+    result = rw.constrained_dynamics(robot3d, terms, cons, np.zeros(12))
+    forces = result.forces
+    left = {(k.element, k.axis): f for k, f in zip(cons.kinds, forces, strict=True) if k.foot == 0}
+    right = {(k.element, k.axis): f for k, f in zip(cons.kinds, forces, strict=True) if k.foot == 1}
+    for key, f in left.items():
+        expected = -right[key] if key[1] == "y" else right[key]
+        assert f == pytest.approx(expected, abs=1e-9)
+    assert np.abs(indeterminate_force_modes(cons).T @ forces).max() < 1e-9
 
 
 def rolled_double_stance(robot3d, roll):
@@ -211,22 +256,20 @@ def rolled_double_stance(robot3d, roll):
     return config(sol.x)
 
 
-def test_rolled_double_stance_keeps_every_normal_row(robot3d):
-    """Standing on flat ground with the base rolled 4 deg: every touching point must keep its
-    normal row (the unilateral check and the friction cone need it); the structurally
-    indeterminate force is the lateral squeeze between the feet, a tangential row."""
+def test_rolled_double_stance_hides_only_a_lateral_squeeze(robot3d):
+    """Standing on flat ground with the base rolled 4 deg (the right leg crouches more): the
+    indeterminate force is the squeeze along the rolled body's lateral axis."""
     q = rolled_double_stance(robot3d, np.radians(4.0))
     assert abs(q[10] - q[7]) > 1e-2  # really asymmetric
     cons = constraints_at(robot3d, q, np.zeros(12), rw.initial_contact(robot3d, q, "FLAT"))
-    kept = {(k.foot, k.element, k.axis) for k in cons.kinds}
-    missing = [
-        (f, e.value)
-        for f in (0, 1)
-        for e in (Element.JOINT_POINT, Element.TIP)
-        if (f, e, "z") not in kept
-    ]
-    assert missing == []
     assert cons.normal_rows.size == 4
+    modes = indeterminate_force_modes(cons)
+    assert modes.shape[1] >= 1
+    lateral = pin.Quaternion(q[3:7]).toRotationMatrix()[:, 1]
+    for mode in modes.T:
+        left, right = foot_resultants(cons, mode)
+        np.testing.assert_allclose(left, -right, atol=1e-12)
+        np.testing.assert_allclose(np.cross(left, lateral), 0.0, atol=1e-12)
 
 
 def test_ground_reaction_sign_convention(planar):

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import raven_wbc
+import raven_wbc as rw
 from raven_wbc.config import read_toml
 from raven_wbc.contact import initial_contact
 from raven_wbc.controllers.base import RobotState
@@ -33,6 +34,7 @@ TASK_CLASSES = {
     "pitch": PitchTask,
     "com": ComTask,
     "frame_position": FramePositionTask,
+    "orientation": rw.tasks.OrientationTask,
     "posture": PostureTask,
     "angular_momentum": AngularMomentumTask,
 }

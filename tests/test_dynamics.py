@@ -179,26 +179,46 @@ def test_constrained_dynamics_kkt(robot, random_state, rng, phase):
         )
         assert np.abs(lhs - rhs).max() / scale < 1e-9
         assert res.kkt_residual < 1e-9
-        # constraint rows: J a + Jdot v = -kd (J v) - kp e, each value recomputed by hand
+        # constraint rows: J a + Jdot v = -kd (J v) - kp e, each value recomputed by hand.
+        # With dependent rows (3D, both feet) only the part of the target in J's range can
+        # hold: J a = P (target - Jdot v), P the projector onto range(J) (P = I otherwise).
         fk = frame_kinematics(robot, q, v, a)
-        for k, kind in enumerate(cons.kinds):
+        accs, targets = [], []
+        for kind in cons.kinds:
             err, vel, acc = row_values(robot, fk, q, state, kind)
             if kind.element is Element.STOP:
                 vel, acc = -v[robot.feet[kind.foot].toe_v], -a[robot.feet[kind.foot].toe_v]
-            target = -kd * vel - kp * err
-            tol = 1e-8 * (1 + abs(target))
-            assert acc == pytest.approx(target, abs=tol)
-            assert res.contact_acceleration[k] == pytest.approx(target, abs=tol)
+            accs.append(acc)
+            targets.append(-kd * vel - kp * err)
+        u, sv, _ = np.linalg.svd(cons.jacobian)
+        basis = u[:, : int(np.sum(sv > 1e-10 * sv[0]))]
+        reachable = cons.drift + basis @ (basis.T @ (np.array(targets) - cons.drift))
+        tol = 1e-8 * (1 + np.abs(reachable))
+        assert np.all(np.abs(np.array(accs) - reachable) <= tol)
+        assert np.all(np.abs(res.contact_acceleration - reachable) <= tol)
+        if basis.shape[1] == cons.size:
+            atol = 1e-8 * (1 + max(map(abs, targets)))
+            np.testing.assert_allclose(accs, targets, rtol=0, atol=atol)
 
 
 @pytest.mark.parametrize("phase", [Phase.FLAT, Phase.PIVOT, Phase.TIP], ids=lambda p: p.value)
 def test_zero_gains_give_zero_contact_acceleration(robot, random_state, rng, phase):
-    """With kp = kd = 0 the held points do not accelerate, whatever v and the error."""
+    """With kp = kd = 0 the held points do not accelerate, whatever v and the error.
+
+    With dependent rows (3D, both feet) the rows' drifts are consistent only for velocities
+    the contact allows (J v = 0, as in a simulation), so v is projected onto them there.
+    """
     for _ in range(3):
         q, v = random_state(robot)
         data = robot.model.createData()
-        terms = rw.compute_terms(robot, data, q, v)
         state = rw.initial_contact(robot, q, phase)
+        rw.compute_terms(robot, data, q, v)
+        cons = rw.contact_constraints(robot, data, q, v, state)
+        if np.linalg.matrix_rank(cons.jacobian) < cons.size:
+            _, _, vt = np.linalg.svd(cons.jacobian)
+            free = vt[np.linalg.matrix_rank(cons.jacobian) :].T
+            v = free @ (free.T @ v)
+        terms = rw.compute_terms(robot, data, q, v)
         cons = rw.contact_constraints(robot, data, q, v, state)
         res = rw.constrained_dynamics(robot, terms, cons, random_generalized_force(robot, q, rng))
         fk = frame_kinematics(robot, q, v, res.acceleration)
@@ -287,7 +307,7 @@ def test_planar_and_3d_constrained_dynamics_agree(planar, robot3d, rng):
     (res_p, cons_p), (res_3, cons_3) = out["planar"], out["3d"]
     for legs in (slice(6, 9), slice(9, 12)):
         np.testing.assert_allclose(
-            res_3.acceleration[legs], res_p.acceleration[3:], rtol=1e-9, atol=1e-9
+            res_3.acceleration[legs], res_p.acceleration[3:], rtol=1e-9, atol=1e-8
         )
     for kind_p, f_p in zip(cons_p.kinds, res_p.forces, strict=True):
         total = sum(
@@ -345,8 +365,14 @@ def test_unilateral_dynamics_keeps_pushing_contacts(robot, rng, phase):
     res, final, released = rw.unilateral_dynamics(robot, data, q, v, terms, state, gen)
     assert released == []
     assert final.phases == state.phases
-    np.testing.assert_allclose(res.acceleration, 0.0, atol=1e-9)
-    np.testing.assert_allclose(res.forces, f_star, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(res.acceleration, 0.0, atol=1e-8)
+    # With dependent rows (3D, both feet) f* is only determined up to J^T's null space: the
+    # dynamics returns its minimum-norm representative, f*'s projection onto range(J).
+    u, sv, _ = np.linalg.svd(cons.jacobian)
+    basis = u[:, : int(np.sum(sv > 1e-10 * sv[0]))]
+    np.testing.assert_allclose(res.forces, basis @ (basis.T @ f_star), rtol=1e-9, atol=1e-9)
+    if basis.shape[1] == cons.size:
+        np.testing.assert_allclose(res.forces, f_star, rtol=1e-9, atol=1e-9)
 
 
 def test_unilateral_dynamics_releases_the_element_that_would_pull(planar):
@@ -421,7 +447,9 @@ def test_static_torques_known_answer(robot, rng):
     tau, f, residual = static_torques(robot, robot.model.createData(), q, state, external)
     assert residual < 1e-10
     np.testing.assert_allclose(tau, tau_star, atol=1e-9)
-    np.testing.assert_allclose(f, f_star, atol=1e-9)
+    # f is f* up to forces the robot cannot feel (dependent 3D rows: a lateral squeeze)
+    np.testing.assert_allclose(cons.jacobian.T @ f, cons.jacobian.T @ f_star, atol=1e-9)
+    np.testing.assert_allclose(f[cons.normal_rows], f_star[cons.normal_rows], atol=1e-9)
 
 
 def test_initial_pose_is_nearly_a_static_equilibrium(robot):
@@ -440,11 +468,23 @@ def test_initial_pose_is_nearly_a_static_equilibrium(robot):
     assert f[cons.normal_rows].sum() == pytest.approx(0.6 * 9.81, rel=1e-4)
 
 
-def test_solve_kkt_rejects_dependent_rows(planar):
+def test_solve_kkt_dependent_rows_give_minimum_norm_forces(planar):
+    """Two dependent rows (the second twice the first): x is determined, the forces are the
+    minimum-norm split, and the inconsistent part of the right-hand side is not enforced."""
     M = np.eye(planar.nv)
     J = np.array([[1.0, 0, 0, 0, 0, 0], [2.0, 0, 0, 0, 0, 0]])
-    with pytest.raises(rw.DynamicsError, match="independent"):
-        solve_kkt(M, np.zeros(6), J, np.zeros(2))
+    x, f, res = solve_kkt(M, np.zeros(6), J, np.array([1.0, 2.0]))
+    np.testing.assert_allclose(x, [1.0, 0, 0, 0, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(f, np.array([1.0, 2.0]) / 5.0, atol=1e-12)
+    assert res < 1e-12
+    # [1, 3] is not in J's range: the least-squares part (1.4) holds, 0.2 is dropped
+    x, f, _ = solve_kkt(M, np.zeros(6), J, np.array([1.0, 3.0]))
+    assert x[0] == pytest.approx(1.4)
+
+
+def test_solve_kkt_rejects_zero_rows(planar):
+    with pytest.raises(rw.DynamicsError, match="singular"):
+        solve_kkt(np.eye(planar.nv), np.zeros(6), np.zeros((2, 6)), np.zeros(2))
 
 
 # ---------------------------------------------------------------------- impact map

@@ -18,7 +18,7 @@ import pytest
 import scipy.linalg as sla
 
 import raven_wbc
-from raven_wbc.contact import ContactState, FootContact, contact_constraints, initial_contact
+from raven_wbc.contact import ContactState, contact_constraints, initial_contact
 from raven_wbc.controllers.base import RobotState
 from raven_wbc.controllers.hqp import HQPController, Limits, Regularization
 from raven_wbc.controllers.nullspace import (
@@ -31,7 +31,6 @@ from raven_wbc.dynamics import compute_terms
 from raven_wbc.exceptions import ConfigError, RavenError
 from raven_wbc.forces import external_forces
 from raven_wbc.model import RobotModel
-from raven_wbc.params import RavenParams
 from raven_wbc.tasks import (
     ComTask,
     FramePositionTask,
@@ -367,9 +366,8 @@ ARM_JOINTS = ("j1", "j2", "j3", "hip", "ankle", "toe")
 def fully_actuated_arm() -> RobotModel:
     """A 6-link planar arm (revolute about y, fixed base), every joint actuated.
 
-    RobotModel derives its actuated joints from the RAVEN feet (hip and ankle), so the arm
-    names its last joints and frames like a RAVEN leg and then declares all six joints
-    actuated; it is light enough that no torque limit is active.
+    A generic :class:`RobotModel` with no feet and all six joints actuated; it is light enough
+    that no torque limit is active.
     """
     model = pin.Model()
     parent = 0
@@ -394,13 +392,16 @@ def fully_actuated_arm() -> RobotModel:
             pin.Frame(f"link_{name}", parent, pin.SE3.Identity(), pin.FrameType.OP_FRAME)
         )
     tip = pin.SE3(np.eye(3), np.array([0.1, 0.0, 0.0]))
-    for frame in ("toe_joint_point", "toe_tip", "ee"):
-        model.addFrame(pin.Frame(frame, parent, tip, pin.FrameType.OP_FRAME))
-    robot = RobotModel("planar", model, RavenParams(), "")
-    robot.actuated_v = np.arange(model.nv)
-    robot.actuated_names = list(ARM_JOINTS)
-    robot.selection = np.eye(model.nv)
-    return robot
+    model.addFrame(pin.Frame("ee", parent, tip, pin.FrameType.OP_FRAME))
+    return RobotModel(
+        model,
+        [],
+        list(ARM_JOINTS),
+        np.zeros(model.nq),
+        name="arm",
+        kind="planar",
+        friction_coefficient=0.8,
+    )
 
 
 ARM_STACKS = {
@@ -454,7 +455,7 @@ def test_hqp_equals_undamped_standard_recursion_on_fully_actuated_arm(
             limits=Limits(joint_position=False, joint_speed=False),
             regularization=Regularization(qddot=1.0, torque=0.0, force=0.0, epsilon=epsilon),
         )
-        cmd = ctl.compute(RobotState(q, v, ContactState((FootContact(),))), 0.0)
+        cmd = ctl.compute(RobotState(q, v, ContactState(())), 0.0)
         assert cmd.info["active"] == []
         expected_status = "UNCONSTRAINED" if shortcut else "PROXQP_SOLVED"
         assert {lr.status for lr in cmd.info["levels"]} <= {expected_status, "skipped"}
@@ -467,7 +468,7 @@ def test_hqp_equals_undamped_standard_recursion_on_fully_actuated_arm(
         rel = float(np.abs(cmd.qddot - ns).max() / np.abs(ns).max())
         worst = max(worst, rel)
         assert rel < tol, (stack, shortcut, rel)
-        # fully actuated: tau = M qddot + h - f_ext (f_ext = the arm's "springs")
+        # fully actuated: tau = M qddot + h - f_ext (a generic robot has no external forces)
         ext = external_forces(arm, data, q, 0.0, aero=False).total
         np.testing.assert_allclose(
             cmd.tau, terms.mass_matrix @ cmd.qddot + terms.bias - ext, atol=1e-9

@@ -40,8 +40,10 @@ def test_every_shipped_scenario_loads_with_a_consistent_initial_state(name):
     assert contact0.phases == (Phase.from_name(sc.initial_phase),) * len(robot.feet)
     data = robot.model.createData()
     pin.framesForwardKinematics(robot.model, data, q0)
-    lift = sc.initial_height + sc.ground_height
-    for foot, fc in zip(robot.feet, contact0.feet, strict=True):
+    heights = sc.feet_ground_heights(len(robot.feet))
+    for foot, fc, ground in zip(robot.feet, contact0.feet, heights, strict=True):
+        lift = sc.initial_height + ground
+        assert fc.ground_height == ground
         for element, fid in (
             (Element.JOINT_POINT, foot.toe_joint_frame),
             (Element.TIP, foot.toe_tip_frame),

@@ -31,6 +31,7 @@ solver settings and limits (HQP) or damping and recursion (null-space). Example:
 
 Task types: ``pitch``; ``com`` (``axes`` or ``direction``: ``"takeoff"``,
 ``"takeoff_normal"`` or ``[x, y, z]``); ``frame_position`` (``frame``, ``axes``);
+``orientation`` (``frame``, ``angles``: subset of roll, pitch, yaw);
 ``posture`` (``joints``, or ``"actuated"``); ``angular_momentum`` (``axes``).
 """
 
@@ -50,24 +51,26 @@ from raven_wbc.controllers.hqp import BACKENDS, POLICIES, HQPController, Limits,
 from raven_wbc.controllers.nullspace import RECURSIONS, NullSpaceController
 from raven_wbc.dynamics import static_torques
 from raven_wbc.exceptions import ConfigError, UnknownNameError
-from raven_wbc.forces import spring_torques
+from raven_wbc.forces import external_forces
 from raven_wbc.model import RobotModel
 from raven_wbc.resources import resolve
 from raven_wbc.tasks import (
     AngularMomentumTask,
     ComTask,
     FramePositionTask,
+    OrientationTask,
     PitchTask,
     PostureTask,
     Task,
 )
 
 KINDS = ("hqp", "nullspace", "hold")
-TASK_TYPES = ("pitch", "com", "frame_position", "posture", "angular_momentum")
+TASK_TYPES = ("pitch", "com", "frame_position", "orientation", "posture", "angular_momentum")
 _TASK_KEYS = {
     "pitch": {"name", "type", "kp", "kd"},
     "com": {"name", "type", "kp", "kd", "axes", "direction"},
     "frame_position": {"name", "type", "kp", "kd", "frame", "axes"},
+    "orientation": {"name", "type", "kp", "kd", "frame", "angles"},
     "posture": {"name", "type", "kp", "kd", "joints"},
     "angular_momentum": {"name", "type", "kd", "axes"},
 }
@@ -81,6 +84,7 @@ _LIMIT_KEYS = {
     "horizon",
     "speed_horizon",
     "torque_scale",
+    "friction_scale",
 }
 
 
@@ -265,6 +269,10 @@ def build_task(
     if kind == "frame_position":
         robot.frame_id(spec.get("frame", ""))  # validate early
         return FramePositionTask(name, spec["frame"], spec.get("axes", "xz"), kp, kd)
+    if kind == "orientation":
+        frame = spec.get("frame", "base")
+        robot.frame_id(frame)
+        return OrientationTask(name, frame, spec.get("angles", ["roll", "yaw"]), kp, kd)
     if kind == "posture":
         joints = spec.get("joints", "actuated")
         if joints == "actuated":
@@ -298,9 +306,9 @@ def build_controller(
                     "a 'hold' controller with static feed-forward needs the initial state"
                 )
             q0, contact0 = initial_state
-            feedforward, _, _ = static_torques(
-                robot, robot.model.createData(), q0, contact0, spring_torques(robot, q0)
-            )
+            data = robot.model.createData()
+            springs = external_forces(robot, data, q0, 0.0, aero=False).spring
+            feedforward, _, _ = static_torques(robot, data, q0, contact0, springs)
         kp, kd = definition.flight_hold
         return JointHold(robot, kp=kp, kd=kd, feedforward=feedforward)
     tasks = [build_task(spec, robot, directions) for spec in definition.tasks]

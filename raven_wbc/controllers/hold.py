@@ -38,7 +38,7 @@ class JointHold:
             else np.asarray(feedforward, dtype=float)
         )
         self._initial_target = None if target is None else np.asarray(target, dtype=float)
-        self._q_index = np.array([i for f in robot.feet for i in (f.hip_q, f.ankle_q)])
+        self._q_index = robot.actuated_q
         self.target = self._initial_target
 
     def reset(self) -> None:

@@ -58,7 +58,7 @@ from raven_wbc.contact import (
 )
 from raven_wbc.controllers.base import ControlCommand, RobotState
 from raven_wbc.controllers.qp import LevelSolution, LevelSolver, check_qp, make_level_solver
-from raven_wbc.dynamics import DynamicsTerms, compute_terms
+from raven_wbc.dynamics import DynamicsTerms, compute_terms, solve_delassus
 from raven_wbc.exceptions import ConfigError, InfeasibleStackError, QPError, UnknownNameError
 from raven_wbc.forces import external_forces
 from raven_wbc.model import RobotModel
@@ -91,6 +91,9 @@ class Limits:
         horizon: look-ahead (s) turning position limits into acceleration bounds.
         speed_horizon: look-ahead (s) for speed limits (typically the control period).
         torque_scale: fraction of the stall torque the controller may use.
+        friction_scale: fraction of the friction coefficient the controller plans with
+            (< 1 keeps a margin: the torques are held over the control period while the
+            state moves, so a plan exactly on the cone slips in the next integration step).
     """
 
     torque: bool = True
@@ -102,6 +105,13 @@ class Limits:
     horizon: float = 0.05
     speed_horizon: float = 1e-3
     torque_scale: float = 1.0
+    friction_scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("torque_scale", "friction_scale"):
+            value = getattr(self, name)
+            if not 0.0 < value <= 1.0:
+                raise ConfigError(f"limits {name} must be in (0, 1], got {value}")
 
 
 @dataclass(frozen=True)
@@ -168,6 +178,8 @@ class WholeBodyProblem(NamedTuple):
         return [_norm(T @ y - t) for _, T, t in self.blocks]
 
 
+FEASIBILITY_TOLERANCE = 1e-7
+"""Largest violation of a level's (scaled) inequality rows accepted from a solver."""
 _FULL_V = int(eigenpy.DecompositionOptions.ComputeFullV)
 
 
@@ -276,7 +288,9 @@ class HQPController:
         self.throttle = throttle or (lambda t: 0.0)
         self.baumgarte = baumgarte
         self.aero = aero
-        self.mu = robot.params.contact.friction_coefficient if friction is None else friction
+        self.mu = (
+            robot.friction_coefficient if friction is None else friction
+        ) * self.limits.friction_scale
         self.check_tolerance = check_tolerance
         self.shortcut = shortcut
         self.actuator = ActuatorModel(robot, torque_scale=self.limits.torque_scale)
@@ -285,7 +299,7 @@ class HQPController:
         self.na = len(robot.actuated_v)
         self.m_max = max_constraint_rows(robot)
         self.n = self.nv + self.na + self.m_max
-        self._act_q = np.array([i for f in robot.feet for i in (f.hip_q, f.ankle_q)])
+        self._act_q = robot.actuated_q
         self._solvers: dict[str, LevelSolver] = {}
         self._last_relaxed = False
         self._build_templates()
@@ -393,16 +407,21 @@ class HQPController:
         Z0[nv:f0] = self._eye_na
         if m:
             delassus = cons.jacobian @ a_g
-            decomposition = eigenpy.ColPivHouseholderQR(delassus)
-            if decomposition.rank() < m:
-                raise QPError(
-                    f"the {m} contact rows are dependent (Delassus rank {decomposition.rank()})",
-                    level="hard",
+            rhs = np.hstack([(target - cons.jacobian @ a0)[:, None], -cons.jacobian @ a_s])
+            # The same decision and forces as the simulator (dynamics.solve_delassus): with
+            # dependent rows (3D feet) the minimum-norm forces; the inconsistent part of the
+            # Baumgarte targets of dependent rows is dropped.
+            try:
+                sol, inconsistent, dependent = solve_delassus(
+                    delassus, rhs, symmetric=np.array_equal(cons.force_map, cons.jacobian)
                 )
-            sol = decomposition.solve(
-                np.hstack([(target - cons.jacobian @ a0)[:, None], -cons.jacobian @ a_s])
-            )
-            sol = np.asarray(sol).reshape(m, 1 + na)  # eigenpy returns 1-D for one row
+            except np.linalg.LinAlgError as exc:
+                raise QPError(f"contact rows: {exc}", level="hard") from None
+            if dependent:
+                target = target - inconsistent[:, 0]
+                b_eq[nv : nv + m] = target
+            else:  # regular: pivoted QR is the more accurate on ill-conditioned levels
+                sol = np.asarray(eigenpy.ColPivHouseholderQR(delassus).solve(rhs)).reshape(m, -1)
             f_0, f_tau = sol[:, 0], sol[:, 1:]
             x_p[:nv] = a0 + a_g @ f_0
             Z0[:nv] = a_s + a_g @ f_tau
@@ -763,6 +782,8 @@ class HQPController:
                 raise QPError(
                     f"level solve failed with status {sol.status}", level=name, status=sol.status
                 )
+            if k > 0:
+                w = self._keep_feasible(name, w, Cz, lo_w, hi_w, info)
             y = y + Z @ w
             r = _norm(T @ y - t)
             results.append(LevelResult(name, r, r, sol.status, sol.iterations, sol.solve_us, dz))
@@ -775,6 +796,26 @@ class HQPController:
         ]
         info["status"] = "SOLVED"
         return y, results, info
+
+    @staticmethod
+    def _keep_feasible(
+        name: str, w: np.ndarray, C: np.ndarray, lo: np.ndarray, hi: np.ndarray, info: dict
+    ) -> np.ndarray:
+        """Shorten a lower level's step w so that it keeps the hard rows (0 is feasible).
+
+        Even an exact active-set solve can leave rows violated by ~1e-5 on nearly dependent
+        rows; the levels above are feasible at w = 0, so the largest feasible alpha w along
+        the step keeps every hard row (reported in ``info["truncated_levels"]``).
+        """
+        cw = C @ w
+        over = cw > hi + FEASIBILITY_TOLERANCE
+        under = cw < lo - FEASIBILITY_TOLERANCE
+        if not (over.any() or under.any()):
+            return w
+        ratios = np.concatenate([hi[over] / cw[over], lo[under] / cw[under]])
+        alpha = float(np.clip(ratios.min(), 0.0, 1.0))
+        info.setdefault("truncated_levels", []).append(name)
+        return alpha * w
 
     def _solve_weighted(
         self, problem: WholeBodyProblem
@@ -897,7 +938,11 @@ class HQPController:
         eq_res = problem.A_eq @ x - problem.b_eq
         nv = self.nv
         eom = float(np.abs(eq_res[:nv]).max()) / (1.0 + float(np.abs(problem.b_eq[:nv]).max()))
-        con = float(np.abs(eq_res[nv:]).max(initial=0.0))
+        # Relative, like the EOM: rows cut as dependent (solve_delassus) leave a residual of
+        # the order of their cut singular value times the targets.
+        con = float(np.abs(eq_res[nv:]).max(initial=0.0)) / (
+            1.0 + float(np.abs(problem.b_eq[nv:]).max(initial=0.0))
+        )
         ax = problem.A_in @ x
         violation = np.maximum(0.0, np.maximum(ax - problem.u_in, problem.l_in - ax))
         slack = np.minimum(np.abs(ax - problem.u_in), np.abs(ax - problem.l_in))
@@ -913,11 +958,13 @@ class HQPController:
             "active": active,
         }
         # Compare in the rows' scaled units (what the solvers' tolerances refer to).
-        scaled = float((violation / problem.row_scale).max(initial=0.0))
+        scaled_violation = violation / problem.row_scale
+        scaled = float(scaled_violation.max(initial=0.0))
         if scaled > self.check_tolerance and not self._last_relaxed:
+            worst = names[int(np.argmax(scaled_violation))]
             raise QPError(
                 f"solution violates hard inequality rows by {max_violation:.2e} "
-                f"({scaled:.2e} in scaled rows)",
+                f"({scaled:.2e} in scaled rows, worst row {worst!r})",
                 level="hard",
             )
         if eom > self.check_tolerance or con > self.check_tolerance:

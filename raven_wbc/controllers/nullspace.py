@@ -176,7 +176,7 @@ class NullSpaceController:
         self.diagnostics = diagnostics
         self.actuator = ActuatorModel(robot)
         self.data = robot.model.createData()
-        self._q_index = np.array([i for f in robot.feet for i in (f.hip_q, f.ankle_q)])
+        self._q_index = robot.actuated_q
         self._hold_target: np.ndarray | None = None
         self._row_cache: dict = {}
 

@@ -65,6 +65,7 @@ SERIES = (
     "tail_world",
     "throttle",
     "generalized_external",
+    "push_world",
     "torque_lower",
     "torque_upper",
     "power_legs",
@@ -88,6 +89,7 @@ class SimLog:
         thrust_world, wing_world, tail_world: those forces in the world frame (N, 3).
         throttle: (N,).
         generalized_external: springs + thrust + aero as a generalized force (N, nv).
+        push_world: total unknown external force of the pushes (N, 3), N.
         torque_lower, torque_upper: the envelope at each step (N, n_act).
         power_legs, power_propeller: electrical power (N,), W.
         events: contact events in time order.
@@ -112,6 +114,7 @@ class SimLog:
     tail_world: np.ndarray
     throttle: np.ndarray
     generalized_external: np.ndarray
+    push_world: np.ndarray
     torque_lower: np.ndarray
     torque_upper: np.ndarray
     power_legs: np.ndarray

@@ -32,13 +32,24 @@ Example (``sim/jumping_takeoff.toml``)::
 
     [contact]
     friction = 0.8              # optional; default from the parameters
+    ground_height = 0.0         # m; in 3D one per foot, e.g. [0.01, 0.0]: left foot on a step
+
+    [robot]                     # optional changes to the robot (3D asymmetries)
+    body_com_offset_m = [0.0, 0.005, 0.0]       # added to the body CoM (body frame)
+    torque_scale = { left_hip = 0.7, left_ankle = 0.7 }   # weakened motors
+
+    [[push]]                    # optional forces the controller does not know about
+    frame = "body_com"
+    force_n = [0.0, 0.5, 0.0]   # world frame
+    start_s = 0.02
+    duration_s = 0.05
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -47,11 +58,12 @@ import pinocchio as pin
 
 from raven_wbc.config import check_keys, get_number, read_toml
 from raven_wbc.contact import ContactState, Phase, initial_contact
-from raven_wbc.exceptions import ConfigError, UnknownNameError
-from raven_wbc.model import KINDS, RobotModel, load_raven
+from raven_wbc.exceptions import ConfigError, RavenError, UnknownNameError
+from raven_wbc.model import KINDS, RavenModel, load_raven
+from raven_wbc.params import RavenParams
 from raven_wbc.references import TakeoffSpec
 from raven_wbc.resources import resolve
-from raven_wbc.sim.simulator import SimSettings, constant_throttle
+from raven_wbc.sim.simulator import ExternalPush, SimSettings, constant_throttle
 
 _TOP = {
     "name",
@@ -63,7 +75,11 @@ _TOP = {
     "takeoff",
     "sim",
     "contact",
+    "robot",
+    "push",
 }
+_ROBOT = {"body_com_offset_m", "torque_scale"}
+_PUSH = {"frame", "force_n", "start_s", "duration_s"}
 _INITIAL = {"pose", "height", "phase", "pitch_deg", "hip_deg", "ankle_deg", "toe_deg"}
 _THRUST = {"throttle", "start_s"}
 _TAKEOFF = {
@@ -121,7 +137,10 @@ class Scenario:
         takeoff: the take-off specification.
         settings: integrator settings.
         friction: friction coefficient (None: the parameters').
-        ground_height: ground height under the feet (m).
+        ground_height: ground height under each foot (m), one value per foot.
+        body_com_offset: added to the body's CoM (m, body frame).
+        torque_scale: weakened actuators {joint: fraction of the stall torque}.
+        pushes: external forces the controller does not know about.
         source: file it came from.
     """
 
@@ -137,7 +156,10 @@ class Scenario:
     takeoff: TakeoffSpec = field(default_factory=TakeoffSpec)
     settings: SimSettings = field(default_factory=SimSettings)
     friction: float | None = None
-    ground_height: float = 0.0
+    ground_height: float | tuple[float, ...] = 0.0
+    body_com_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    torque_scale: tuple[tuple[str, float], ...] = ()
+    pushes: tuple[ExternalPush, ...] = ()
     source: str | None = None
 
     # ------------------------------------------------------------------ loading
@@ -224,7 +246,55 @@ class Scenario:
             if "friction" in contact
             else None
         )
-        return cls(
+        ground = contact.get("ground_height", 0.0)
+        if isinstance(ground, list):
+            expected = 1 if model == "planar" else 2
+            if len(ground) != expected or not all(
+                isinstance(h, int | float) and not isinstance(h, bool) and math.isfinite(h)
+                for h in ground
+            ):
+                raise ConfigError(
+                    f"[contact] ground_height must be a number or {expected} numbers (one per "
+                    f"foot), got {ground!r}",
+                    source=source,
+                )
+            ground_height: float | tuple[float, ...] = tuple(float(h) for h in ground)
+        else:
+            ground_height = get_number(contact, "ground_height", 0.0, "contact", source)
+        rob = table.get("robot", {})
+        check_keys(rob, _ROBOT, "robot", source)
+        offset = rob.get("body_com_offset_m", [0.0, 0.0, 0.0])
+        if not (
+            isinstance(offset, list)
+            and len(offset) == 3
+            and all(isinstance(x, int | float) and math.isfinite(x) for x in offset)
+        ):
+            raise ConfigError(
+                f"[robot] body_com_offset_m must be 3 numbers (m), got {offset!r}", source=source
+            )
+        scale = rob.get("torque_scale", {})
+        if not isinstance(scale, dict):
+            raise ConfigError(
+                "[robot] torque_scale must be a table {joint = fraction}", source=source
+            )
+        pushes = []
+        for i, push in enumerate(table.get("push", [])):
+            check_keys(push, _PUSH, f"push {i}", source, required=("force_n",))
+            force = push["force_n"]
+            if not (isinstance(force, list) and len(force) == 3):
+                raise ConfigError(f"[[push]] {i}: force_n must be 3 numbers (N)", source=source)
+            try:
+                pushes.append(
+                    ExternalPush(
+                        frame=str(push.get("frame", "body_com")),
+                        force_world=(float(force[0]), float(force[1]), float(force[2])),
+                        start=get_number(push, "start_s", 0.0, "push", source, minimum=0.0),
+                        duration=get_number(push, "duration_s", 0.0, "push", source, minimum=0.0),
+                    )
+                )
+            except (TypeError, ValueError) as exc:
+                raise ConfigError(f"[[push]] {i}: {exc}", source=source) from None
+        result = cls(
             name=str(table["name"]),
             description=str(table.get("description", "")),
             model=model,
@@ -237,9 +307,19 @@ class Scenario:
             takeoff=takeoff,
             settings=settings,
             friction=friction,
-            ground_height=get_number(contact, "ground_height", 0.0, "contact", source),
+            ground_height=ground_height,
+            body_com_offset=(float(offset[0]), float(offset[1]), float(offset[2])),
+            torque_scale=tuple((str(k), v) for k, v in scale.items()),
+            pushes=tuple(pushes),
             source=source,
         )
+        try:  # names and values of the robot changes are checked against the model
+            robot = result.robot()
+            for push in result.pushes:
+                robot.frame_id(push.frame)
+        except RavenError as exc:
+            raise ConfigError(str(exc), source=source) from None
+        return result
 
     @classmethod
     def load(cls, name_or_path: str | Path) -> Scenario:
@@ -248,11 +328,23 @@ class Scenario:
         return cls.from_dict(read_toml(path), source=str(path))
 
     # ------------------------------------------------------------------ building
-    def robot(self) -> RobotModel:
-        """The robot model of this scenario."""
-        return load_raven(self.model)
+    def robot(self) -> RavenModel:
+        """The robot model of this scenario (with its CoM offset and weakened motors)."""
+        params = RavenParams()
+        if any(self.body_com_offset):
+            body = params.body
+            (cx, cy, cz), (dx, dy, dz) = body.com_from_hip, self.body_com_offset
+            com = (cx + dx, cy + dy, cz + dz)
+            params = params.replace(body=replace(body, com_from_hip=com))
+        return load_raven(self.model, params, torque_scale=dict(self.torque_scale))
 
-    def initial_state(self, robot: RobotModel) -> tuple[np.ndarray, np.ndarray, ContactState]:
+    def feet_ground_heights(self, n_feet: int) -> tuple[float, ...]:
+        """Ground height under each foot (m)."""
+        if isinstance(self.ground_height, tuple):
+            return self.ground_height
+        return (float(self.ground_height),) * n_feet
+
+    def initial_state(self, robot: RavenModel) -> tuple[np.ndarray, np.ndarray, ContactState]:
         """(q0, v0, contact0): the paper's pose (with overrides), lifted by the height."""
         q0 = robot.q0.copy()
         if self.initial_overrides:
@@ -280,10 +372,48 @@ class Scenario:
                 for fid in (f.toe_joint_frame, f.toe_tip_frame)
             )
             q0[1 if robot.kind == "planar" else 2] -= lowest
-        q0[1 if robot.kind == "planar" else 2] += self.initial_height + self.ground_height
-        contact = initial_contact(robot, q0, self.initial_phase, self.ground_height)
+        heights = self.feet_ground_heights(len(robot.feet))
+        if len(set(heights)) > 1:
+            q0 = _roll_onto(robot, q0, heights)
+        q0[1 if robot.kind == "planar" else 2] += self.initial_height + min(heights)
+        contact = initial_contact(robot, q0, self.initial_phase, heights)
         return q0, np.zeros(robot.nv), contact
 
     def throttle_schedule(self):  # noqa: ANN201 - a callable t -> throttle
         """The propeller command as a function of time."""
         return constant_throttle(self.throttle, self.thrust_start)
+
+
+def _roll_onto(robot: RavenModel, q: np.ndarray, heights: tuple[float, ...]) -> np.ndarray:
+    """Roll the 3D base about its hip so that the feet stand on grounds of these heights.
+
+    Returns q with the roll applied and the lowest ground's foot at z = 0 (the caller adds
+    the height). The legs keep their angles; both toes stay flat in their sagittal planes.
+    """
+    data = robot.model.createData()
+    base_rot = pin.Quaternion(q[3:7]).toRotationMatrix()
+
+    def rise(roll: float) -> tuple[np.ndarray, float]:
+        out = q.copy()
+        rot = pin.utils.rpyToMatrix(roll, 0.0, 0.0) @ base_rot
+        out[3:7] = pin.Quaternion(rot).coeffs()
+        pin.framesForwardKinematics(robot.model, data, out)
+        z = [float(data.oMf[f.toe_joint_frame].translation[2]) for f in robot.feet]
+        return out, (z[0] - z[1]) - (heights[0] - heights[1])
+
+    lo, hi = -0.5, 0.5  # rad; the foot spacing makes any reasonable step well inside
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        if (rise(mid)[1] > 0.0) == (rise(lo)[1] > 0.0):
+            lo = mid
+        else:
+            hi = mid
+    out, _ = rise(0.5 * (lo + hi))
+    pin.framesForwardKinematics(robot.model, data, out)
+    lowest = min(
+        float(data.oMf[fid].translation[2]) - h
+        for f, h in zip(robot.feet, heights, strict=True)
+        for fid in (f.toe_joint_frame, f.toe_tip_frame)
+    )
+    out[2] -= lowest + min(heights)
+    return out

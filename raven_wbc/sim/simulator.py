@@ -44,7 +44,7 @@ from raven_wbc.forces import (
     spring_energy_series,
     thrust_magnitude,
 )
-from raven_wbc.model import RobotModel
+from raven_wbc.model import RavenModel, RobotModel
 from raven_wbc.sim.log import Event, SimLog
 
 WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -124,6 +124,44 @@ class SimSettings:
 ThrottleSchedule = Callable[[float], float]
 
 
+@dataclass(frozen=True)
+class ExternalPush:
+    """A force on one frame that the controller does not know about: a push, a gust.
+
+    The force acts at the frame's origin, constant in the world, from ``start`` for
+    ``duration`` seconds; its generalized force is ``J_frame^T F`` (linear rows of the
+    world-aligned frame Jacobian).
+
+    Attributes:
+        frame: frame name (e.g. ``body_com``, ``base_link``).
+        force_world: force (3,) in the world frame (N).
+        start: onset (s).
+        duration: how long it lasts (s).
+    """
+
+    frame: str
+    force_world: tuple[float, float, float]
+    start: float
+    duration: float
+
+    def __post_init__(self) -> None:
+        force = np.asarray(self.force_world, dtype=float)
+        if force.shape != (3,) or not np.isfinite(force).all():
+            raise SimulationError(
+                f"push force_world must be 3 finite numbers, got {self.force_world!r}"
+            )
+        for name in ("start", "duration"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+                raise SimulationError(f"push {name} must be a finite number >= 0, got {value!r}")
+
+    def force_at(self, t: float) -> np.ndarray:
+        """The world force (3,) at time ``t`` (N): the force while active, else zero."""
+        if self.start <= t < self.start + self.duration:
+            return np.asarray(self.force_world, dtype=float)
+        return np.zeros(3)
+
+
 def constant_throttle(value: float, start: float = 0.0) -> ThrottleSchedule:
     """Throttle ``value`` from time ``start`` (s) on, 0 before."""
     if not 0.0 <= value <= 1.0:
@@ -155,6 +193,10 @@ class Simulator:
         wind_world: uniform wind (m/s), or a function of time returning it.
         torque_disturbance: optional function t -> generalized force (nv,) added to the
             dynamics (pushes and gusts the controller does not know about).
+        pushes: forces on frames the controller does not know about (:class:`ExternalPush`).
+
+    Raises:
+        FrameNotFoundError: a push names a frame the robot does not have.
     """
 
     def __init__(
@@ -166,6 +208,7 @@ class Simulator:
         actuator: ActuatorModel | None = None,
         wind_world: np.ndarray | Callable[[float], np.ndarray] | None = None,
         torque_disturbance: Callable[[float], np.ndarray] | None = None,
+        pushes: tuple[ExternalPush, ...] | list[ExternalPush] = (),
     ) -> None:
         self.robot = robot
         self.settings = settings or SimSettings()
@@ -174,12 +217,12 @@ class Simulator:
         self.actuator = actuator or ActuatorModel(robot)
         self.wind = wind_world
         self.disturbance = torque_disturbance
+        self.pushes = tuple(pushes)
+        self._push_frames = [robot.frame_id(p.frame) for p in self.pushes]
         self.data = robot.model.createData()
         self._row_cache: dict = {}
         self.mu = (
-            robot.params.contact.friction_coefficient
-            if self.settings.friction is None
-            else self.settings.friction
+            robot.friction_coefficient if self.settings.friction is None else self.settings.friction
         )
 
     # ------------------------------------------------------------------ helpers
@@ -199,12 +242,8 @@ class Simulator:
         """Height above the ground (m) of every point (needs the placements in data)."""
         out = {}
         for i, (foot, fc) in enumerate(zip(self.robot.feet, state.feet, strict=True)):
-            out[(i, Element.JOINT_POINT)] = (
-                float(self.data.oMf[foot.toe_joint_frame].translation[2]) - fc.ground_height
-            )
-            out[(i, Element.TIP)] = (
-                float(self.data.oMf[foot.toe_tip_frame].translation[2]) - fc.ground_height
-            )
+            for element, fid in foot.points:
+                out[(i, element)] = float(self.data.oMf[fid].translation[2]) - fc.ground_height
         return out
 
     def _update_sliding(self, v: np.ndarray, state: ContactState) -> ContactState:
@@ -217,20 +256,14 @@ class Simulator:
         for i, (foot, fc) in enumerate(zip(self.robot.feet, state.feet, strict=True)):
             if not fc.sliding:
                 continue
-            element = Element.JOINT_POINT if Element.JOINT_POINT in fc.active else Element.TIP
-            fid = foot.toe_joint_frame if element is Element.JOINT_POINT else foot.toe_tip_frame
+            fid = next(f for e, f in foot.points if e in fc.active)
             vel = pin.getFrameVelocity(self.robot.model, self.data, fid, WORLD).linear.copy()
             vel[2] = 0.0
             speed = float(np.linalg.norm(vel))
             assert fc.friction_direction is not None
             if speed < STICK_SPEED or float(vel @ fc.friction_direction) > 0.0:
                 anchors = {
-                    e: self.data.oMf[f].translation.copy()
-                    for e, f in (
-                        (Element.JOINT_POINT, foot.toe_joint_frame),
-                        (Element.TIP, foot.toe_tip_frame),
-                    )
-                    if e in fc.active
+                    e: self.data.oMf[f].translation.copy() for e, f in foot.points if e in fc.active
                 }
                 feet[i] = fc.sticking(anchors)
             else:
@@ -259,10 +292,7 @@ class Simulator:
         for i, (foot, fc) in enumerate(zip(robot.feet, state.feet, strict=True)):
             add: set[Element] = set()
             anchors: dict[Element, np.ndarray] = {}
-            for element, fid in (
-                (Element.JOINT_POINT, foot.toe_joint_frame),
-                (Element.TIP, foot.toe_tip_frame),
-            ):
+            for element, fid in foot.points:
                 if element in fc.active:
                     continue
                 z = now[(i, element)]
@@ -282,8 +312,9 @@ class Simulator:
                             "point crossed the ground moving down",
                         )
                     )
-            toe = q[foot.toe_q] - robot.params.leg.toe_stop
-            if Element.STOP not in fc.active and toe > 0.0 and v[foot.toe_v] > 0.0:
+            stop = foot.stop
+            toe = 0.0 if stop is None else q[stop.q] - stop.position
+            if stop is not None and Element.STOP not in fc.active and toe > 0.0 and v[stop.v] > 0.0:
                 toe_prev = prev_toe[i]
                 frac = min(max(toe_prev / (toe_prev - toe), 0.0), 1.0) if toe_prev < 0 else 1.0
                 add.add(Element.STOP)
@@ -398,9 +429,18 @@ class Simulator:
             gen = sel.T @ tau + ext.total
             if self.disturbance is not None:
                 gen = gen + robot.check_velocity(self.disturbance(t), name="torque_disturbance")
+            push_world = np.zeros(3)
+            for push, fid in zip(self.pushes, self._push_frames, strict=True):
+                force = push.force_at(t)
+                if force.any():
+                    jac = pin.getFrameJacobian(robot.model, self.data, fid, WORLD)[:3]
+                    gen = gen + jac.T @ force
+                    push_world = push_world + force
             state = self._update_sliding(v, state)
             heights = self._point_heights(state)
-            prev_toe = [q[f.toe_q] - robot.params.leg.toe_stop for f in robot.feet]
+            prev_toe = [
+                0.0 if f.stop is None else q[f.stop.q] - f.stop.position for f in robot.feet
+            ]
             sliding_before = [f.sliding for f in state.feet]
             was_in_contact = state.in_contact  # includes last step's touchdowns
             result, new_state, released = unilateral_dynamics(
@@ -485,6 +525,7 @@ class Simulator:
                     tail_world=ext.tail_world,
                     throttle=throttle,
                     generalized_external=ext.total,
+                    push_world=push_world,
                     torque_lower=bounds.lower,
                     torque_upper=bounds.upper,
                 )
@@ -508,14 +549,18 @@ class Simulator:
         wall = time.perf_counter() - started
         arrays = {name: buf.array(name) for name in buf.rows}
         # Per-step quantities that need no state of the loop are computed once, vectorized.
-        arrays["spring_energy"] = spring_energy_series(robot, arrays["q"])
         arrays["power_legs"] = self.actuator.electrical_power_series(
             arrays["tau_applied"], arrays["v"]
         )
-        thrusts = np.array([thrust_magnitude(robot, float(x)) for x in arrays["throttle"]])
-        arrays["power_propeller"] = np.array(
-            [propeller_power(robot, f) if f > 0 else 0.0 for f in thrusts]
-        )
+        if isinstance(robot, RavenModel):
+            arrays["spring_energy"] = spring_energy_series(robot, arrays["q"])
+            thrusts = np.array([thrust_magnitude(robot, float(x)) for x in arrays["throttle"]])
+            arrays["power_propeller"] = np.array(
+                [propeller_power(robot, f) if f > 0 else 0.0 for f in thrusts]
+            )
+        else:  # no springs, no propeller
+            arrays["spring_energy"] = np.zeros(len(arrays["t"]))
+            arrays["power_propeller"] = np.zeros(len(arrays["t"]))
         log = SimLog(
             **arrays,
             events=sorted(events, key=lambda e: e.time_s),

@@ -2,6 +2,7 @@
 
 from raven_wbc.tasks.base import Task, TaskEquation, TaskReference, constant_reference
 from raven_wbc.tasks.momentum import AngularMomentumTask
+from raven_wbc.tasks.orientation import OrientationTask
 from raven_wbc.tasks.pitch import PitchTask
 from raven_wbc.tasks.position import ComTask, FramePositionTask
 from raven_wbc.tasks.posture import PostureTask
@@ -10,6 +11,7 @@ __all__ = [
     "AngularMomentumTask",
     "ComTask",
     "FramePositionTask",
+    "OrientationTask",
     "PitchTask",
     "PostureTask",
     "Task",

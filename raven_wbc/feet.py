@@ -1,0 +1,95 @@
+"""Feet: the points of a robot that touch the ground, and an optional one-sided joint stop.
+
+A foot has one or two ground-contact *points* (frames), each a contact :class:`Element`:
+
+* RAVEN's toe: ``JOINT_POINT`` (the toe joint) and ``TIP`` (the toe tip), plus the ``STOP`` of
+  its passive toe joint;
+* a point foot (solo12, bolt): one point, its ``TIP``;
+* a line foot (a biped's sole seen as its heel-toe line): ``JOINT_POINT`` = heel, ``TIP`` = toe.
+
+Contact phases (:class:`raven_wbc.contact.Phase`) are sets of these elements.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+
+class Element(str, Enum):
+    """A unilateral contact element of a foot."""
+
+    JOINT_POINT = "joint_point"
+    TIP = "tip"
+    STOP = "stop"
+
+
+@dataclass(frozen=True)
+class JointStop:
+    """A one-sided stop on a joint coordinate: ``q <= position``, pushed back when reached.
+
+    Attributes:
+        q: index of the coordinate in q.
+        v: index of its rate in v.
+        position: the stop (rad).
+    """
+
+    q: int
+    v: int
+    position: float
+
+
+@dataclass(frozen=True, kw_only=True)
+class Foot:
+    """A foot: its name, ground-contact points and optional joint stop.
+
+    Attributes:
+        name: foot name (``left``, ``FL``...).
+        points: (element, frame id) of each ground-contact point, in row order.
+        stop: the foot's joint stop (RAVEN's toe), or None.
+    """
+
+    name: str
+    points: tuple[tuple[Element, int], ...]
+    stop: JointStop | None = None
+
+    @property
+    def elements(self) -> frozenset[Element]:
+        """Every element this foot has (its points and its stop)."""
+        own = {e for e, _ in self.points}
+        return frozenset(own | ({Element.STOP} if self.stop is not None else set()))
+
+    def frame(self, element: Element) -> int:
+        """Frame id of one of the foot's points."""
+        for e, fid in self.points:
+            if e is element:
+                return fid
+        raise KeyError(f"foot {self.name!r} has no {element.value} point")
+
+
+@dataclass(frozen=True, kw_only=True)
+class RavenFoot(Foot):
+    """RAVEN's foot (a leg's toe) with the indices of its leg's joints.
+
+    Attributes:
+        toe_q, toe_v: index of the toe deflection in q and v.
+        hip_q, ankle_q: indices of the hip and ankle angles in q.
+        hip_v, ankle_v: indices of the hip and ankle joints in v.
+    """
+
+    toe_q: int
+    toe_v: int
+    hip_q: int
+    ankle_q: int
+    hip_v: int
+    ankle_v: int
+
+    @property
+    def toe_joint_frame(self) -> int:
+        """Frame id of the toe joint point (first FLAT contact point)."""
+        return self.frame(Element.JOINT_POINT)
+
+    @property
+    def toe_tip_frame(self) -> int:
+        """Frame id of the toe tip (second FLAT contact point, PIVOT point)."""
+        return self.frame(Element.TIP)

@@ -1,0 +1,82 @@
+"""Frame orientation task: roll, pitch and yaw angles of a frame in the world."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from raven_wbc.exceptions import ConfigError
+from raven_wbc.model import RobotModel
+from raven_wbc.tasks.base import Task
+
+WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+ANGLES = {"roll": 0, "pitch": 1, "yaw": 2}
+
+
+class OrientationTask(Task):
+    """Roll, pitch and/or yaw (rad) of a frame: Z-Y-X angles, R = Rz(yaw) Ry(pitch) Rx(roll).
+
+    With w the frame's world angular velocity and E(rpy) the map ``w = E rpy_dot``
+    (``pin.rpy.computeRpyJacobian`` in the world frame), the task is exact:
+
+    .. math::
+        \\dot{rpy} = E^{-1} J_\\omega v, \\qquad
+        \\ddot{rpy} = E^{-1} (J_\\omega \\ddot q + \\dot J_\\omega v - \\dot E \\dot{rpy}),
+
+    away from the gimbal lock at pitch = +-90 deg. Pitch here is Pinocchio's (about +y, nose
+    *down* positive for RAVEN); :class:`~raven_wbc.tasks.pitch.PitchTask` is the paper's.
+
+    Args:
+        name: task name.
+        frame: frame name (``base`` for RAVEN's body, ``root_joint`` for most free flyers).
+        angles: subset of ``("roll", "pitch", "yaw")``.
+        kp, kd: PD gains.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        frame: str = "base",
+        angles: Sequence[str] | str = ("roll", "yaw"),
+        kp: float | np.ndarray = 100.0,
+        kd: float | np.ndarray = 20.0,
+    ) -> None:
+        names = [angles] if isinstance(angles, str) else list(angles)
+        if not names or any(a not in ANGLES for a in names) or len(set(names)) != len(names):
+            raise ConfigError(
+                f"task {name!r}: angles must be distinct names among {tuple(ANGLES)}, "
+                f"got {angles!r}"
+            )
+        self.frame = frame
+        self.angles = [ANGLES[a] for a in names]
+        self.dim = len(self.angles)
+        super().__init__(name, kp, kd)
+
+    def _rpy(self, robot: RobotModel, data: pin.Data) -> tuple[np.ndarray, np.ndarray]:
+        rpy = pin.rpy.matrixToRpy(data.oMf[robot.frame_id(self.frame)].rotation)
+        e_inv = pin.rpy.computeRpyJacobianInverse(rpy, pin.ReferenceFrame.WORLD)
+        return rpy, e_inv
+
+    def compute_value(self, robot: RobotModel, data: pin.Data, q: np.ndarray) -> np.ndarray:
+        """The selected angles (rad)."""
+        return self._rpy(robot, data)[0][self.angles]
+
+    def compute_jacobian(self, robot: RobotModel, data: pin.Data, q: np.ndarray) -> np.ndarray:
+        """Rows of E^-1 J_omega (k, nv)."""
+        _, e_inv = self._rpy(robot, data)
+        jac = pin.getFrameJacobian(robot.model, data, robot.frame_id(self.frame), WORLD)[3:]
+        return (e_inv @ jac)[self.angles]
+
+    def compute_drift(
+        self, robot: RobotModel, data: pin.Data, q: np.ndarray, v: np.ndarray
+    ) -> np.ndarray:
+        """E^-1 (Jdot_omega v - Edot rpy_dot) (rad/s^2)."""
+        rpy, e_inv = self._rpy(robot, data)
+        fid = robot.frame_id(self.frame)
+        omega = pin.getFrameVelocity(robot.model, data, fid, WORLD).angular
+        alpha = pin.getFrameAcceleration(robot.model, data, fid, WORLD).angular
+        rpy_dot = e_inv @ omega
+        e_dot = pin.rpy.computeRpyJacobianTimeDerivative(rpy, rpy_dot, pin.ReferenceFrame.WORLD)
+        return (e_inv @ (alpha - e_dot @ rpy_dot))[self.angles]
