@@ -56,6 +56,8 @@ class RobotModel:
         leg_multiplicity: legs lumped into each modelled leg (2 in RAVEN's planar model).
         torque_scale: weakened actuators, {joint name: fraction in (0, 1]}.
         visual_model: ``pin.GeometryModel`` of the visual meshes for meshcat (None: none).
+        base_frame: the base's frame (orientation tasks, pushes); default ``root_joint`` if
+            the model has it, else the world frame (a fixed-base model).
 
     Raises:
         ModelError: inconsistent sizes, unknown joint names, bad limits.
@@ -77,6 +79,7 @@ class RobotModel:
         leg_multiplicity: int = 1,
         torque_scale: dict[str, float] | None = None,
         visual_model: pin.GeometryModel | None = None,
+        base_frame: str | None = None,
     ) -> None:
         self.name = name
         self.kind = kind
@@ -114,6 +117,10 @@ class RobotModel:
         self.lower_triangle = np.tril_indices(model.nv, -1)
         """Indices of the strict lower triangle of an nv x nv matrix (M symmetrization)."""
         assert self.torque_limit.shape == (na,)
+        if base_frame is None:
+            base_frame = "root_joint" if "root_joint" in self._frame_ids else model.frames[0].name
+        self.frame_id(base_frame)
+        self.base_frame = base_frame
 
     def _limits(self, given: np.ndarray | None, default: np.ndarray, label: str) -> np.ndarray:
         values = (
@@ -189,6 +196,8 @@ class RobotModel:
         if limits:
             lo, hi = self.model.lowerPositionLimit, self.model.upperPositionLimit
             bad = np.flatnonzero((q < lo - tolerance) | (q > hi + tolerance))
+            if self.free_flyer:  # the base's position and quaternion have no limits
+                bad = bad[bad >= 7]
             if bad.size:
                 i = int(bad[0])
                 raise StateError(
@@ -301,6 +310,7 @@ class RavenModel(RobotModel):
             speed_droop=True,
             leg_multiplicity=multiplicity,
             torque_scale=torque_scale,
+            base_frame="base",
         )
         self.feet = feet
 

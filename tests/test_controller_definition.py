@@ -76,6 +76,22 @@ def test_the_documented_definitions_are_shipped():
         assert name in SHIPPED
 
 
+LEGGED = {"hqp_legged": "solo12", "hqp_talos": "talos_legs"}
+"""Shipped definitions for the example-robot-data robots, and the robot each is for."""
+
+
+def build_legged(definition, name):
+    from raven_wbc.behaviours import BalanceReference
+    from raven_wbc.robots import load_robot
+
+    legged = load_robot(name, visuals=False)
+    phase = "TIP" if len(legged.feet[0].points) == 1 else "FLAT"
+    contact = initial_contact(legged, legged.q0, phase)
+    reference = BalanceReference(legged, legged.q0)
+    ctl = build_controller(definition, legged, reference, aero=False)
+    return legged, ctl, contact
+
+
 @pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_definition_loads_builds_and_runs(name, robot):
     table = raw(name)
@@ -83,7 +99,10 @@ def test_shipped_definition_loads_builds_and_runs(name, robot):
     assert definition.name == table["name"] and definition.kind == table["kind"]
     by_path = ControllerDefinition.load(shipped_file("controllers", name))
     assert by_path.tasks == definition.tasks and by_path.kind == definition.kind
-    ctl, contact = build(definition, robot)
+    if name in LEGGED:
+        robot, ctl, contact = build_legged(definition, LEGGED[name])
+    else:
+        ctl, contact = build(definition, robot)
     expected_type = {"hqp": HQPController, "nullspace": NullSpaceController, "hold": JointHold}[
         table["kind"]
     ]
@@ -113,7 +132,7 @@ def test_shipped_definition_loads_builds_and_runs(name, robot):
         if "kd" in spec:
             np.testing.assert_array_equal(task.kd, spec["kd"])
     cmd = ctl.compute(RobotState(robot.q0, np.zeros(robot.nv), contact), 0.0)
-    assert cmd.tau.shape == (2,) and np.all(np.isfinite(cmd.tau))
+    assert cmd.tau.shape == (len(robot.actuated_v),) and np.all(np.isfinite(cmd.tau))
 
 
 # ----------------------------------------------------------------------------- errors

@@ -13,6 +13,7 @@ import pytest
 from raven_wbc import ConfigError, Phase, RavenError
 from raven_wbc.actuators import ActuatorModel
 from raven_wbc.contact import Element
+from raven_wbc.legged import is_legged_scenario
 from raven_wbc.resources import shipped_file, shipped_names
 from raven_wbc.sim import SimSettings
 from raven_wbc.sim.log import SERIES
@@ -25,7 +26,10 @@ WALL_CLOCK_META = {"wall_time_s", "control_step_us"}
 
 
 # --------------------------------------------------------------------------- loading
-@pytest.mark.parametrize("name", shipped_names("sim"))
+RAVEN_SCENARIOS = [n for n in shipped_names("sim") if not is_legged_scenario(n)]
+
+
+@pytest.mark.parametrize("name", RAVEN_SCENARIOS)
 def test_every_shipped_scenario_loads_with_a_consistent_initial_state(name):
     sc = Scenario.load(name)
     assert sc.name == name and sc.source == str(shipped_file("sim", name))

@@ -178,6 +178,9 @@ class WholeBodyProblem(NamedTuple):
         return [_norm(T @ y - t) for _, T, t in self.blocks]
 
 
+UNCONTROLLABLE = 1e-10
+"""A level whose matrix in the remaining freedom is this small relative to its task's is
+skipped: the freedom left cannot move it (the noise would otherwise be amplified)."""
 FEASIBILITY_TOLERANCE = 1e-7
 """Largest violation of a level's (scaled) inequality rows accepted from a solver."""
 _FULL_V = int(eigenpy.DecompositionOptions.ComputeFullV)
@@ -745,6 +748,12 @@ class HQPController:
                 continue
             A = T @ Z
             target = t - T @ y
+            if _norm(A.ravel()) <= UNCONTROLLABLE * max(1.0, _norm(T.ravel())):
+                # The freedom left cannot move this task (e.g. internal contact forces): any w
+                # is optimal; keep w = 0 and all the freedom for the levels below.
+                r = _norm(T @ y - t)
+                results.append(LevelResult(name, r, r, "uncontrollable", 0, 0.0, dz))
+                continue
             Cz = problem.C @ Z
             off = problem.C @ y
             lo_w, hi_w = lo - off, hi - off

@@ -48,7 +48,7 @@ Example (``sim/jumping_takeoff.toml``)::
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -166,6 +166,12 @@ class Scenario:
     @classmethod
     def from_dict(cls, table: Mapping[str, Any], source: str | None = None) -> Scenario:
         """Validate a parsed scenario table."""
+        if isinstance(table.get("robot"), str):
+            raise ConfigError(
+                f"robot = {table['robot']!r} makes this a legged-robot scenario: load it with "
+                "raven_wbc.legged.LeggedScenario (raven-wbc legged)",
+                source=source,
+            )
         check_keys(table, _TOP, "top level", source, required=("name",))
         model = table.get("model", "planar")
         if model not in KINDS:
@@ -214,31 +220,7 @@ class Scenario:
             takeoff = TakeoffSpec(**tk_kwargs)
         except ConfigError as exc:
             raise ConfigError(str(exc), source=source) from None
-        sim = table.get("sim", {})
-        check_keys(sim, _SIM, "sim", source)
-        defaults = SimSettings()
-        baumgarte = sim.get("baumgarte", list(defaults.baumgarte))
-        if not (isinstance(baumgarte, list) and len(baumgarte) == 2):
-            raise ConfigError("[sim] baumgarte must be [kp, kd]", source=source)
-        stop = sim.get("stop_after_takeoff_s")
-        try:
-            settings = SimSettings(
-                dt=get_number(sim, "dt", defaults.dt, "sim", source),
-                control_period=get_number(
-                    sim, "control_period", defaults.control_period, "sim", source
-                ),
-                duration=get_number(sim, "duration_s", defaults.duration, "sim", source),
-                baumgarte=(float(baumgarte[0]), float(baumgarte[1])),
-                aero=_get_bool(sim, "aero", True, "sim", source),
-                stop_after_takeoff=None
-                if stop is None
-                else get_number(sim, "stop_after_takeoff_s", 0.0, "sim", source, minimum=0.0),
-                log_every=_get_int(sim, "log_every", 1, "sim", source),
-            )
-        except ConfigError:
-            raise
-        except Exception as exc:  # SimulationError from the settings' own checks
-            raise ConfigError(str(exc), source=source) from exc
+        settings = parse_settings(table.get("sim", {}), source)
         contact = table.get("contact", {})
         check_keys(contact, _CONTACT, "contact", source)
         friction = (
@@ -277,23 +259,7 @@ class Scenario:
             raise ConfigError(
                 "[robot] torque_scale must be a table {joint = fraction}", source=source
             )
-        pushes = []
-        for i, push in enumerate(table.get("push", [])):
-            check_keys(push, _PUSH, f"push {i}", source, required=("force_n",))
-            force = push["force_n"]
-            if not (isinstance(force, list) and len(force) == 3):
-                raise ConfigError(f"[[push]] {i}: force_n must be 3 numbers (N)", source=source)
-            try:
-                pushes.append(
-                    ExternalPush(
-                        frame=str(push.get("frame", "body_com")),
-                        force_world=(float(force[0]), float(force[1]), float(force[2])),
-                        start=get_number(push, "start_s", 0.0, "push", source, minimum=0.0),
-                        duration=get_number(push, "duration_s", 0.0, "push", source, minimum=0.0),
-                    )
-                )
-            except (TypeError, ValueError) as exc:
-                raise ConfigError(f"[[push]] {i}: {exc}", source=source) from None
+        pushes = parse_pushes(table.get("push", []), source)
         result = cls(
             name=str(table["name"]),
             description=str(table.get("description", "")),
@@ -310,7 +276,7 @@ class Scenario:
             ground_height=ground_height,
             body_com_offset=(float(offset[0]), float(offset[1]), float(offset[2])),
             torque_scale=tuple((str(k), v) for k, v in scale.items()),
-            pushes=tuple(pushes),
+            pushes=pushes,
             source=source,
         )
         try:  # names and values of the robot changes are checked against the model
@@ -382,6 +348,61 @@ class Scenario:
     def throttle_schedule(self):  # noqa: ANN201 - a callable t -> throttle
         """The propeller command as a function of time."""
         return constant_throttle(self.throttle, self.thrust_start)
+
+
+def parse_settings(sim: Mapping[str, Any], source: str | None = None) -> SimSettings:
+    """The ``[sim]`` table of a scenario as :class:`SimSettings` (validated)."""
+    check_keys(sim, _SIM, "sim", source)
+    defaults = SimSettings()
+    baumgarte = sim.get("baumgarte", list(defaults.baumgarte))
+    if not (isinstance(baumgarte, list) and len(baumgarte) == 2):
+        raise ConfigError("[sim] baumgarte must be [kp, kd]", source=source)
+    stop = sim.get("stop_after_takeoff_s")
+    try:
+        settings = SimSettings(
+            dt=get_number(sim, "dt", defaults.dt, "sim", source),
+            control_period=get_number(
+                sim, "control_period", defaults.control_period, "sim", source
+            ),
+            duration=get_number(sim, "duration_s", defaults.duration, "sim", source),
+            baumgarte=(float(baumgarte[0]), float(baumgarte[1])),
+            aero=_get_bool(sim, "aero", True, "sim", source),
+            stop_after_takeoff=None
+            if stop is None
+            else get_number(sim, "stop_after_takeoff_s", 0.0, "sim", source, minimum=0.0),
+            log_every=_get_int(sim, "log_every", 1, "sim", source),
+        )
+    except ConfigError:
+        raise
+    except Exception as exc:  # SimulationError from the settings' own checks
+        raise ConfigError(str(exc), source=source) from exc
+    return settings
+
+
+def parse_pushes(
+    pushes: Sequence[Mapping[str, Any]],
+    source: str | None = None,
+    default_frame: str = "body_com",
+) -> tuple[ExternalPush, ...]:
+    """The ``[[push]]`` tables of a scenario (validated); frames default to ``default_frame``."""
+    out = []
+    for i, push in enumerate(pushes):
+        check_keys(push, _PUSH, f"push {i}", source, required=("force_n",))
+        force = push["force_n"]
+        if not (isinstance(force, list) and len(force) == 3):
+            raise ConfigError(f"[[push]] {i}: force_n must be 3 numbers (N)", source=source)
+        try:
+            out.append(
+                ExternalPush(
+                    frame=str(push.get("frame", default_frame)),
+                    force_world=(float(force[0]), float(force[1]), float(force[2])),
+                    start=get_number(push, "start_s", 0.0, "push", source, minimum=0.0),
+                    duration=get_number(push, "duration_s", 0.0, "push", source, minimum=0.0),
+                )
+            )
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"[[push]] {i}: {exc}", source=source) from None
+    return tuple(out)
 
 
 def _roll_onto(robot: RavenModel, q: np.ndarray, heights: tuple[float, ...]) -> np.ndarray:

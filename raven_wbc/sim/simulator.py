@@ -487,7 +487,7 @@ class Simulator:
                 if kd.axis in ("z", "stop")
             }
             if was_in_contact and not state.in_contact:
-                t_release = events[-1].time_s if released else t
+                t_release = max(e.time_s for e in events[-len(released) :]) if released else t
                 events.append(Event(t_release, "takeoff", "", "", "last ground contact released"))
                 takeoff_time = t_release  # the latest lift-off: bounces restart the count
             for i, fc in enumerate(state.feet):
