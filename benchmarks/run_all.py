@@ -16,7 +16,14 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-SCRIPTS = ("controller_step", "compare_controllers", "robustness", "scaling", "sim_speed")
+SCRIPTS = (
+    "controller_step",
+    "compare_controllers",
+    "robustness",
+    "scaling",
+    "asymmetry",
+    "sim_speed",
+)
 
 
 def supports_quick(path: Path) -> bool:

@@ -7,9 +7,11 @@
 * **DOF**: planar RAVEN (nv 6, 2 motors) against 3D RAVEN (nv 12, free flyer, 4 motors), same
   stack pitch > CoM > posture ("actuated"), feet FLAT from the robot's q0, a slow CoM sway as
   the reference. Each model is simulated in closed loop and its states replayed for timing.
-* **Other robots** (example-robot-data solo12...): not supported yet -- the controller and
-  the model loader are RAVEN-specific (feet, toe and force-point frames); the JSON says so,
-  with the loader's own error message, rather than faking a number.
+* **Other robots** (example-robot-data, :mod:`raven_wbc.robots`): the same HQP in closed loop
+  on the legged scenarios ``solo12_jump`` (nv 18, 12 motors, 4 point feet) and
+  ``talos_legs_push`` (nv 18, 12 motors, 2 heel-toe soles), with ``hqp_legged`` /
+  ``hqp_talos``: step time over every control tick, its ratio to planar RAVEN's median in the
+  same run, and the run's outcome.
 
     python benchmarks/scaling.py [--quick]
 """
@@ -55,7 +57,7 @@ LEVEL_TASKS = (
         "kd": 40.0,
     },
 )
-OTHER_ROBOTS = ("solo12",)
+LEGGED_SCENARIOS = ("solo12_jump", "talos_legs_push")
 RECORD_BACKEND = "daqp-native"
 TAKEOFF_SCENARIOS = ("jumping_takeoff", "jumping_takeoff_3d")
 DOF_VARIANTS = (
@@ -336,28 +338,37 @@ def status_text(entry: dict[str, Any]) -> str:
     return ", ".join(parts) or "ok"
 
 
-def other_robot(name: str) -> dict[str, Any]:
-    """What happens when one asks for a non-RAVEN robot: not supported yet (with evidence)."""
-    entry: dict[str, Any] = {
-        "robot": name,
-        "status": "not supported yet",
-        "reason": "the HQP/null-space controllers and RobotModel are "
-        "RAVEN-specific (feet with toe joint point, toe tip, "
-        "stop; wing/tail/thrust force points)",
-    }
-    try:
-        import example_robot_data
+def legged_case(name: str, repeats: int, progress: common.Progress) -> dict[str, Any]:
+    """HQP-ProxQP closed-loop run of a legged scenario: step time and outcome."""
+    from raven_wbc.legged import run_legged
 
-        loader = example_robot_data.robots_loader.ROBOTS[name]()
-        model = loader.robot.model
-        entry.update(nq=int(model.nq), nv=int(model.nv))
+    steps: list[float] = []
+    entry: dict[str, Any] = {"scenario": name}
+    for _ in range(repeats):
         try:
-            load_raven("3d", urdf_path=loader.df_path)
-            entry["loader"] = "load_raven accepted the URDF (unexpected)"
+            run = run_legged(name)
         except RavenError as exc:
-            entry["loader_error"] = f"{type(exc).__name__}: {str(exc)[:200]}"
-    except Exception as exc:  # noqa: BLE001 - optional dependency probe, reported verbatim
-        entry["probe_error"] = f"{type(exc).__name__}: {exc}"
+            progress.update(1, "error")
+            entry["error"] = f"{type(exc).__name__}: {exc}"
+            return entry
+        progress.update(1, name)
+        steps += list(run.log.meta.get("control_step_us", []))
+        s = run.summary
+        entry.update(
+            robot=run.robot.name,
+            controller=run.controller_name,
+            nv=run.robot.nv,
+            motors=len(run.robot.actuated_v),
+            outcome={
+                "liftoff_spread_s": s.liftoff_spread_s,
+                "max_com_deviation_m": s.max_com_deviation_m,
+                "max_friction_ratio": s.max_friction_ratio,
+                "torque_limit_excess_Nm": s.torque_limit_excess_Nm,
+                "relaxed_ticks": s.relaxed_ticks,
+                "slip_events": s.slip_events,
+            },
+        )
+    entry["step_us"] = common.stats(steps)
     return entry
 
 
@@ -372,7 +383,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     progress = common.Progress(
         2 * len(LEVEL_TASKS) * level_passes
         + 2 * len(DOF_VARIANTS) * dof_passes
-        + len(TAKEOFF_SCENARIOS) * takeoff_repeats,
+        + len(TAKEOFF_SCENARIOS) * takeoff_repeats
+        + len(LEGGED_SCENARIOS) * takeoff_repeats,
         "scaling",
     )
     with warnings.catch_warnings():
@@ -380,8 +392,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         levels = levels_scaling(level_passes, progress)
         dof = [dof_case(kind, dof_passes, duration, progress) for kind in ("planar", "3d")]
         takeoffs = [takeoff_case(name, takeoff_repeats, progress) for name in TAKEOFF_SCENARIOS]
+        others = [legged_case(name, takeoff_repeats, progress) for name in LEGGED_SCENARIOS]
     progress.close()
-    others = [other_robot(name) for name in OTHER_ROBOTS]
+    planar_median = dof[0].get(DOF_VARIANTS[0][0], {}).get("step_us", {}).get("median")
+    for o in others:
+        if "step_us" in o and planar_median:
+            o["ratio_to_planar_median"] = o["step_us"]["median"] / planar_median
     for key, _, _ in DOF_VARIANTS:
         if all(key in d and "step_us" in d[key] for d in dof):
             dof[1][key]["ratio_to_planar"] = common.ratio_stats(
@@ -469,8 +485,20 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 ]
             )
     for o in others:
+        st = o.get("step_us", {})
         rows.append(
-            [o["robot"], o.get("nv"), None, None, None, None, None, None, None, o["status"]]
+            [
+                o.get("robot", o["scenario"]),
+                o.get("nv"),
+                o.get("motors"),
+                None,
+                f"proxqp ({o['scenario']})",
+                st.get("min"),
+                st.get("median"),
+                st.get("p95"),
+                o.get("ratio_to_planar_median"),
+                o.get("error", "ok")[:60],
+            ]
         )
     print(
         common.format_table(

@@ -1,6 +1,7 @@
 """The ``raven-wbc`` command: a thin layer over :mod:`raven_wbc.takeoff`.
 
-Subcommands: ``takeoff``, ``poses``, ``compare``, ``demo``, ``info``. Bad input exits with
+Subcommands: ``takeoff``, ``poses``, ``compare``, ``demo``, ``info`` (RAVEN) and ``legged``
+(example-robot-data robots, :mod:`raven_wbc.legged`). Bad input exits with
 status 2 and a one-line reason on stderr; every output file is written atomically.
 """
 
@@ -190,6 +191,49 @@ def cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+LEGGED_ROWS = (
+    ("feet_liftoff_s", "feet lift-off (s)", "{}"),
+    ("liftoff_spread_s", "lift-off spread (s)", "{:.2e}"),
+    ("takeoff_com_velocity_mps", "CoM velocity at take-off (m/s)", "{}"),
+    ("apex_height_gain_m", "CoM apex gain (m)", "{:.4f}"),
+    ("landed", "landed", "{}"),
+    ("max_com_deviation_m", "max horizontal CoM deviation (m)", "{:.4f}"),
+    ("final_com_error_m", "final horizontal CoM error (m)", "{:.2e}"),
+    ("max_base_tilt_deg", "max base roll/pitch (deg)", "{:.3f}"),
+    ("max_friction_ratio", "max |f_t|/f_n", "{:.3f}"),
+    ("min_normal_force_N", "min foot normal force (N)", "{:.3f}"),
+    ("torque_limit_excess_Nm", "torque limit excess (N m)", "{:.4f}"),
+    ("slip_events", "slip events", "{}"),
+    ("relaxed_ticks", "relaxed ticks", "{}"),
+)
+
+
+def cmd_legged(args: argparse.Namespace) -> int:
+    """Simulate a legged-robot scenario, print its summary, write its outputs."""
+    from raven_wbc.legged import run_legged, write_legged_outputs
+
+    run = run_legged(args.scenario, args.controller, progress=not args.quiet)
+    out = Path(args.out) if args.out else Path("out") / run.scenario.name
+    paths = write_legged_outputs(run, out, html=not args.no_html)
+    summary = run.summary.to_dict()
+    print(f"{summary['scenario']} / {summary['controller']} ({summary['robot']})")
+    for key, label, fmt in LEGGED_ROWS:
+        value = summary.get(key)
+        if isinstance(value, dict):
+            text = ", ".join(f"{k} {_fmt('{:.4f}', v)}" for k, v in value.items())
+        else:
+            text = _fmt(fmt, value)
+        print(f"  {label:34s} {text}")
+    steps = summary["control_step_us"]
+    print(
+        f"  {'control step (us) min/median/p95':34s} {_fmt('{:.0f}', steps['min'])} / "
+        f"{_fmt('{:.0f}', steps['median'])} / {_fmt('{:.0f}', steps['p95'])}"
+    )
+    for kind, path in paths.items():
+        print(f"  wrote {kind:10s} {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``raven-wbc``."""
     parser = argparse.ArgumentParser(
@@ -245,6 +289,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out", help="output folder (default: out)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_demo)
+    p = sub.add_parser(
+        "legged", help="simulate a legged-robot scenario (solo12_jump, talos_legs_push, ...)"
+    )
+    p.add_argument("scenario", help="legged scenario name (sim/*.toml with robot = ...) or path")
+    p.add_argument(
+        "--controller", default=None, help="controller definition (default: the scenario's)"
+    )
+    p.add_argument("--out", default=None, help="output folder (default: out/<scenario>)")
+    p.add_argument("--no-html", action="store_true", help="skip the meshcat pages")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_legged)
     p = sub.add_parser("info", help="model summary")
     p.add_argument("--model", default="planar", choices=["planar", "3d"])
     p.add_argument("--parameters", action="store_true", help="also list every parameter")

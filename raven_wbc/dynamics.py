@@ -250,8 +250,9 @@ def unilateral_dynamics(
 
     Solves with the active set of ``state``; while some normal (or stop) force is below
     ``-tolerance``, releases the element with the most negative one and solves again. Then,
-    if a sticking foot's tangential force leaves the friction cone, the foot starts sliding
-    (friction mu f_n along the force it could not supply) and the solve is repeated.
+    if sticking feet's tangential forces leave the friction cone, those feet start sliding
+    together (friction mu f_n along the force each could not supply) and the solve is
+    repeated.
 
     Returns:
         (result, final state, released (foot, element, reaction it would have needed) in
@@ -267,12 +268,14 @@ def unilateral_dynamics(
         unilateral = _element_reactions(cons, result.forces)
         worst = min(unilateral, key=unilateral.get)  # type: ignore[arg-type]
         if unilateral[worst] >= -tolerance:
-            slipping = _first_slipping_foot(state, cons, result.forces, mu)
-            if slipping is None:
+            slipping = _slipping_feet(state, cons, result.forces, mu)
+            if not slipping:
                 return result, state, released
-            foot, direction = slipping
+            # Every foot outside its cone starts sliding at once, each along the force of
+            # this same solve: the result must not depend on the order of the feet.
             feet = list(state.feet)
-            feet[foot] = feet[foot].sliding_along(direction)
+            for foot, direction in slipping:
+                feet[foot] = feet[foot].sliding_along(direction)
             state = ContactState(tuple(feet))
             continue
         foot, element = worst
@@ -284,18 +287,19 @@ def unilateral_dynamics(
     raise DynamicsError("contact active-set iteration did not settle")
 
 
-def _first_slipping_foot(
+def _slipping_feet(
     state: ContactState, cons: ContactConstraints, forces: np.ndarray, mu: float
-) -> tuple[int, np.ndarray] | None:
-    """First sticking foot whose tangential force exceeds mu f_n, with its friction direction."""
+) -> list[tuple[int, np.ndarray]]:
+    """Sticking feet whose tangential force exceeds mu f_n, with their friction directions."""
+    out = []
     for i, fc in enumerate(state.feet):
         if fc.sliding or not fc.active & {Element.JOINT_POINT, Element.TIP}:
             continue
         fn, ft = foot_tangential_force(cons, forces, i)
         norm = float(np.linalg.norm(ft))
         if norm > mu * fn * (1.0 + 1e-9) + 1e-12:
-            return i, ft / norm
-    return None
+            out.append((i, ft / norm))
+    return out
 
 
 def _element_reactions(

@@ -357,7 +357,7 @@ def write_legged_outputs(run: LeggedRun, out_dir: str | Path, *, html: bool = Tr
     paths: dict[str, Path] = {"log": run.log.save(out / "log.npz")}
     if html:
         log = run.log
-        instants = {"initial": 0, "final": len(log) - 1}
+        instants = {"initial": 0}
         if run.summary.takeoff_time_s is not None:
             instants["takeoff"] = min(
                 int(np.searchsorted(log.t, run.summary.takeoff_time_s)), len(log) - 1
@@ -367,6 +367,7 @@ def write_legged_outputs(run: LeggedRun, out_dir: str | Path, *, html: bool = Tr
             instants["largest deviation"] = int(
                 np.argmax(np.linalg.norm(log.com[:, :2] - log.com[0, :2], axis=1))
             )
+        instants["final"] = len(log) - 1
         title = f"{run.scenario.name} / {run.controller_name}"
         paths["poses"] = pose_html(
             run.robot, {k: log.q[i] for k, i in instants.items()}, out / "poses.html", title=title

@@ -327,9 +327,27 @@ ASSUMPTIONS_HEADER = (
 )
 
 
+def robots_assumptions_markdown() -> str:
+    """The assumed values of the example-robot-data robots (:mod:`raven_wbc.robots`)."""
+    from raven_wbc.robots import robot_assumptions  # robots imports this module
+
+    lines = [
+        "## Other robots (example-robot-data)\n",
+        "Values example-robot-data does not give (or gives as placeholders), from "
+        "`raven_wbc/robots.py`. Contact geometry: solo12's feet are their frames (the 16 mm "
+        "spheres' centres, on the ground plane); talos_legs' soles are heel-toe lines "
+        "through the sole frame, 0.21 m long (talos_reduced_box.urdf's sole box).\n",
+        "| parameter | value | unit | rationale |",
+        "|---|---|---|---|",
+    ]
+    for name, value, unit, note in robot_assumptions():
+        lines.append(f"| `{name}` | {value} | {unit} | {note} |")
+    return "\n".join(lines) + "\n"
+
+
 def assumptions_document(params: RavenParams | None = None) -> str:
     """The text of docs/ASSUMPTIONS.md."""
-    return ASSUMPTIONS_HEADER + assumptions_markdown(params)
+    return ASSUMPTIONS_HEADER + assumptions_markdown(params) + "\n" + robots_assumptions_markdown()
 
 
 if __name__ == "__main__":

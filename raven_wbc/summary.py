@@ -23,7 +23,14 @@ from raven_wbc.sim.log import SimLog
 
 @dataclass
 class TakeoffSummary:
-    """Outcome of one take-off run (SI units; ``_deg`` names in degrees)."""
+    """Outcome of one take-off run (SI units; ``_deg`` names in degrees).
+
+    Rates at take-off are the body's world angular velocity: pitch nose-up positive (about
+    -y), roll about x, yaw about z (0 in the planar model). ``feet_liftoff_s`` is when each
+    foot last left the ground before the take-off instant and ``first_foot_off`` the foot
+    that left first (``both`` within 1 ms). Excesses (torque envelope, joint limits) count up
+    to the take-off; ``joint_limit_excess_run_deg`` over the whole run, flight included.
+    """
 
     scenario: str
     controller: str
@@ -43,6 +50,7 @@ class TakeoffSummary:
     max_abs_torque_Nm: dict[str, float]
     torque_limit_excess_Nm: float
     joint_limit_excess_deg: float
+    joint_limit_excess_run_deg: float
     min_normal_force_N: float
     max_friction_ratio: float
     friction_coefficient: float
@@ -199,7 +207,9 @@ def summarize(
     lo = robot.model.lowerPositionLimit[act_q]
     hi = robot.model.upperPositionLimit[act_q]
     qa = log.q[:, act_q]
-    limit_excess = float(np.degrees(np.maximum(0.0, np.maximum(qa - hi, lo - qa)).max(initial=0.0)))
+    beyond = np.degrees(np.maximum(0.0, np.maximum(qa - hi, lo - qa)))
+    limit_excess = float(beyond[upto].max(initial=0.0))  # up to the take-off, like the torque
+    limit_excess_run = float(beyond.max(initial=0.0))  # the whole run (flight included)
     forces = log.contact_forces.reshape(len(t), len(robot.feet), 7)
     normal = forces[:, :, 2] + forces[:, :, 5]
     tangential = np.hypot(forces[:, :, 0] + forces[:, :, 3], forces[:, :, 1] + forces[:, :, 4])
@@ -238,6 +248,7 @@ def summarize(
         max_abs_torque_Nm={k: float(x) for k, x in zip(joint_keys, torques, strict=True)},
         torque_limit_excess_Nm=excess,
         joint_limit_excess_deg=limit_excess,
+        joint_limit_excess_run_deg=limit_excess_run,
         min_normal_force_N=min_normal,
         max_friction_ratio=max_ratio,
         friction_coefficient=mu,

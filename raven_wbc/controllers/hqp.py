@@ -612,7 +612,7 @@ class HQPController:
         model = robot.model
         self._q_lower = model.lowerPositionLimit[self._act_q].copy()
         self._q_upper = model.upperPositionLimit[self._act_q].copy()
-        self._v_max = model.velocityLimit[robot.actuated_v].copy()
+        self._v_max = robot.speed_limit.copy()
         self._names_cache: dict[tuple, tuple] = {}
 
     # ------------------------------------------------------------------ solving

@@ -58,7 +58,7 @@ import pinocchio as pin
 
 from raven_wbc.config import check_keys, get_number, read_toml
 from raven_wbc.contact import ContactState, Phase, initial_contact
-from raven_wbc.exceptions import ConfigError, RavenError, UnknownNameError
+from raven_wbc.exceptions import ConfigError, RavenError, SimulationError, UnknownNameError
 from raven_wbc.model import KINDS, RavenModel, load_raven
 from raven_wbc.params import RavenParams
 from raven_wbc.references import TakeoffSpec
@@ -231,33 +231,27 @@ class Scenario:
         ground = contact.get("ground_height", 0.0)
         if isinstance(ground, list):
             expected = 1 if model == "planar" else 2
-            if len(ground) != expected or not all(
-                isinstance(h, int | float) and not isinstance(h, bool) and math.isfinite(h)
-                for h in ground
-            ):
-                raise ConfigError(
-                    f"[contact] ground_height must be a number or {expected} numbers (one per "
-                    f"foot), got {ground!r}",
-                    source=source,
-                )
-            ground_height: float | tuple[float, ...] = tuple(float(h) for h in ground)
+            ground_height: float | tuple[float, ...] = tuple(
+                _numbers(ground, expected, "[contact] ground_height (m, one per foot)", source)
+            )
         else:
             ground_height = get_number(contact, "ground_height", 0.0, "contact", source)
         rob = table.get("robot", {})
         check_keys(rob, _ROBOT, "robot", source)
-        offset = rob.get("body_com_offset_m", [0.0, 0.0, 0.0])
-        if not (
-            isinstance(offset, list)
-            and len(offset) == 3
-            and all(isinstance(x, int | float) and math.isfinite(x) for x in offset)
+        offset = _numbers(
+            rob.get("body_com_offset_m", [0.0, 0.0, 0.0]),
+            3,
+            "[robot] body_com_offset_m (m)",
+            source,
+        )
+        scale = rob.get("torque_scale", {})
+        if not isinstance(scale, dict) or any(
+            isinstance(x, bool) or not isinstance(x, int | float) for x in scale.values()
         ):
             raise ConfigError(
-                f"[robot] body_com_offset_m must be 3 numbers (m), got {offset!r}", source=source
-            )
-        scale = rob.get("torque_scale", {})
-        if not isinstance(scale, dict):
-            raise ConfigError(
-                "[robot] torque_scale must be a table {joint = fraction}", source=source
+                f"[robot] torque_scale must be a table {{joint = fraction in (0, 1]}}, got "
+                f"{scale!r}",
+                source=source,
             )
         pushes = parse_pushes(table.get("push", []), source)
         result = cls(
@@ -387,22 +381,39 @@ def parse_pushes(
     """The ``[[push]]`` tables of a scenario (validated); frames default to ``default_frame``."""
     out = []
     for i, push in enumerate(pushes):
-        check_keys(push, _PUSH, f"push {i}", source, required=("force_n",))
-        force = push["force_n"]
-        if not (isinstance(force, list) and len(force) == 3):
-            raise ConfigError(f"[[push]] {i}: force_n must be 3 numbers (N)", source=source)
+        where = f"push {i}"
+        check_keys(push, _PUSH, where, source, required=("force_n",))
+        force = _numbers(push["force_n"], 3, f"[{where}] force_n (N)", source)
+        start = get_number(push, "start_s", 0.0, where, source, minimum=0.0)
+        duration = get_number(push, "duration_s", 0.0, where, source, minimum=0.0)
         try:
             out.append(
                 ExternalPush(
                     frame=str(push.get("frame", default_frame)),
-                    force_world=(float(force[0]), float(force[1]), float(force[2])),
-                    start=get_number(push, "start_s", 0.0, "push", source, minimum=0.0),
-                    duration=get_number(push, "duration_s", 0.0, "push", source, minimum=0.0),
+                    force_world=(force[0], force[1], force[2]),
+                    start=start,
+                    duration=duration,
                 )
             )
-        except (TypeError, ValueError) as exc:
-            raise ConfigError(f"[[push]] {i}: {exc}", source=source) from None
+        except SimulationError as exc:
+            raise ConfigError(f"[{where}] {exc}", source=source) from None
     return tuple(out)
+
+
+def _numbers(value: Any, n: int, label: str, source: str | None) -> list[float]:
+    """``value`` as ``n`` finite numbers (booleans are not numbers here)."""
+    ok = (
+        isinstance(value, list)
+        and len(value) == n
+        and all(
+            isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+            for x in value
+        )
+    )
+    if not ok:
+        what = "a number" if n == 1 else f"{n} finite numbers"
+        raise ConfigError(f"{label} must be {what}, got {value!r}", source=source)
+    return [float(x) for x in value]
 
 
 def _roll_onto(robot: RavenModel, q: np.ndarray, heights: tuple[float, ...]) -> np.ndarray:
