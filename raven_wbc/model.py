@@ -112,8 +112,11 @@ class RobotModel:
         self.torque_scale = self._torque_scale(torque_scale or {})
         """Fraction (na,) of the stall torque each actuator has (1: nominal; a weak motor < 1)."""
         self.q0 = np.asarray(q0, dtype=float).copy()
-        if self.q0.shape != (model.nq,):
-            raise ModelError(f"q0 has shape {self.q0.shape}, expected ({model.nq},)")
+        if self.q0.shape != (model.nq,) or not np.all(np.isfinite(self.q0)):
+            raise ModelError(
+                f"q0 must be {model.nq} finite numbers, got shape {self.q0.shape}"
+                + ("" if self.q0.shape != (model.nq,) else " with NaN or inf")
+            )
         self.lower_triangle = np.tril_indices(model.nv, -1)
         """Indices of the strict lower triangle of an nv x nv matrix (M symmetrization)."""
         assert self.torque_limit.shape == (na,)
@@ -123,11 +126,16 @@ class RobotModel:
         self.base_frame = base_frame
 
     def _limits(self, given: np.ndarray | None, default: np.ndarray, label: str) -> np.ndarray:
-        values = (
-            np.asarray(default, dtype=float)[self.actuated_v]
-            if given is None
-            else np.broadcast_to(np.asarray(given, dtype=float), (len(self.actuated_v),)).copy()
-        )
+        na = len(self.actuated_v)
+        if given is None:
+            values = np.asarray(default, dtype=float)[self.actuated_v]
+        else:
+            given = np.asarray(given, dtype=float)
+            if given.size not in (1, na):
+                raise ModelError(
+                    f"{label} must be one value or {na} (one per actuated joint), got {given.size}"
+                )
+            values = np.broadcast_to(given.reshape(-1), (na,)).copy()
         if not np.all(np.isfinite(values)) or np.any(values <= 0):
             raise ModelError(f"{label} must be finite and > 0 for every actuated joint: {values}")
         return values

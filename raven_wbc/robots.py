@@ -64,8 +64,8 @@ def legged_robot(
     """A :class:`RobotModel` of any free-flyer Pinocchio model with named contact frames.
 
     Args:
-        model: the model (free-flyer root); points with an offset are added to it as frames
-            named ``<foot>_point<k>``.
+        model: the model (free-flyer root); it is copied, and points with an offset are
+            added to the copy as frames named ``<foot>_point<k>``.
         feet: {foot name: one point (point foot) or two (heel then toe: a line foot)}; a
             point is a frame name or a :class:`ContactPoint`.
         name: robot name.
@@ -86,6 +86,16 @@ def legged_robot(
     """
     if model.njoints < 2 or model.joints[1].shortname() != "JointModelFreeFlyer":
         raise ModelError(f"{name}: the model's root joint must be a free flyer")
+    if not feet:
+        raise ModelError(f"{name}: a legged robot needs at least one foot")
+    if q0 is not None:
+        q0 = np.asarray(q0, dtype=float)
+        if q0.shape != (model.nq,) or not np.all(np.isfinite(q0)):
+            raise ModelError(
+                f"{name}: q0 must be {model.nq} finite numbers, got shape {q0.shape}"
+                + ("" if q0.shape != (model.nq,) else " with NaN or inf")
+            )
+    model = pin.Model(model)  # a copy: the contact frames are added to it, not to the caller's
     frame_names = [f.name for f in model.frames]
     built: list[Foot] = []
     for foot_name, points in feet.items():

@@ -438,3 +438,55 @@ def test_animation_page_plays_offline(animation_page, tmp_path):
     # The run moves the robot 0.4 m forward and 0.3 m up: the legs move right and up.
     motion = late - early
     assert motion[0] > 40 and motion[1] < -20, motion
+
+
+# ------------------------------------------------------------------- other robots' pages
+
+
+@pytest.fixture(scope="module")
+def talos_pages(tmp_path_factory):
+    """Pose and animation pages of talos_legs from raven_wbc.robots (ERD meshes)."""
+    from raven_wbc.robots import load_robot
+
+    robot = load_robot("talos_legs")
+    out = tmp_path_factory.mktemp("talos")
+    crouch = robot.q0.copy()
+    crouch[2] -= 0.05
+    poses = viz.pose_html(robot, {"q0": robot.q0, "lower": crouch}, out / "poses.html")
+    times = np.linspace(0.0, 0.4, 41)
+    run = np.array([robot.q0 + (s / 0.4) * (crouch - robot.q0) for s in times])
+    animation = viz.animation_html(robot, times, run, out / "animation.html")
+    return robot, poses, animation
+
+
+def test_robot_pages_hold_every_mesh(talos_pages):
+    robot, poses, animation = talos_pages
+    for page, copies in ((poses, 2), (animation, 1)):
+        cmds = commands(page.read_text())
+        meshes = [
+            c
+            for c in cmds
+            if c["type"] == "set_object" and c["object"]["geometries"][0]["type"] == "_meshfile"
+        ]
+        assert len(meshes) == copies * robot.visual_model.ngeoms
+    assert "set_animation" in {c["type"] for c in commands(animation.read_text())}
+
+
+def test_robot_without_visuals_is_a_model_error(tmp_path):
+    from raven_wbc.robots import load_robot
+
+    robot = load_robot("solo12", visuals=False)
+    with pytest.raises(ModelError, match="no visual model"):
+        viz.pose_html(robot, {"q0": robot.q0}, tmp_path / "x.html")
+    assert not (tmp_path / "x.html").exists()
+
+
+def test_robot_pose_page_renders_its_meshes(talos_pages, tmp_path):
+    """talos_legs' ERD meshes reach the WebGL canvas: dark legs and light feet and pelvis."""
+    require_chromium()
+    _, poses, _ = talos_pages
+    image = screenshot(poses, tmp_path / "talos.png", tmp_path / "profile", 8000)
+    assert distinct_colours(image) > 500, "the WebGL canvas is blank"
+    rgb = image[30:, :, :3]
+    dark = (rgb.max(axis=2) < 0.25).sum()  # the legs' black shells
+    assert dark > 0.02 * rgb.shape[0] * rgb.shape[1]

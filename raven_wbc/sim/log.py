@@ -82,7 +82,8 @@ class SimLog:
         q, v, a: configuration, velocity, acceleration (N, nq / nv).
         tau_command, tau_applied: actuated torques asked and delivered after saturation.
         contact_forces: per foot, the forces of (joint point x, y, z, tip x, y, z, stop)
-            (N, 7 n_feet); zero where an element is inactive.
+            (N, 7 n_feet), world axes; zero where an element is inactive. A sliding point's
+            x, y hold its Coulomb friction, mu f_n along the friction direction.
         phase_codes: per foot, the index of its phase in ``phase_names`` (N, n_feet).
         kinetic_energy, potential_energy, spring_energy: (N,), J.
         com, com_velocity: centre of mass position and velocity (N, 3).

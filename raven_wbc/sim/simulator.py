@@ -156,8 +156,12 @@ class ExternalPush:
                 raise SimulationError(f"push {name} must be a finite number >= 0, got {value!r}")
 
     def force_at(self, t: float) -> np.ndarray:
-        """The world force (3,) at time ``t`` (N): the force while active, else zero."""
-        if self.start <= t < self.start + self.duration:
+        """The world force (3,) at time ``t`` (N): the force while active, else zero.
+
+        Active on [start, start + duration), with a 1e-9 s tolerance on both ends so that
+        integration steps at k dt land on the side they are meant to (0.2 + 0.1 > 0.3).
+        """
+        if self.start - 1e-9 <= t < self.start + self.duration - 1e-9:
             return np.asarray(self.force_world, dtype=float)
         return np.zeros(3)
 
@@ -507,6 +511,13 @@ class Simulator:
                 forces = np.zeros(7 * len(robot.feet))
                 for j, kd in enumerate(cons.kinds):
                     forces[7 * kd.foot + _FORCE_SLOTS[(kd.element, kd.axis)]] = result.forces[j]
+                    direction = state.feet[kd.foot].friction_direction
+                    if kd.axis == "z" and direction is not None:  # a sliding point's friction
+                        for axis in (0, 1):
+                            slot = _FORCE_SLOTS[(kd.element, "xy"[axis])]
+                            forces[7 * kd.foot + slot] = (
+                                self.mu * result.forces[j] * direction[axis]
+                            )
                 buf.add(
                     t=t,
                     q=q.copy(),
