@@ -296,7 +296,7 @@ def dof_case(kind: str, passes: int, duration: float, progress: common.Progress)
 
 
 def takeoff_case(name: str, repeats: int, progress: common.Progress) -> dict[str, Any]:
-    """HQP-ProxQP closed-loop take-off of a shipped scenario: step time and outcome."""
+    """Closed-loop take-off of a shipped scenario with its own HQP: step time and outcome."""
     try:
         scenario = Scenario.load(name)
     except RavenError as exc:
@@ -306,7 +306,10 @@ def takeoff_case(name: str, repeats: int, progress: common.Progress) -> dict[str
     push: list[float] = []
     entry: dict[str, Any] = {"scenario": name, "model": scenario.model}
     for _ in range(repeats):
-        run = common.simulate(scenario, common.controller_spec("hqp_proxqp"))
+        spec = common.ControllerSpec(
+            scenario.controller, ControllerDefinition.load(scenario.controller)
+        )  # the scenario's own HQP (hqp planar, hqp_3d in 3D)
+        run = common.simulate(scenario, spec)
         progress.update(1, name)
         walls += [k.wall_us for k in run.recorder.ticks]
         t_off = run.summary.takeoff_time_s if run.summary else None
@@ -562,7 +565,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 "outcome",
             ],
             rows,
-            title="HQP-ProxQP closed-loop take-off, all ticks (shipped scenarios)",
+            title="HQP-ProxQP closed-loop take-off, all ticks (shipped scenarios, each with its "
+            "own definition: hqp planar, hqp_3d in 3D)",
         )
     )
     payload = {

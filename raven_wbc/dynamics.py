@@ -90,15 +90,17 @@ The 3D model's structural dependencies (both feet down) show up at 1e-13 to 1e-1
 near-singularities at 1e-10 carry forces of no meaning either."""
 
 
-def minimum_norm_solve(matrix: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+def minimum_norm_solve(
+    matrix: np.ndarray, rhs: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Minimum-norm least-squares solution of ``matrix @ x = rhs`` (SVD, relative cut-off).
 
     ``rhs`` may be a vector or a matrix of right-hand sides (one per column).
 
     Returns:
-        (x, the part of ``rhs`` outside the range of ``matrix``, the rank used). With
-        dependent contact rows the drift terms are consistent and only round-off and
-        Baumgarte terms of dependent rows fall outside the range.
+        (x, the part of ``rhs`` outside the range of ``matrix``, an orthonormal basis of
+        that range (columns)). With dependent contact rows the drift terms are consistent
+        and only round-off and Baumgarte terms of dependent rows fall outside the range.
 
     Raises:
         np.linalg.LinAlgError: the matrix is zero or not finite.
@@ -109,7 +111,7 @@ def minimum_norm_solve(matrix: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray,
     rank = int(np.sum(sv > DEPENDENCE_TOLERANCE * sv[0]))
     coeffs = u[:, :rank].T @ rhs
     x = vt[:rank].T @ (coeffs / (sv[:rank, None] if coeffs.ndim == 2 else sv[:rank]))
-    return x, rhs - u[:, :rank] @ coeffs, rank
+    return x, rhs - u[:, :rank] @ coeffs, u[:, :rank]
 
 
 class DelassusSolution(NamedTuple):
@@ -119,11 +121,14 @@ class DelassusSolution(NamedTuple):
         forces: f (m,) or (m, k) for k right-hand sides.
         inconsistent: the part of the right-hand side outside D's range (zero if regular).
         dependent: True if D was treated as singular (dependent rows: minimum-norm forces).
+        range_basis: orthonormal basis (columns) of D's range when ``dependent``, else None:
+            only the rows' combinations in it can be enforced.
     """
 
     forces: np.ndarray
     inconsistent: np.ndarray
     dependent: bool
+    range_basis: np.ndarray | None = None
 
 
 def solve_delassus(delassus: np.ndarray, rhs: np.ndarray, *, symmetric: bool) -> DelassusSolution:
@@ -141,8 +146,9 @@ def solve_delassus(delassus: np.ndarray, rhs: np.ndarray, *, symmetric: bool) ->
             if pivots.min() > 1e-8 * pivots.max():  # clearly regular: no SVD needed
                 sol = np.asarray(chol.solve(rhs)).reshape(rhs.shape)
                 return DelassusSolution(sol, np.zeros_like(rhs), False)
-    forces, inconsistent, rank = minimum_norm_solve(delassus, rhs)
-    return DelassusSolution(forces, inconsistent, rank < delassus.shape[0])
+    forces, inconsistent, basis = minimum_norm_solve(delassus, rhs)
+    dependent = basis.shape[1] < delassus.shape[0]
+    return DelassusSolution(forces, inconsistent, dependent, basis if dependent else None)
 
 
 def solve_kkt(
@@ -183,7 +189,7 @@ def solve_kkt(
             minv_gt = minv_jt if both else sol[:, 1 + m :]
             rhs_f = rhs_con - jacobian @ minv_b
             delassus = jacobian @ minv_jt if both else jacobian @ minv_gt
-            forces, inconsistent, _ = solve_delassus(delassus, rhs_f, symmetric=both)
+            forces, inconsistent, _, _ = solve_delassus(delassus, rhs_f, symmetric=both)
             rhs_con = rhs_con - inconsistent
             x = minv_b + minv_gt @ forces
     except np.linalg.LinAlgError as exc:

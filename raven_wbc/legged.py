@@ -45,12 +45,12 @@ from raven_wbc.config import check_keys, get_number, read_toml
 from raven_wbc.contact import ContactState, initial_contact
 from raven_wbc.controllers.definition import ControllerDefinition, build_controller
 from raven_wbc.exceptions import ConfigError, RavenError, UnknownNameError
-from raven_wbc.io import write_json_atomic
+from raven_wbc.io import json_ready, write_json_atomic
 from raven_wbc.model import RobotModel
 from raven_wbc.resources import resolve
 from raven_wbc.robots import ROBOTS, load_robot
 from raven_wbc.sim.log import SimLog
-from raven_wbc.sim.scenario import parse_pushes, parse_settings
+from raven_wbc.sim.scenario import parse_friction, parse_pushes, parse_settings
 from raven_wbc.sim.simulator import ExternalPush, SimSettings, Simulator
 from raven_wbc.summary import feet_liftoff_times
 from raven_wbc.takeoff import RecordingController
@@ -115,11 +115,7 @@ class LeggedScenario:
             raise ConfigError(str(exc), source=source) from None
         contact = table.get("contact", {})
         check_keys(contact, _CONTACT, "contact", source)
-        friction = (
-            get_number(contact, "friction", 0.8, "contact", source, minimum=0.0)
-            if "friction" in contact
-            else None
-        )
+        friction = parse_friction(contact, source)
         settings = replace(parse_settings(table.get("sim", {}), source), aero=False)
         base = ROBOTS[robot].base_frame
         return cls(
@@ -216,17 +212,7 @@ class LeggedSummary:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (NaN becomes null)."""
-
-        def clean(x: Any) -> Any:
-            if isinstance(x, float) and not math.isfinite(x):
-                return None
-            if isinstance(x, dict):
-                return {k: clean(v) for k, v in x.items()}
-            if isinstance(x, list):
-                return [clean(v) for v in x]
-            return x
-
-        return clean(asdict(self))
+        return json_ready(asdict(self))
 
 
 def foot_forces(log: SimLog, n_feet: int) -> tuple[np.ndarray, np.ndarray]:

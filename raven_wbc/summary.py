@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from raven_wbc.io import json_ready
 from raven_wbc.model import RavenModel
 from raven_wbc.params import GRAVITY
 from raven_wbc.sim.log import SimLog
@@ -65,17 +66,7 @@ class TakeoffSummary:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (None and NaN become null)."""
-
-        def clean(x: Any) -> Any:
-            if isinstance(x, float) and not math.isfinite(x):
-                return None
-            if isinstance(x, dict):
-                return {k: clean(v) for k, v in x.items()}
-            if isinstance(x, list):
-                return [clean(v) for v in x]
-            return x
-
-        return clean(asdict(self))
+        return json_ready(asdict(self))
 
 
 def _interp(t: np.ndarray, values: np.ndarray, at: float) -> np.ndarray:

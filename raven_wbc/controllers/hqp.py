@@ -172,6 +172,7 @@ class WholeBodyProblem(NamedTuple):
     constraints: ContactConstraints
     equations: tuple[TaskEquation, ...]
     row_scale: np.ndarray
+    contact_range: np.ndarray | None = None
 
     def level_residuals(self, y: np.ndarray) -> list[float]:
         """|| T_k y - t_k || of every level at ``y``."""
@@ -415,7 +416,7 @@ class HQPController:
             # dependent rows (3D feet) the minimum-norm forces; the inconsistent part of the
             # Baumgarte targets of dependent rows is dropped.
             try:
-                sol, inconsistent, dependent = solve_delassus(
+                sol, inconsistent, dependent, contact_range = solve_delassus(
                     delassus, rhs, symmetric=np.array_equal(cons.force_map, cons.jacobian)
                 )
             except np.linalg.LinAlgError as exc:
@@ -433,6 +434,7 @@ class HQPController:
         else:
             x_p[:nv] = a0
             Z0[:nv] = a_s
+            contact_range = None
         # Hard inequalities (fixed row count).
         A_in, l_in, u_in, names = self._inequalities(state, cons)
         C = A_in @ Z0
@@ -488,6 +490,7 @@ class HQPController:
             cons,
             tuple(equations),
             norms,
+            contact_range,
         )
         self.check_problem(problem)
         return problem
@@ -947,9 +950,13 @@ class HQPController:
         eq_res = problem.A_eq @ x - problem.b_eq
         nv = self.nv
         eom = float(np.abs(eq_res[:nv]).max()) / (1.0 + float(np.abs(problem.b_eq[:nv]).max()))
-        # Relative, like the EOM: rows cut as dependent (solve_delassus) leave a residual of
-        # the order of their cut singular value times the targets.
-        con = float(np.abs(eq_res[nv:]).max(initial=0.0)) / (
+        # Relative, like the EOM. With dependent rows only their combinations in the
+        # Delassus range can hold (solve_delassus): the residual is measured there.
+        m = problem.constraints.size
+        res_c = eq_res[nv:].copy()  # contact rows, then the unused force slots (f = 0)
+        if problem.contact_range is not None:
+            res_c[:m] = problem.contact_range @ (problem.contact_range.T @ res_c[:m])
+        con = float(np.abs(res_c).max(initial=0.0)) / (
             1.0 + float(np.abs(problem.b_eq[nv:]).max(initial=0.0))
         )
         ax = problem.A_in @ x

@@ -223,11 +223,7 @@ class Scenario:
         settings = parse_settings(table.get("sim", {}), source)
         contact = table.get("contact", {})
         check_keys(contact, _CONTACT, "contact", source)
-        friction = (
-            get_number(contact, "friction", 0.8, "contact", source, minimum=0.0)
-            if "friction" in contact
-            else None
-        )
+        friction = parse_friction(contact, source)
         ground = contact.get("ground_height", 0.0)
         if isinstance(ground, list):
             expected = 1 if model == "planar" else 2
@@ -371,6 +367,13 @@ def parse_settings(sim: Mapping[str, Any], source: str | None = None) -> SimSett
     except Exception as exc:  # SimulationError from the settings' own checks
         raise ConfigError(str(exc), source=source) from exc
     return settings
+
+
+def parse_friction(contact: Mapping[str, Any], source: str | None = None) -> float | None:
+    """The ``[contact]`` table's friction coefficient (>= 0), None if not given."""
+    if "friction" not in contact:
+        return None
+    return get_number(contact, "friction", 0.8, "contact", source, minimum=0.0)
 
 
 def parse_pushes(
