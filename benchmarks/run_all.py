@@ -22,6 +22,7 @@ SCRIPTS = (
     "robustness",
     "scaling",
     "asymmetry",
+    "push_recovery",
     "sim_speed",
 )
 

@@ -471,7 +471,7 @@ class Simulator:
                 # Never before the event that engaged the element (same or previous step).
                 foot_name = robot.feet[foot_i].name
                 latest = max((e.time_s for e in events if e.foot == foot_name), default=-np.inf)
-                t_event = max(t - s.dt + frac * s.dt, latest)
+                t_event = max(t - s.dt + frac * s.dt, latest, 0.0)  # not before the start
                 events.append(
                     Event(
                         t_event,
