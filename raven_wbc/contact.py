@@ -12,15 +12,19 @@ and at touchdown and are named too (:class:`Phase`).
 
 Each active set gives its constraint rows: a point gives its x (y in 3D) and z rows, except
 that with both points of a rigid toe on the ground the tip gives only its z (and y) row -- its
-x row would repeat the joint point's. One foot's rows are independent. With both feet of the
-3D model down they are not: each leg moves in its own sagittal plane, so the feet's lateral
-rows all depend on the base's lateral, roll and yaw rates, and one combination of them (the
-yaw "twist") appears twice. The forces are then statically indeterminate; the dynamics
-(:func:`raven_wbc.dynamics.solve_kkt`) and the HQP both take the *minimum-norm* distribution,
-which is unique, symmetric for a symmetric robot, and linear in the torques. The stop gives one
-row on the toe coordinate. Forces follow the ground-reaction convention: the generalized
-force on the robot is ``J^T f``, a point's z row carries its normal force (>= 0) and the stop
-row carries the stop's reaction (>= 0).
+x row would repeat the joint point's (in 3D the tip drops the horizontal world axis closest
+to the heel-toe line: x for a foot pointing forward, y for one turned sideways). The stop
+gives one row on the toe coordinate.
+
+One foot's rows are independent. With both feet of the 3D model down they are not: each leg
+moves in its own sagittal plane, so the feet's lateral spacing is rigid and a squeeze between
+them (and, at symmetric states, a yaw twist) is statically indeterminate. The dynamics
+(:func:`raven_wbc.dynamics.solve_kkt`) and the HQP both take the *minimum-norm* forces, which
+are unique, symmetric for a symmetric robot, and linear in the torques.
+
+Forces follow the ground-reaction convention: the generalized force on the robot is
+``J^T f``, a point's z row carries its normal force (>= 0) and the stop row carries the
+stop's reaction (>= 0).
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ import numpy as np
 import pinocchio as pin
 
 from raven_wbc.exceptions import UnknownNameError
-from raven_wbc.feet import Element
+from raven_wbc.feet import Element, Foot
 from raven_wbc.model import RobotModel
 
 WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -223,6 +227,8 @@ def contact_constraints(
 ) -> ContactConstraints:
     """Constraint rows of ``state`` at (q, v).
 
+    ``mu`` is the friction coefficient of the pyramid and of sliding feet (mu f_n).
+
     ``data`` must hold the kinematics of (q, v) with zero acceleration: call
     :func:`raven_wbc.dynamics.compute_terms` (or ``pin.computeAllTerms`` and
     ``pin.updateFramePlacements``) first. ``cache`` (a dict the caller owns) keeps the
@@ -245,7 +251,9 @@ def contact_constraints(
             if sliding:
                 sel = _Z  # a sliding foot has no tangential rows
             elif element is T_ and J_ in fc.active:
-                sel = _Z if planar else _YZ  # the tip's x repeats the joint point's
+                # The tip's motion along the heel-toe line repeats the joint point's: drop the
+                # world axis closest to that line (x for a foot pointing forward).
+                sel = _Z if planar else _line_selection(data, foot)
             else:
                 sel = _XZ if planar else _XYZ
             jac = pin.getFrameJacobian(model, data, fid, WORLD)[:3]
@@ -291,12 +299,19 @@ def contact_constraints(
     cached = cache.get(key) if cache is not None else None
     if cached is None:
         normal = np.array([k for k, r in enumerate(kinds) if r.axis in ("z", "stop")], dtype=int)
-        cached = (key[0], normal, friction_pyramid(kinds, mu, len(state.feet)))
+        pyramid = friction_pyramid(kinds, mu, len(state.feet))
+        cached = (key[0], normal, pyramid)
         if cache is not None:
             cache[key] = cached
     return ContactConstraints(
         jacobian, drift_v, jacobian @ v, err_v, cached[0], cached[1], cached[2], force_map
     )
+
+
+def _line_selection(data: pin.Data, foot: Foot) -> _Selection:
+    """Rows of a two-point foot's second point: z and the horizontal world axis across the line."""
+    line = data.oMf[foot.frame(T_)].translation - data.oMf[foot.frame(J_)].translation
+    return _YZ if abs(line[0]) >= abs(line[1]) else _XZ
 
 
 # Row selections as slices (cheaper than fancy indexing) and the axes they keep.

@@ -137,7 +137,8 @@ def solve_delassus(delassus: np.ndarray, rhs: np.ndarray, *, symmetric: bool) ->
     A well-conditioned symmetric D (sticking contacts) is solved by Cholesky; otherwise (sliding
     feet make D unsymmetric; dependent rows make it singular) by :func:`minimum_norm_solve`.
     The simulator and the HQP both call this, so that they take the same decision and the same
-    forces at the same state.
+    forces at the same state (for sliding feet the HQP plans with its friction margin,
+    :attr:`raven_wbc.controllers.hqp.Limits.friction_scale`).
     """
     if symmetric:
         chol = eigenpy.LLT(delassus)

@@ -91,6 +91,12 @@ class LeggedScenario:
     @classmethod
     def from_dict(cls, table: Mapping[str, Any], source: str | None = None) -> LeggedScenario:
         """Validate a parsed scenario table."""
+        if not isinstance(table.get("robot"), str):
+            raise ConfigError(
+                'not a legged-robot scenario (it has no robot = "solo12" or similar): a RAVEN '
+                "take-off scenario runs with raven_wbc.takeoff (raven-wbc takeoff --scenario)",
+                source=source,
+            )
         check_keys(table, _TOP, "top level", source, required=("name", "robot"))
         robot = str(table["robot"])
         if robot not in ROBOTS:
@@ -101,6 +107,10 @@ class LeggedScenario:
                 str(UnknownNameError("behaviour", behaviour, BEHAVIOURS)), source=source
             )
         jump = table.get("jump", {})
+        if jump and behaviour != "jump":
+            raise ConfigError(
+                f'a [jump] table needs behaviour = "jump", got {behaviour!r}', source=source
+            )
         check_keys(jump, _JUMP, "jump", source)
         defaults = JumpSpec()
         try:
@@ -118,6 +128,14 @@ class LeggedScenario:
         friction = parse_friction(contact, source)
         settings = replace(parse_settings(table.get("sim", {}), source), aero=False)
         base = ROBOTS[robot].base_frame
+        pushes = parse_pushes(table.get("push", []), source, default_frame=base)
+        if pushes:  # frames are checked against the model at load, not at the first run
+            model = load_robot(robot, visuals=False)
+            for push in pushes:
+                try:
+                    model.frame_id(push.frame)
+                except RavenError as exc:
+                    raise ConfigError(str(exc), source=source) from None
         return cls(
             name=str(table["name"]),
             robot=robot,
@@ -125,7 +143,7 @@ class LeggedScenario:
             controller=str(table.get("controller", "hqp_legged")),
             behaviour=behaviour,
             jump=spec,
-            pushes=parse_pushes(table.get("push", []), source, default_frame=base),
+            pushes=pushes,
             friction=friction,
             settings=settings,
             source=source,
@@ -181,7 +199,8 @@ class LeggedSummary:
         final_com_error_m: horizontal CoM distance from its start at the end.
         final_com_speed_mps: CoM speed at the end.
         max_base_tilt_deg: largest roll or pitch of the base.
-        max_friction_ratio: largest |f_t| / f_n of a sticking foot in the simulation.
+        max_friction_ratio: largest |f_t| / f_n of a foot on the ground in the simulation
+            (a sliding foot sits on the cone: exactly mu).
         min_normal_force_N: smallest normal force of a foot on the ground.
         torque_limit_excess_Nm: largest commanded torque beyond the envelope.
         relaxed_ticks: control ticks whose hard constraints had to be relaxed.

@@ -94,15 +94,23 @@ class RobotModel:
         if missing:
             raise ModelError(f"actuated joints {missing} are not joints of the model")
         joint_ids = [model.getJointId(j) for j in actuated_joints]
-        if any(model.nvs[j] != 1 for j in joint_ids):
-            raise ModelError("actuated joints must have one degree of freedom each")
+        if any(model.nvs[j] != 1 or model.nqs[j] != 1 for j in joint_ids):
+            raise ModelError(
+                "actuated joints must have one degree of freedom and one coordinate each "
+                "(revolute or prismatic; not continuous or multi-DoF joints)"
+            )
         self.actuated_names = list(actuated_joints)
         self.actuated_q = np.array([model.idx_qs[j] for j in joint_ids], dtype=int)
         self.actuated_v = np.array([model.idx_vs[j] for j in joint_ids], dtype=int)
         self.selection = np.zeros((len(self.actuated_v), model.nv))
         self.selection[np.arange(len(self.actuated_v)), self.actuated_v] = 1.0
         self.contact_frames = [model.frames[fid].name for f in self.feet for _, fid in f.points]
-        if not (friction_coefficient >= 0.0 and math.isfinite(friction_coefficient)):
+        if not (
+            isinstance(friction_coefficient, int | float)
+            and not isinstance(friction_coefficient, bool)
+            and friction_coefficient >= 0.0
+            and math.isfinite(friction_coefficient)
+        ):
             raise ModelError(f"friction coefficient must be >= 0, got {friction_coefficient}")
         self.friction_coefficient = float(friction_coefficient)
         na = len(self.actuated_v)

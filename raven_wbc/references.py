@@ -18,7 +18,11 @@ is a small state machine evaluated at every control tick:
     back along the body).
 
 References are given for the task names of :data:`TAKEOFF_TASKS`; a controller definition may
-use any subset (e.g. ``com_x`` / ``com_z`` for the paper's horizontal and vertical tasks).
+use any subset (e.g. ``com_x`` / ``com_z`` for the paper's horizontal and vertical tasks). In 3D,
+``lateral`` is the whole-body CoM's y (hold it where it started; a CoM task on axis y) and
+``roll_yaw`` the body's initial roll and yaw (an ``orientation`` task on ``base``). ``lateral``
+was the base frame's y until 2026-12-15: a definition that still pairs it with a
+``frame_position`` task on ``base`` now gets the CoM's y as that frame's target.
 """
 
 from __future__ import annotations

@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -99,6 +100,11 @@ def legged_robot(
     frame_names = [f.name for f in model.frames]
     built: list[Foot] = []
     for foot_name, points in feet.items():
+        if isinstance(points, str | ContactPoint):
+            raise ModelError(
+                f"{name}: foot {foot_name!r} must list its points, e.g. [{points!r}], "
+                f"got {points!r}"
+            )
         if not 1 <= len(points) <= 2:
             raise ModelError(
                 f"{name}: foot {foot_name!r} has {len(points)} contact points; a foot has one "
@@ -223,7 +229,9 @@ class TalosLegsSpec(RobotSpec):
     )
 
 
-ROBOTS: dict[str, RobotSpec] = {"solo12": Solo12Spec(), "talos_legs": TalosLegsSpec()}
+ROBOTS: Mapping[str, RobotSpec] = MappingProxyType(
+    {"solo12": Solo12Spec(), "talos_legs": TalosLegsSpec()}
+)
 """The example-robot-data robots :func:`load_robot` knows."""
 
 

@@ -190,18 +190,30 @@ def test_dependent_rows_only_hide_a_squeeze_between_the_feet(robot3d, random_sta
 
 
 def test_3d_single_foot_rows(robot3d, random_state):
-    """Left foot FLAT, right foot in flight: the left foot's five independent rows."""
-    q, v = random_state(robot3d)
-    flat = rw.initial_contact(robot3d, q, "FLAT")
-    state = rw.ContactState((flat.feet[0], FootContact()))
-    cons = constraints_at(robot3d, q, v, state)
-    assert [(k.foot, k.element.value, k.axis) for k in cons.kinds] == [
-        (0, "joint_point", "x"),
-        (0, "joint_point", "y"),
-        (0, "joint_point", "z"),
-        (0, "tip", "y"),
-        (0, "tip", "z"),
-    ]
+    """Left foot FLAT, right foot in flight: the left foot's five independent rows. The tip
+    drops the horizontal world axis closest to the heel-toe line (x when the foot points
+    forward, y when it is turned sideways), so the rows stay well conditioned at any yaw."""
+    for yaw in (0.0, 0.3, 1.2, np.pi / 2, 2.8):
+        q, v = random_state(robot3d)
+        rot = pin.Quaternion(q[3:7]).toRotationMatrix()
+        q[3:7] = pin.Quaternion(pin.rpy.rpyToMatrix(0.0, 0.0, yaw) @ rot).coeffs()
+        flat = rw.initial_contact(robot3d, q, "FLAT")
+        state = rw.ContactState((flat.feet[0], FootContact()))
+        cons = constraints_at(robot3d, q, v, state)
+        data = robot3d.model.createData()
+        pin.framesForwardKinematics(robot3d.model, data, q)
+        foot = robot3d.feet[0]
+        line = data.oMf[foot.toe_tip_frame].translation - data.oMf[foot.toe_joint_frame].translation
+        across = "y" if abs(line[0]) >= abs(line[1]) else "x"
+        assert [(k.foot, k.element.value, k.axis) for k in cons.kinds] == [
+            (0, "joint_point", "x"),
+            (0, "joint_point", "y"),
+            (0, "joint_point", "z"),
+            (0, "tip", across),
+            (0, "tip", "z"),
+        ]
+        sv = np.linalg.svd(cons.jacobian, compute_uv=False)
+        assert sv[-1] > 1e-3 * sv[0], (yaw, sv)
 
 
 def test_3d_double_stance_keeps_every_row_and_its_forces_are_symmetric(robot3d):

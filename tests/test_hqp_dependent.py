@@ -76,3 +76,57 @@ def test_level_the_freedom_left_cannot_move_is_skipped():
     normals = cmd.forces[2 : 3 * len(solo.feet) : 3]
     weight = solo.total_mass * 9.81
     np.testing.assert_allclose(normals, weight / 4, rtol=0.01)
+
+
+def test_friction_margin_applies_to_sliding_friction_too():
+    """The HQP plans with friction_scale * mu everywhere: its pyramid and a sliding foot's
+    friction. Its planned accelerations are the simulator's dynamics at that coefficient, and
+    differ from the simulator's at the true mu (it does not count on the slide's help)."""
+    from raven_wbc.robots import load_robot
+
+    talos = load_robot("talos_legs", visuals=False)
+    q, v = talos.q0, np.zeros(talos.nv)
+    flat = rw.initial_contact(talos, q, "FLAT")
+    contact = rw.ContactState((flat.feet[0], flat.feet[1].sliding_along(np.array([0, 1.0, 0]))))
+    ctl = build_controller(
+        ControllerDefinition.load("hqp_talos"), talos, BalanceReference(talos, q), aero=False
+    )
+    scale = ctl.limits.friction_scale
+    assert scale < 1.0 and ctl.mu == pytest.approx(scale * talos.friction_coefficient)
+    cmd = ctl.compute(RobotState(q, v, contact), 0.0)
+    data = talos.model.createData()
+    terms = rw.compute_terms(talos, data, q, v)
+    gen = talos.selection.T @ cmd.tau
+    planned = rw.contact_constraints(talos, data, q, v, contact, ctl.mu)
+    sim_planned = rw.constrained_dynamics(talos, terms, planned, gen, baumgarte=(400.0, 40.0))
+    np.testing.assert_allclose(cmd.qddot, sim_planned.acceleration, atol=1e-9)
+    true = rw.contact_constraints(talos, data, q, v, contact, talos.friction_coefficient)
+    sim_true = rw.constrained_dynamics(talos, terms, true, gen, baumgarte=(400.0, 40.0))
+    assert np.abs(sim_true.acceleration - cmd.qddot).max() > 1e-3
+
+
+def test_first_level_is_solved_even_when_it_cannot_move():
+    """A first level the torques cannot move still settles the hard rows: solo12 in flight
+    with a joint beyond its speed limit, CoM first (uncontrollable in flight)."""
+    import pinocchio as pin
+
+    from raven_wbc.controllers.hqp import HQPController
+    from raven_wbc.robots import load_robot
+    from raven_wbc.tasks import ComTask, PostureTask
+    from raven_wbc.tasks.base import constant_reference
+
+    solo = load_robot("solo12", visuals=False)
+    q = solo.q0.copy()
+    q[2] += 0.3
+    v = np.zeros(solo.nv)
+    v[solo.actuated_v[1]] = 31.0  # the speed limit is 30 rad/s
+    com = pin.centerOfMass(solo.model, solo.model.createData(), q).copy()
+    refs = {"com": constant_reference(com), "posture": constant_reference(solo.q0[solo.actuated_q])}
+    flight = rw.ContactState(tuple(rw.FootContact() for _ in solo.feet))
+    stack = [ComTask("com", "xyz"), PostureTask("posture", solo.actuated_names)]
+    cmd = HQPController(solo, stack, lambda t, s: refs, aero=False).compute(
+        RobotState(q, v, flight), 0.0
+    )
+    assert cmd.info["levels"][0].status != "uncontrollable"
+    # the over-speed joint is braked back towards the limit within one control period
+    assert cmd.qddot[solo.actuated_v[1]] < 0.0

@@ -61,7 +61,7 @@ class CommandRecorder(RecordingController):
             test_forces=command.forces.copy(),
             test_kinds=cons.kinds,
             test_pyramid=cons.friction,
-            test_mu=ctrl.mu,
+            test_mu=ctrl.mu,  # the coefficient it plans with (friction_scale x mu)
             test_phase=getattr(ctrl.reference, "phase", None),
         )
         return command
@@ -539,9 +539,8 @@ def test_bad_scenario_files(tmp_path: Path, old: str, new: str, words: list[str]
 def test_push_on_an_unknown_frame_names_the_file(tmp_path: Path) -> None:
     text = BASE + '\n[[push]]\nframe = "pelvis"\nforce_n = [0.0, 10.0, 0.0]\nduration_s = 0.1\n'
     path = write(tmp_path, text)
-    sc = LeggedScenario.load(path)
-    with pytest.raises(ConfigError) as err:
-        sc.build_robot()
+    with pytest.raises(ConfigError) as err:  # checked at load, not at the first run
+        LeggedScenario.load(path)
     message = str(err.value)
     assert str(path) in message and "pelvis" in message and "base_link" in message
     with pytest.raises(ConfigError, match="pelvis"):
@@ -556,3 +555,14 @@ def test_raven_scenario_loader_rejects_legged_files(tmp_path: Path) -> None:
     # and the legged loader rejects a RAVEN scenario
     with pytest.raises(ConfigError):
         LeggedScenario.load("jumping_takeoff")
+
+
+def test_jump_table_needs_the_jump_behaviour(tmp_path: Path) -> None:
+    path = write(tmp_path, BASE.replace('behaviour = "jump"', 'behaviour = "balance"'))
+    with pytest.raises(ConfigError, match="behaviour"):
+        LeggedScenario.load(path)
+
+
+def test_a_raven_scenario_is_not_a_legged_one() -> None:
+    with pytest.raises(ConfigError, match="not a legged-robot scenario"):
+        LeggedScenario.load("jumping_takeoff_3d")

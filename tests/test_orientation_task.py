@@ -327,3 +327,14 @@ def test_bad_angles_in_a_definition_raise_config_error(robot3d: RobotModel):
     bad_key = {**DEFINITION, "tasks": [{"name": "o", "type": "orientation", "axes": "xy"}]}
     with pytest.raises(ConfigError, match="axes"):
         ControllerDefinition.from_dict(bad_key)
+
+
+def test_angle_errors_wrap():
+    """Yaw pi + 0.01 against a reference of pi - 0.01 is 0.02 rad off, not -2 pi + 0.02."""
+    from raven_wbc.tasks.orientation import OrientationTask
+
+    task = OrientationTask("o", angles=["yaw", "roll"])
+    value = np.array([-np.pi + 0.01, 0.3])  # matrixToRpy returns angles in (-pi, pi]
+    err = task.position_error(value, np.array([np.pi - 0.01, 0.1]))
+    np.testing.assert_allclose(err, [0.02, 0.2], atol=1e-12)
+    assert np.all(np.abs(task.position_error(np.array([3.0, -3.0]), np.array([-3.0, 3.0]))) < np.pi)

@@ -547,3 +547,28 @@ def test_initial_contact_with_a_phase_the_foot_cannot_have(
     assert heel.phases == (Phase.HEEL, Phase.HEEL) and heel.in_contact
     flight = ContactState(tuple(FootContact() for _ in solo.feet))
     assert not flight.in_contact
+
+
+def test_continuous_joints_and_bad_arguments_are_model_errors():
+    """A continuous joint (nq 2, nv 1) cannot be an actuated angle; friction must be a number;
+    a foot's points must be a list."""
+    m = pin.Model()
+    ff = m.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root_joint")
+    m.appendBodyToJoint(ff, pin.Inertia.FromBox(5.0, 0.3, 0.2, 0.1), pin.SE3.Identity())
+    m.addJointFrame(ff)
+    j = m.addJoint(ff, pin.JointModelRY(), pin.SE3(np.eye(3), np.array([0, 0, -0.2])), "hip")
+    m.appendBodyToJoint(j, pin.Inertia.FromSphere(0.5, 0.05), pin.SE3.Identity())
+    m.addFrame(
+        pin.Frame("foot", j, 0, pin.SE3(np.eye(3), np.array([0, 0, -0.1])), pin.FrameType.OP_FRAME)
+    )
+    wheel = pin.Model(m)
+    k = wheel.addJoint(j, pin.JointModelRUBY(), pin.SE3.Identity(), "wheel")
+    wheel.appendBodyToJoint(k, pin.Inertia.FromSphere(0.1, 0.02), pin.SE3.Identity())
+    with pytest.raises(ModelError, match="one coordinate"):
+        legged_robot(wheel, {"f": ["foot"]}, name="w", torque_limit=1.0, speed_limit=1.0)
+    for mu in ("0.8", None, True):
+        with pytest.raises(ModelError, match="friction"):
+            legged_robot(m, {"f": ["foot"]}, name="w", friction_coefficient=mu,
+                         torque_limit=1.0, speed_limit=1.0)  # fmt: skip
+    with pytest.raises(ModelError, match="must list its points"):
+        legged_robot(m, {"f": "foot"}, name="w", torque_limit=1.0, speed_limit=1.0)

@@ -544,3 +544,14 @@ def test_parsing_errors_are_raven_errors():
     table["robot"] = {"torque_scale": {"tail": 0.5}}
     with pytest.raises(RavenError):
         Scenario.from_dict(table)
+
+
+def test_a_step_too_high_for_the_legs_is_a_config_error():
+    """No roll within +-0.5 rad stands both feet on grounds 0.3 m apart in height."""
+    from raven_wbc.sim.scenario import Scenario
+
+    table = copy.deepcopy(read_toml(resolve("sim", "jumping_takeoff_3d")))
+    table["contact"] = {"ground_height": [0.3, 0.0]}
+    scenario = Scenario.from_dict(table, source="step.toml")
+    with pytest.raises(ConfigError, match="ground_height"):
+        scenario.initial_state(scenario.robot())

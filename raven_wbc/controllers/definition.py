@@ -212,7 +212,10 @@ class ControllerDefinition:
                 lim_kwargs[key] = value
             else:
                 lim_kwargs[key] = get_number(limits, key, 0.0, "limits", source, minimum=0.0)
-        kwargs["limits"] = Limits(**lim_kwargs)
+        try:
+            kwargs["limits"] = Limits(**lim_kwargs)
+        except ConfigError as exc:
+            raise ConfigError(str(exc), source=source) from None
         reg = table.get("regularization", {})
         check_keys(reg, {"qddot", "torque", "force", "epsilon"}, "regularization", source)
         kwargs["regularization"] = Regularization(
@@ -260,6 +263,12 @@ def build_task(
         direction = spec.get("direction")
         if isinstance(direction, str):
             directions = directions or {}
+            if not directions:
+                raise ConfigError(
+                    f"task {name!r} asks for the named direction {direction!r}, which only a "
+                    "take-off reference provides (RAVEN scenarios); give a vector [x, y, z] "
+                    "or axes instead"
+                )
             if direction not in directions:
                 raise UnknownNameError("direction", direction, directions)
             return ComTask(name, kp=kp, kd=kd, direction=directions[direction])

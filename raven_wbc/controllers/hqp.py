@@ -94,6 +94,7 @@ class Limits:
         friction_scale: fraction of the friction coefficient the controller plans with
             (< 1 keeps a margin: the torques are held over the control period while the
             state moves, so a plan exactly on the cone slips in the next integration step).
+            It scales the friction pyramid and the friction of sliding feet alike.
     """
 
     torque: bool = True
@@ -292,6 +293,12 @@ class HQPController:
         self.throttle = throttle or (lambda t: 0.0)
         self.baumgarte = baumgarte
         self.aero = aero
+        # The margin applies to the whole friction model the controller plans with: the
+        # pyramid of sticking feet and the friction force mu f_n of sliding ones. For a sliding
+        # foot the plan therefore under-estimates the friction the simulator applies, by
+        # design: it does not count on the slide's help, and the slide ends sooner than
+        # planned (planning it exactly lost talos_legs to pushes of 40 and 80 N that this
+        # recovers from; benchmarks/push_recovery.py).
         self.mu = (
             robot.friction_coefficient if friction is None else friction
         ) * self.limits.friction_scale
@@ -381,7 +388,15 @@ class HQPController:
         """Build the reduced QP data of this tick (``data`` holds the state's kinematics)."""
         robot, nv, na, n = self.robot, self.nv, self.na, self.n
         q, v = state.q, state.v
-        cons = contact_constraints(robot, self.data, q, v, state.contact, self.mu, self._row_cache)
+        cons = contact_constraints(
+            robot,
+            self.data,
+            q,
+            v,
+            state.contact,
+            self.mu,
+            self._row_cache,
+        )
         m = cons.size
         if m > self.m_max:
             raise QPError(f"{m} contact rows exceed the {self.m_max} the problem was sized for")
@@ -751,9 +766,10 @@ class HQPController:
                 continue
             A = T @ Z
             target = t - T @ y
-            if _norm(A.ravel()) <= UNCONTROLLABLE * max(1.0, _norm(T.ravel())):
+            if k > 0 and _norm(A.ravel()) <= UNCONTROLLABLE * max(1.0, _norm(T.ravel())):
                 # The freedom left cannot move this task (e.g. internal contact forces): any w
-                # is optimal; keep w = 0 and all the freedom for the levels below.
+                # is optimal; keep w = 0 and all the freedom for the levels below. Never the
+                # first level: its solve also settles the hard rows' feasibility.
                 r = _norm(T @ y - t)
                 results.append(LevelResult(name, r, r, "uncontrollable", 0, 0.0, dz))
                 continue

@@ -437,13 +437,20 @@ def _roll_onto(robot: RavenModel, q: np.ndarray, heights: tuple[float, ...]) -> 
         return out, (z[0] - z[1]) - (heights[0] - heights[1])
 
     lo, hi = -0.5, 0.5  # rad; the foot spacing makes any reasonable step well inside
+    if (rise(lo)[1] > 0.0) == (rise(hi)[1] > 0.0):
+        raise ConfigError(
+            f"[contact] ground_height {list(heights)}: no base roll within +-0.5 rad puts both "
+            "feet on their grounds (the step is too high for the legs' spacing)"
+        )
     for _ in range(80):
         mid = 0.5 * (lo + hi)
         if (rise(mid)[1] > 0.0) == (rise(lo)[1] > 0.0):
             lo = mid
         else:
             hi = mid
-    out, _ = rise(0.5 * (lo + hi))
+    out, residual = rise(0.5 * (lo + hi))
+    if abs(residual) > 1e-9:
+        raise ConfigError(f"[contact] ground_height {list(heights)}: roll search did not converge")
     pin.framesForwardKinematics(robot.model, data, out)
     lowest = min(
         float(data.oMf[fid].translation[2]) - h

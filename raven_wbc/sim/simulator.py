@@ -491,7 +491,8 @@ class Simulator:
                 if kd.axis in ("z", "stop")
             }
             if was_in_contact and not state.in_contact:
-                t_release = max(e.time_s for e in events[-len(released) :]) if released else t
+                lifts = [e.time_s for e in events[-len(released) :] if e.kind == "liftoff"]
+                t_release = max(lifts) if lifts else t  # a toe-stop release is not ground
                 events.append(Event(t_release, "takeoff", "", "", "last ground contact released"))
                 takeoff_time = t_release  # the latest lift-off: bounces restart the count
             for i, fc in enumerate(state.feet):

@@ -115,7 +115,11 @@ class Task(abc.ABC):
         """Task error x - x_d (or xdot - xdot_d for velocity-level tasks)."""
         if self.velocity_level:
             return self.compute_jacobian(robot, data, q) @ v - reference.velocity
-        return self.compute_value(robot, data, q) - reference.position
+        return self.position_error(self.compute_value(robot, data, q), reference.position)
+
+    def position_error(self, value: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """X - x_d of a task value and its target (angles override this to wrap)."""
+        return value - target
 
     def check_reference(self, reference: TaskReference) -> TaskReference:
         """Validate shapes and values of a reference for this task."""
@@ -171,7 +175,7 @@ class Task(abc.ABC):
             error = rate - ref.velocity
             desired = ref.acceleration - self.kd * error
         else:
-            error = self.compute_value(robot, data, q) - ref.position
+            error = self.position_error(self.compute_value(robot, data, q), ref.position)
             desired = ref.acceleration - self.kp * error - self.kd * (rate - ref.velocity)
         return TaskEquation(self.name, jac, drift, desired, error, rate)
 

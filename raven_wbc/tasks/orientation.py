@@ -63,6 +63,11 @@ class OrientationTask(Task):
         """The selected angles (rad)."""
         return self._rpy(robot, data)[0][self.angles]
 
+    def position_error(self, value: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """Angle errors wrapped to [-pi, pi) (rad): yaw pi + 0.01 against pi - 0.01 is 0.02."""
+        diff = np.asarray(value - target, dtype=float)
+        return diff - 2.0 * np.pi * np.floor((diff + np.pi) / (2.0 * np.pi))
+
     def compute_jacobian(self, robot: RobotModel, data: pin.Data, q: np.ndarray) -> np.ndarray:
         """Rows of E^-1 J_omega (k, nv)."""
         _, e_inv = self._rpy(robot, data)
