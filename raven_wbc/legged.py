@@ -52,7 +52,7 @@ from raven_wbc.robots import ROBOTS, load_robot
 from raven_wbc.sim.log import SimLog
 from raven_wbc.sim.scenario import parse_friction, parse_pushes, parse_settings
 from raven_wbc.sim.simulator import ExternalPush, SimSettings, Simulator
-from raven_wbc.summary import feet_liftoff_times
+from raven_wbc.summary import feet_liftoff_times, step_time_stats
 from raven_wbc.takeoff import RecordingController
 
 BEHAVIOURS = ("balance", "jump")
@@ -234,14 +234,6 @@ class LeggedSummary:
         return json_ready(asdict(self))
 
 
-def foot_forces(log: SimLog, n_feet: int) -> tuple[np.ndarray, np.ndarray]:
-    """Per step and foot: total normal force (N) and tangential magnitude (N) (N, n_feet)."""
-    forces = log.contact_forces.reshape(len(log), n_feet, 7)
-    normal = forces[:, :, 2] + forces[:, :, 5]
-    tangential = np.hypot(forces[:, :, 0] + forces[:, :, 3], forces[:, :, 1] + forces[:, :, 4])
-    return normal, tangential
-
-
 def summarize_legged(
     robot: RobotModel,
     log: SimLog,
@@ -265,7 +257,7 @@ def summarize_legged(
     rpy = np.array(
         [pin.rpy.matrixToRpy(pin.Quaternion(q[3:7]).normalized().toRotationMatrix()) for q in log.q]
     )
-    normal, tangential = foot_forces(log, len(robot.feet))
+    normal, tangential = log.foot_forces()
     codes = log.phase_codes
     flight = {log.phase_names.index(p) for p in ("FLIGHT", "FLIGHT_STOP")}
     on_ground = ~np.isin(codes, list(flight))
@@ -274,7 +266,6 @@ def summarize_legged(
     excess = np.maximum(
         0.0, np.maximum(log.tau_command - log.torque_upper, log.torque_lower - log.tau_command)
     )
-    steps = np.asarray(log.meta.get("control_step_us", []), dtype=float)
     return LeggedSummary(
         scenario=scenario.name,
         robot=robot.name,
@@ -296,11 +287,7 @@ def summarize_legged(
         torque_limit_excess_Nm=float(excess.max(initial=0.0)),
         slip_events=len(log.events_of("slip")),
         relaxed_ticks=int(sum(bool(i.get("relaxed")) for _, i in ticks)),
-        control_step_us={
-            "min": float(steps.min()) if steps.size else math.nan,
-            "median": float(np.median(steps)) if steps.size else math.nan,
-            "p95": float(np.percentile(steps, 95)) if steps.size else math.nan,
-        },
+        control_step_us=step_time_stats(log.meta.get("control_step_us", [])),
         events=[e.as_dict() for e in log.events],
     )
 

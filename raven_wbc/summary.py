@@ -78,7 +78,8 @@ def _interp(t: np.ndarray, values: np.ndarray, at: float) -> np.ndarray:
     return (1 - w) * values[i] + w * values[i + 1]
 
 
-def _stats(samples: list[float] | np.ndarray) -> dict[str, float]:
+def step_time_stats(samples: list[float] | np.ndarray) -> dict[str, float]:
+    """min, median and 95th percentile of control-step times (us); NaN when there are none."""
     arr = np.asarray(samples, dtype=float)
     if arr.size == 0:
         return {"min": float("nan"), "median": float("nan"), "p95": float("nan")}
@@ -201,9 +202,7 @@ def summarize(
     beyond = np.degrees(np.maximum(0.0, np.maximum(qa - hi, lo - qa)))
     limit_excess = float(beyond[upto].max(initial=0.0))  # up to the take-off, like the torque
     limit_excess_run = float(beyond.max(initial=0.0))  # the whole run (flight included)
-    forces = log.contact_forces.reshape(len(t), len(robot.feet), 7)
-    normal = forces[:, :, 2] + forces[:, :, 5]
-    tangential = np.hypot(forces[:, :, 0] + forces[:, :, 3], forces[:, :, 1] + forces[:, :, 4])
+    normal, tangential = log.foot_forces()
     codes = log.phase_codes
     flight_codes = {log.phase_names.index(p) for p in ("FLIGHT", "FLIGHT_STOP")}
     in_contact = ~np.isin(codes, list(flight_codes))
@@ -258,6 +257,6 @@ def summarize(
             }
             for e in log.events
         ],
-        control_step_us=_stats(log.meta.get("control_step_us", [])),
+        control_step_us=step_time_stats(log.meta.get("control_step_us", [])),
         controller_diagnostics=dict(diagnostics or {}),
     )

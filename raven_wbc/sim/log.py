@@ -136,6 +136,16 @@ class SimLog:
         """Kinetic + gravitational + spring energy (N,), J."""
         return self.kinetic_energy + self.potential_energy + self.spring_energy
 
+    def foot_forces(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per step and foot: total normal force and tangential magnitude (N), (N, n_feet) each.
+
+        A foot's forces are summed over its points (joint point and tip, world axes).
+        """
+        forces = self.contact_forces.reshape(len(self), -1, 7)
+        normal = forces[:, :, 2] + forces[:, :, 5]
+        tangential = np.hypot(forces[:, :, 0] + forces[:, :, 3], forces[:, :, 1] + forces[:, :, 4])
+        return normal, tangential
+
     def phases(self, foot: int = 0) -> list[str]:
         """Phase name of one foot at each logged step."""
         return [self.phase_names[c] for c in self.phase_codes[:, foot]]
