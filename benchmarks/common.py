@@ -729,5 +729,6 @@ def simulate(
             scenario=scenario.name,
             controller=spec.label,
             diagnostics=recorder.diagnostics(),
+            commanded_direction_deg=scenario.takeoff.angle_deg,
         )
     return BenchRun(spec.label, summary, recorder, log, error, wall)

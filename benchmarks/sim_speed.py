@@ -6,9 +6,9 @@ period, aerodynamics on):
 * ``passive_drop``: the shipped scenario (dropped from 0.3 m, FLIGHT) with its ``hold``
   controller, built exactly as :func:`raven_wbc.takeoff.run_takeoff` builds it;
 * ``open_loop_push``: standing at the paper's pose (FLAT), a JointHold (kp 5 N m/rad,
-  kd 0.1 N m s/rad, static feed-forward) pulls the ankle towards its initial angle + 0.6 rad;
-  no thrust. The robot pushes off, takes off after ~0.11 s at ~0.47 m/s, flies and lands
-  again, so the second exercises stance, release, flight and touchdown.
+  kd 0.1 N m s/rad, static feed-forward) pulls the ankle towards its initial flexion
+  - 0.6 rad (extension); no thrust. The robot pushes off, takes off at about 1 m/s, flies
+  and lands again, so the second exercises stance, release, flight and touchdown.
 
 Only ``Simulator.run`` is timed (the controller's own cost is inside it; building the
 scenario, the controller and the summary is not). Each case runs ``--repeats`` times (>= 5);
@@ -51,7 +51,7 @@ from raven_wbc.sim.scenario import Scenario  # noqa: E402
 from raven_wbc.takeoff import make_controller  # noqa: E402
 
 RESULT = Path(__file__).resolve().parent / "results" / "sim_speed.json"
-PUSH = {"kp": 5.0, "kd": 0.1, "ankle_offset_rad": 0.6}
+PUSH = {"kp": 5.0, "kd": 0.1, "ankle_offset_rad": -0.6}
 
 Case = Callable[[], tuple[Simulator, tuple[Any, Any, Any]]]
 

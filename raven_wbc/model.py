@@ -434,7 +434,7 @@ def _build_planar(model3d: pin.Model) -> pin.Model:
         if j == "hip":
             placement.translation = placement.translation * np.array([1.0, 0.0, 1.0])
         idx_q, idx_v = model3d.idx_qs[jid3], model3d.idx_vs[jid3]
-        axis = np.array([0.0, -1.0, 0.0]) if j == "toe" else np.array([0.0, 1.0, 0.0])
+        axis = np.array([0.0, -1.0, 0.0])  # every leg joint turns +x toward +z
         parent = planar.addJoint(
             parent,
             pin.JointModelRevoluteUnaligned(axis),

@@ -1,4 +1,4 @@
-"""RAVEN's physical parameters: the single source of every number the model uses.
+r"""RAVEN's physical parameters: the single source of every number the model uses.
 
 Each field is declared with :func:`paper` (a value the paper gives, with where it gives it) or
 :func:`assumed` (a value the paper does not give, with a one-line rationale). The URDF, the
@@ -11,6 +11,27 @@ Conventions used throughout the package:
 * Sagittal-plane angles are positive when they turn +x toward +z ("counterclockwise" in an
   x-right, z-up drawing, i.e. nose-up for the body). Joint axes are chosen accordingly.
 * Angles are stored in radians; the paper's degrees are converted here with ``deg``.
+
+**Joint angles: the paper's cumulative reading.** The model's joint coordinates *are* the
+paper's relative angles, accumulated in one rotation sense (the sense above) into the
+absolute (world) angles of the paper's constraint equations:
+
+.. math::
+
+    \phi_{upper} = \theta_{pitch} + q_{hip}, \quad
+    \phi_{lower} = \phi_{upper} + q_{ankle}, \quad
+    \phi_{toe} = \phi_{lower} + \theta_3 + q_{toe}.
+
+So ``q_hip`` turns the upper limb from the body's forward axis, ``q_ankle`` is the ankle's
+flexion from the straight leg (0 = straight), ``q_toe`` the toe's deflection from the line of
+the toe-joint offset (its spring's rest). The justification is closure: Extended Data
+Table 2's initial values give 10 + 135 + 145 + 45 + 25 = 360 deg, i.e. the toe lies exactly
+flat on the ground at t = 0 with no further offset. The pose is a deep crouch: the upper limb
+points up and back (145 deg in the world), the limbs meet at an interior angle of 35 deg, the
+hip stands 5.4 cm above the ground, and the hip-to-toe-joint distance can grow by about
+0.19 m when the leg extends. (Reading the ankle as the interior angle between the limbs, a
+nearly straight leg, leaves 16-32 mm of stroke, makes the paper's 2.5 m/s take-off impossible
+and needs an invented toe rest offset to put the toe flat; that reading is not used.)
 """
 
 from __future__ import annotations
@@ -51,11 +72,12 @@ class BodyParams:
     wingspan: float = paper(1.0, "The robot (wingspan 100 cm)", "m")
     wing_mass: float = paper(0.0616, "Extended Data Table 1 (wings 2 x 30.80 g)", "kg")
     com_from_hip: tuple[float, float, float] = assumed(
-        (0.017, 0.0, 0.03),
+        (0.037, 0.0, 0.03),
         "z: 3 cm above the hip, in the fuselage (battery, electronics). x: derived, not tuned "
-        "to an outcome: 17 mm ahead of the hip makes the paper's initial pose a static "
-        "equilibrium with its 25 deg toe deflection (the toe spring then carries the tip's "
-        "ground force; rounded to 1 mm)",
+        "to an outcome: 37 mm ahead of the hip along the body axis makes the paper's initial "
+        "pose a static equilibrium without thrust, its 25 deg toe deflection held by the toe "
+        "tips' ground force (whole-robot CoM 54 mm ahead of the toe joint, 6 mm behind the toe "
+        "tip; rounded to 1 mm)",
         "m, body frame",
     )
     fuselage_width: float = assumed(0.08, "fuselage box width for the inertia model", "m")
@@ -88,7 +110,10 @@ class LegParams:
     )
     claw_length: float = assumed(0.02, "back claw 2 cm behind the limb end (frame only)", "m")
     claw_angle: float = assumed(
-        deg(-60.0), "claw direction relative to the lower limb (6 mm above ground at q0)", "rad"
+        deg(-110.0),
+        "claw direction relative to the lower limb: pointing straight back, parallel to the "
+        "ground, in the initial pose (lower limb at -70 deg), 1 cm above it (frame only)",
+        "rad",
     )
     ankle_spring_stiffness: float = paper(
         3.207e-3 * 180.0 / math.pi, TABLE2 + ", ankle spring 3.207 N mm/deg", "N m/rad"
@@ -97,15 +122,9 @@ class LegParams:
         6.249e-3 * 180.0 / math.pi, TABLE2 + ", toe spring 6.249 N mm/deg", "N m/rad"
     )
     ankle_spring_rest: float = assumed(
-        deg(180.0),
-        "ankle spring unloaded with the leg straight: it stores energy in flexion and "
-        "releases it in extension over the whole range",
-        "rad",
-    )
-    toe_rest_offset: float = assumed(
-        deg(20.0),
-        "toe rest direction 20 deg from the palm's toe-joint offset line: derived so that the "
-        "paper's initial pose (pitch 10, hip 135, ankle 145, deflection 25 deg) has the toe flat",
+        0.0,
+        "ankle spring unloaded with the leg straight (flexion 0): it stores energy in flexion "
+        "and releases it in extension over the whole range (0.59 J per leg in the crouch)",
         "rad",
     )
     toe_stop: float = assumed(
@@ -115,11 +134,16 @@ class LegParams:
         "rad",
     )
     hip_limits: tuple[float, float] = assumed(
-        (deg(20.0), deg(220.0)), "hip range wide enough for crouch and stretch-back", "rad"
+        (deg(60.0), deg(300.0)),
+        "upper limb from 60 deg above the body's forward axis (beside the fuselage, the "
+        "crouch at 135 and the stretched-back 180 inside) to 60 deg below it (300): the push "
+        "turns it through the straight-down 270",
+        "rad",
     )
     ankle_limits: tuple[float, float] = assumed(
-        (deg(30.0), deg(180.0)),
-        "ankle from deep flexion to a straight leg, no hyperextension",
+        (deg(0.0), deg(160.0)),
+        "ankle from the straight leg (no hyperextension) to 160 deg of flexion, 15 deg deeper "
+        "than the paper's crouch",
         "rad",
     )
     toe_lower_limit: float = assumed(deg(-30.0), "toe plantar-flexion limit (in flight)", "rad")
@@ -240,10 +264,11 @@ class InitialPose:
     ankle: float = paper(deg(145.0), TABLE2 + ", initial ankle angle", "rad")
     toe_deflection: float = paper(deg(25.0), TABLE2 + ", initial toe deflection", "rad")
     angle_convention: str = assumed(
-        "hip: upper limb turned down from the body's forward axis; ankle: interior angle "
-        "between the limbs (180 deg = straight); toe: deflection from the spring's rest",
-        "the paper names the angles but does not draw their zero; with these, q0 has the "
-        "lower limb vertical and the CoM over the foot",
+        "cumulative relative angles: upper limb = pitch + hip, lower limb = upper + ankle "
+        "(flexion, 0 = straight), toe = lower + theta3 + deflection, all in the nose-up sense",
+        "the paper names the angles but does not draw their zero; this reading closes "
+        "Table 2's chain exactly (10 + 135 + 145 + 45 + 25 = 360 deg: the toe flat at t = 0) "
+        "and gives the deep crouch a jump starts from",
     )
 
 

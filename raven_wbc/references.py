@@ -10,9 +10,14 @@ is a small state machine evaluated at every control tick:
     held at its initial value with zero rate. Nothing fixes *when* the push ends: the limits do.
 ``RELEASE``
     Entered when the CoM speed along d reaches v* (or the push distance is used up, or the
-    leg is straight). The controller stops supporting the body: its contact plan becomes
-    FLIGHT and the legs are driven to the flight posture, so the ground force falls to zero
-    and the feet leave -- the take-off instant is recorded by the simulator.
+    leg is straight). First the ground is *unloaded*: for ``release_unload_s`` the controller
+    still plans with the measured contact (so the unilateral and friction limits hold) but
+    asks for the CoM's free-flight acceleration, g + (thrust + aerodynamic forces) / m, so
+    the ground force it plans falls inside the friction cone (to zero where the pitch task
+    above it allows). Then its contact plan becomes FLIGHT and the legs are driven to the
+    flight posture, so the ground force falls to zero and the feet leave -- the take-off
+    instant is recorded by the simulator. The push ends early enough for the toe springs:
+    see :meth:`TakeoffReference.predicted_takeoff_speed`.
 ``FLIGHT``
     No foot on the ground: the legs hold the flight posture (held where they are, or stretched
     back along the body).
@@ -28,6 +33,7 @@ was the base frame's y until 2026-12-15: a definition that still pairs it with a
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,7 +42,9 @@ import pinocchio as pin
 from raven_wbc.contact import ContactState, FootContact
 from raven_wbc.controllers.base import RobotState
 from raven_wbc.exceptions import ConfigError
+from raven_wbc.forces import external_forces
 from raven_wbc.model import RavenModel
+from raven_wbc.params import GRAVITY
 from raven_wbc.tasks.base import TaskReference, constant_reference
 
 TAKEOFF_TASKS = (
@@ -64,24 +72,31 @@ class TakeoffSpec:
     Attributes:
         speed: commanded take-off speed of the CoM (m/s); paper: 2.5.
         angle_deg: direction of the take-off velocity above the horizontal (deg). Default
-            15: mostly forward (airspeed for the wings) with enough climb for the stretched
-            legs to clear the ground; the leg's short vertical stroke allows little more.
+            30: forward speed for the wings (2.2 m/s of the 2.5) with a climb of 1.25 m/s.
+            From the crouch the hip can travel 0.197 m along 30 deg before the leg is
+            straight (its distance to the toe joint grows from 0.065 m to 0.257 m).
         push_distance: L, the CoM travel over which the push would reach the speed (m).
+            Default 0.17: 86 % of that stroke, the rest left for the release (the legs
+            must still be bent when the feet unload). Measured on the planar model with the
+            HQP: 0.16 m pushes harder and leaves faster than commanded (the toe springs'
+            final kick, a slip), 0.18 m runs into the friction limit in the toe-tip phase.
         legs: ``"push"`` (jump), or ``"hold"`` (legs keep their posture: falling and
             standing take-offs).
         flight_posture: ``"hold"`` or ``"stretch_back"`` (legs folded along the body).
         stretch_back: (hip, ankle) angles of the stretched-back posture (rad).
-        straight_ankle_margin: the push also ends when the ankle is this close to its upper
-            limit (rad).
+        straight_ankle_margin: the push also ends when the ankle's flexion is this close to
+            its lower limit, the straight leg (rad).
+        release_unload_s: how long the release plans with the contact to unload it (s).
     """
 
     speed: float = 2.5
-    angle_deg: float = 15.0
-    push_distance: float = 0.15
+    angle_deg: float = 30.0
+    push_distance: float = 0.17
     legs: str = "push"
     flight_posture: str = "stretch_back"
-    stretch_back: tuple[float, float] = (math.radians(200.0), math.radians(60.0))
+    stretch_back: tuple[float, float] = (math.radians(160.0), math.radians(120.0))
     straight_ankle_margin: float = math.radians(1.0)
+    release_unload_s: float = 0.002
 
     def __post_init__(self) -> None:
         if not (self.speed >= 0 and math.isfinite(self.speed)):
@@ -92,6 +107,8 @@ class TakeoffSpec:
             raise ConfigError(f"push_distance must be > 0, got {self.push_distance}")
         if self.legs not in ("push", "hold"):
             raise ConfigError(f"legs must be 'push' or 'hold', got {self.legs!r}")
+        if not (math.isfinite(self.release_unload_s) and self.release_unload_s >= 0):
+            raise ConfigError(f"release_unload_s must be >= 0, got {self.release_unload_s}")
         if self.flight_posture not in FLIGHT_POSTURES:
             raise ConfigError(
                 f"flight_posture must be one of {FLIGHT_POSTURES}, got {self.flight_posture!r}"
@@ -122,11 +139,24 @@ class TakeoffReference:
         robot: the robot.
         spec: the take-off specification.
         q0: the initial configuration (holds are taken relative to it).
+        throttle: the propeller schedule t -> [0, 1] (for the free-flight acceleration the
+            release unloads to); default none.
+        aero: include the wing and tail forces in that acceleration.
     """
 
-    def __init__(self, robot: RavenModel, spec: TakeoffSpec, q0: np.ndarray) -> None:
+    def __init__(
+        self,
+        robot: RavenModel,
+        spec: TakeoffSpec,
+        q0: np.ndarray,
+        *,
+        throttle: Callable[[float], float] | None = None,
+        aero: bool = True,
+    ) -> None:
         self.robot = robot
         self.spec = spec
+        self.throttle = throttle or (lambda t: 0.0)
+        self.aero = aero
         self.data = robot.model.createData()
         pin.centerOfMass(robot.model, self.data, q0)
         self.com0 = self.data.com[0].copy()
@@ -169,24 +199,63 @@ class TakeoffReference:
         elif self.phase == "PUSH" and spec.legs == "push":
             along = float(spec.direction @ self._com_velocity(state))
             travelled = float(spec.direction @ (self.data.com[0] - self.com0))
-            ankle_upper = self.robot.model.upperPositionLimit[self.robot.feet[0].ankle_q]
+            straight_leg = self.robot.model.lowerPositionLimit[self.robot.feet[0].ankle_q]
             straight = any(
-                state.q[f.ankle_q] >= ankle_upper - spec.straight_ankle_margin
+                state.q[f.ankle_q] <= straight_leg + spec.straight_ankle_margin
                 for f in self.robot.feet
             )
-            if along >= spec.speed or travelled >= spec.push_distance or straight:
+            if (
+                self.predicted_takeoff_speed(along, state) >= spec.speed
+                or travelled >= spec.push_distance
+                or straight
+            ):
                 self._enter("RELEASE", t)
         return self.phase
+
+    def predicted_takeoff_speed(self, along: float, state: RobotState) -> float:
+        """Speed along d the robot will leave with if the push ends now (m/s).
+
+        The legs can stop extending at once, but the passive toes cannot: a toe spring still
+        deflected by the ground releases its energy E through the toe tip into the body
+        before the foot leaves (measured: 2.46 -> 2.64 m/s with the toes at their stop), so
+        the take-off speed is sqrt(v_along^2 + 2 E / m).
+        """
+        leg = self.robot.params.leg
+        energy = sum(
+            0.5 * self.robot.leg_multiplicity * leg.toe_spring_stiffness * state.q[f.toe_q] ** 2
+            for f, fc in zip(self.robot.feet, state.contact.feet, strict=True)
+            if fc.active
+        )
+        return math.sqrt(max(along, 0.0) ** 2 + 2.0 * energy / self.robot.total_mass)
 
     def _enter(self, phase: str, t: float) -> None:
         self.phase = phase
         self.phase_times.setdefault(phase, t)
 
+    def _unloading(self, t: float) -> bool:
+        """True during the release's first part, while the ground is being unloaded."""
+        start = self.phase_times.get("RELEASE")
+        return (
+            self.phase == "RELEASE"
+            and start is not None
+            and t < start + self.spec.release_unload_s - 1e-9
+        )
+
     def contact_plan(self, t: float, state: RobotState) -> ContactState | None:
         """The contact state the controller should plan with (None: the measured one)."""
-        if self.phase == "RELEASE":
+        if self.phase == "RELEASE" and not self._unloading(t):
             return ContactState(tuple(FootContact() for _ in state.contact.feet))
         return None
+
+    def free_flight_acceleration(self, t: float, state: RobotState) -> np.ndarray:
+        """CoM acceleration (3,) with no ground force: g + (thrust + wing + tail) / m (m/s^2)."""
+        model, data = self.robot.model, self.data
+        pin.forwardKinematics(model, data, state.q, state.v)
+        pin.computeJointJacobians(model, data, state.q)
+        pin.updateFramePlacements(model, data)
+        ext = external_forces(self.robot, data, state.q, float(self.throttle(t)), aero=self.aero)
+        force = ext.thrust_world + ext.wing_world + ext.tail_world
+        return np.array([0.0, 0.0, -GRAVITY]) + force / self.robot.total_mass
 
     # ------------------------------------------------------------------ references
     def _flight_posture(self, state: RobotState) -> np.ndarray:
@@ -232,13 +301,14 @@ class TakeoffReference:
             refs["hip_x"] = constant_reference(self.hip0[0])
             refs["hip_z"] = constant_reference(self.hip0[2])
             refs["posture"] = constant_reference(self.posture0)
-        else:  # RELEASE and FLIGHT: no CoM goal the legs could reach; legs to flight posture
+        else:  # RELEASE and FLIGHT: the CoM flies free; legs held, then to flight posture
             vcom = self._com_velocity(state)
-            com = self.data.com[0]
-            refs["along"] = constant_reference(float(d @ com), float(d @ vcom))
-            refs["cross"] = constant_reference(float(n @ com), float(n @ vcom))
-            refs["com_x"] = constant_reference(com[0], vcom[0])
-            refs["com_z"] = constant_reference(com[2], vcom[2])
+            com = self.data.com[0].copy()
+            free = self.free_flight_acceleration(t, state) if self._unloading(t) else np.zeros(3)
+            refs["along"] = constant_reference(float(d @ com), float(d @ vcom), float(d @ free))
+            refs["cross"] = constant_reference(float(n @ com), float(n @ vcom), float(n @ free))
+            refs["com_x"] = constant_reference(com[0], vcom[0], free[0])
+            refs["com_z"] = constant_reference(com[2], vcom[2], free[2])
             pin.framesForwardKinematics(self.robot.model, self.data, state.q)
             hip = self.data.oMf[self.robot.frame_id("base")].translation
             refs["hip_x"] = constant_reference(hip[0])

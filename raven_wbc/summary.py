@@ -39,6 +39,9 @@ class TakeoffSummary:
     takeoff_time_s: float | None
     takeoff_velocity_mps: list[float]
     takeoff_speed_mps: float
+    takeoff_direction_deg: float
+    commanded_direction_deg: float | None
+    push_com_travel_m: float
     takeoff_pitch_deg: float
     takeoff_pitch_rate_radps: float
     takeoff_roll_rate_radps: float
@@ -152,11 +155,15 @@ def summarize(
     controller: str,
     diagnostics: dict[str, float] | None = None,
     min_flight: float = 0.02,
+    commanded_direction_deg: float | None = None,
 ) -> TakeoffSummary:
     """Compute the take-off summary of a run.
 
     The take-off instant is :func:`takeoff_instant`: lift-offs followed by a touchdown within
-    ``min_flight`` seconds are bounces, not the take-off.
+    ``min_flight`` seconds are bounces, not the take-off. ``takeoff_direction_deg`` is the
+    achieved direction of the CoM velocity above the horizontal, reported beside the
+    commanded one (None for a take-off without a push); ``push_com_travel_m`` is how far the
+    CoM moved from t = 0 to the take-off.
     """
     t = log.t
     t_off_event = takeoff_instant(log, min_flight)
@@ -224,6 +231,9 @@ def summarize(
         takeoff_time_s=float(t_off) if took_off else None,
         takeoff_velocity_mps=[float(vcom[0]), float(vcom[2])],
         takeoff_speed_mps=speed,
+        takeoff_direction_deg=math.degrees(math.atan2(vcom[2], vcom[0])),
+        commanded_direction_deg=commanded_direction_deg,
+        push_com_travel_m=float(np.linalg.norm(com - log.com[0])),
         takeoff_pitch_deg=math.degrees(pitch),
         takeoff_pitch_rate_radps=pitch_rate,
         takeoff_roll_rate_radps=roll_rate,

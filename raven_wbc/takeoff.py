@@ -100,7 +100,13 @@ def make_controller(
         if isinstance(controller, ControllerDefinition)
         else ControllerDefinition.load(controller or scenario.controller)
     )
-    reference = TakeoffReference(robot, scenario.takeoff, q0)
+    reference = TakeoffReference(
+        robot,
+        scenario.takeoff,
+        q0,
+        throttle=scenario.throttle_schedule(),
+        aero=scenario.settings.aero,
+    )
     directions = {"takeoff": scenario.takeoff.direction, "takeoff_normal": scenario.takeoff.normal}
     built = build_controller(
         definition,
@@ -143,7 +149,12 @@ def run_takeoff(
     log = sim.run(q0, v0, contact0)
     log.meta.update({"scenario": sc.name, "controller": definition.name})
     summary = summarize(
-        robot, log, scenario=sc.name, controller=definition.name, diagnostics=recorder.diagnostics()
+        robot,
+        log,
+        scenario=sc.name,
+        controller=definition.name,
+        diagnostics=recorder.diagnostics(),
+        commanded_direction_deg=sc.takeoff.angle_deg if sc.takeoff.legs == "push" else None,
     )
     return TakeoffRun(sc, robot, definition.name, log, summary, recorder.ticks)
 

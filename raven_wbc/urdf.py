@@ -10,15 +10,17 @@ Kinematic tree (one leg shown, ``left_`` at y = +d, ``right_`` at y = -d)::
          └─ left_ankle (revolute, axis +y)  -> left_lower_limb   (l2), palm fixed to it
              └─ left_toe (revolute, axis -y) -> left_toe          (l4)
 
-Link frames have their x axis along the limb. With the package's angle convention
-(positive = +x turned toward +z), the joint angles give the absolute limb angles
+Link frames have their x axis along the limb and every joint turns about -y, so a positive
+joint angle turns +x toward +z (the package's sagittal sense). The joint angles accumulate
+into the absolute limb angles of the paper's constraint equations (the cumulative reading
+documented in :mod:`raven_wbc.params`):
 
-    phi_upper = pitch - q_hip,
-    phi_lower = phi_upper + pi - q_ankle,
-    phi_toe   = phi_lower + theta3 + toe_rest_offset + q_toe,
+    phi_upper = pitch + q_hip,
+    phi_lower = phi_upper + q_ankle,
+    phi_toe   = phi_lower + theta3 + q_toe,
 
-so ``q_hip`` is the hip angle, ``q_ankle`` the interior ankle angle (pi = straight leg) and
-``q_toe`` the toe's deflection from its spring's rest.
+so ``q_hip`` is the paper's hip angle, ``q_ankle`` its ankle angle (flexion, 0 = straight
+leg) and ``q_toe`` the toe deflection from its spring's rest.
 """
 
 from __future__ import annotations
@@ -35,7 +37,9 @@ LEG_SIDES = {"left": 1.0, "right": -1.0}
 
 def _f(x: float) -> str:
     """Format a float compactly and deterministically."""
-    text = f"{x:.10g}"
+    text = repr(float(x))  # the shortest text that reads back as the same double
+    if text.endswith(".0"):
+        text = text[:-2]
     return "0" if text == "-0" else text
 
 
@@ -219,7 +223,7 @@ def _leg(side: str, sign: float, params: RavenParams) -> str:
     act = params.actuator
     motor = (act.joint_stall_torque, act.joint_speed_limit)
     out.append(
-        _revolute(f"{side}_hip", "base", upper, hip_xyz, (0, 0, 0), 1.0, leg.hip_limits, *motor)
+        _revolute(f"{side}_hip", "base", upper, hip_xyz, (0, 0, 0), -1.0, leg.hip_limits, *motor)
     )
     out.append(f'  <link name="{upper}">\n')
     out.append(
@@ -235,8 +239,8 @@ def _leg(side: str, sign: float, params: RavenParams) -> str:
             upper,
             lower,
             (leg.l1, 0, 0),
-            (0, math.pi, 0),
-            1.0,
+            (0, 0, 0),
+            -1.0,
             leg.ankle_limits,
             *motor,
         )
@@ -274,7 +278,7 @@ def _leg(side: str, sign: float, params: RavenParams) -> str:
             f"{side}_back_claw", palm, (leg.l2 + leg.claw_length * ca, 0.0, leg.claw_length * sa)
         )
     )
-    toe_rpy = (0.0, -(leg.theta3 + leg.toe_rest_offset), 0.0)
+    toe_rpy = (0.0, -leg.theta3, 0.0)  # deflection 0: the toe along the offset line
     # The toe is passive: no effort; its speed is not limited by a motor.
     out.append(
         _revolute(

@@ -319,13 +319,15 @@ def test_planar_and_3d_constrained_dynamics_agree(planar, robot3d, rng):
 
 
 def test_unilateral_dynamics_releases_pulling_elements(robot, rng):
-    """At q0 with no motor torque the leg folds: the joint point would have to pull, is released,
-    and the final forces are all pushing. The result is the bilateral solve of the final set."""
+    """At q0 an ankle torque of 1 N m (flexing) lifts the heel: the joint point would have to
+    pull, is released, and the final forces are all pushing. The result is the bilateral solve
+    of the final set. (With no torque the crouch stands: q0 is a static equilibrium.)"""
     q = robot.q0
     v = np.zeros(robot.nv)
     data = robot.model.createData()
     terms = rw.compute_terms(robot, data, q, v)
-    gen = rw.spring_torques(robot, q)
+    tau = np.tile([0.0, 1.0], len(robot.feet))
+    gen = rw.spring_torques(robot, q) + robot.selection.T @ tau
     state = rw.initial_contact(robot, q, "FLAT")
     res, final, released = rw.unilateral_dynamics(robot, data, q, v, terms, state, gen)
     assert released, "expected the joint point to be released"
@@ -341,7 +343,7 @@ def test_unilateral_dynamics_releases_pulling_elements(robot, rng):
     M = np.triu(M) + np.triu(M, 1).T
     h = pin.rnea(robot.model, robot.model.createData(), q, v, np.zeros(robot.nv))
     lhs = M @ res.acceleration + h
-    rhs = gen + res.constraints.jacobian.T @ res.forces
+    rhs = gen + res.constraints.force_map.T @ res.forces  # G = J unless a foot slides
     assert np.abs(lhs - rhs).max() / max(1.0, np.abs(M @ res.acceleration).max()) < 1e-9
 
 
@@ -466,6 +468,14 @@ def test_initial_pose_is_nearly_a_static_equilibrium(robot):
     cons = static_problem(robot, q, state)[2]
     assert np.all(f[cons.normal_rows] > 0.0)
     assert f[cons.normal_rows].sum() == pytest.approx(0.6 * 9.81, rel=1e-4)
+    # The documented balance condition: without thrust it stands; with the take-offs' 90 %
+    # throttle it does not (the thrust tips it forward over the toe tips).
+    data = robot.model.createData()
+    pin.computeAllTerms(robot.model, data, q, np.zeros(robot.nv))
+    pin.updateFramePlacements(robot.model, data)
+    thrust = rw.external_forces(robot, data, q, 0.9, aero=False).total
+    _, f_thrust, residual_thrust = static_torques(robot, robot.model.createData(), q, state, thrust)
+    assert residual_thrust > 0.05 or f_thrust[cons.normal_rows].min() < 0.0
 
 
 def test_solve_kkt_dependent_rows_give_minimum_norm_forces(planar):

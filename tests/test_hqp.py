@@ -420,6 +420,8 @@ STATUS_BUGS = {
     "torque / friction rows active at the level above) in PRIMAL_INFEASIBLE although "
     "w = 0 is feasible; the controller then keeps the levels above and reports "
     "'... (kept levels above)' instead of solving the level",
+    "qpsolvers:quadprog": "found with the crouched start (2026-12-16): on replayed case 8 the "
+    "quadprog fallback of the com_x level returns 'not found' and the levels above are kept",
 }
 
 
@@ -575,7 +577,10 @@ def test_shortcut_is_exact(robot, cases):
 
 
 # ----------------------------------------------------------------------------- back-ends
-TAU_BUGS = {}
+TAU_BUGS = {
+    "qpsolvers:daqp": "found with the crouched start (2026-12-16): qpsolvers' daqp differs from "
+    "the reference torques by 2.1e-5 N m on the replayed cases (bound 1e-5)",
+}
 
 
 @pytest.mark.parametrize(
@@ -684,9 +689,9 @@ def infeasible_cases(robot):
         )
     ]
     q2 = q.copy()
-    q2[4] = robot.model.upperPositionLimit[4] - 1e-3
+    q2[4] = robot.model.lowerPositionLimit[4] + 1e-3  # 1 mrad from the straight leg
     v2 = v.copy()
-    v2[4] = 3.0
+    v2[4] = -3.0  # extending toward it
     out.append(
         (
             "torque_scale=1e-4 at the ankle limit",

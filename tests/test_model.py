@@ -31,9 +31,9 @@ def u(angle):
 def hand_leg_points(q, leg):
     """The paper's planar kinematics (RAVEN_SPEC.md), with the URDF's angle convention."""
     x, z, pitch, hip, ankle, toe = q
-    phi_upper = pitch - hip
-    phi_lower = phi_upper + math.pi - ankle
-    phi_toe = phi_lower + leg.theta3 + leg.toe_rest_offset + toe
+    phi_upper = pitch + hip
+    phi_lower = phi_upper + ankle
+    phi_toe = phi_lower + leg.theta3 + toe
     hip_p = np.array([x, 0.0, z])
     ankle_p = hip_p + leg.l1 * u(phi_upper)
     limb_end = ankle_p + leg.l2 * u(phi_lower)
@@ -145,17 +145,50 @@ def test_initial_pose_toes_on_the_ground(robot):
 
 
 def test_initial_pose_height_by_hand(planar):
-    """Hip height at q0 from the paper's chain: -(l1 sin pu + l2 sin pl + l3 sin(pl + theta3))."""
+    """Hip height at q0 from the paper's cumulative chain (pitch + hip, + ankle, + theta3)."""
     leg = planar.params.leg
-    phi_u = (10 - 135) * DEG
-    phi_l = phi_u + math.pi - 145 * DEG
-    assert phi_l == pytest.approx(-math.pi / 2)  # lower limb vertical
+    phi_u = (10 + 135) * DEG
+    phi_l = phi_u + 145 * DEG
+    assert math.degrees(phi_l) == pytest.approx(290.0)  # lower limb 70 deg below the horizontal
     z0 = -(
         leg.l1 * math.sin(phi_u) + leg.l2 * math.sin(phi_l) + leg.l3 * math.sin(phi_l + leg.theta3)
     )
-    # the URDF writes 10 significant digits: the model's geometry is exact to ~1e-10 m
-    assert planar.q0[1] == pytest.approx(z0, abs=1e-9)
+    assert planar.q0[1] == pytest.approx(z0, abs=1e-12)
     assert planar.q0[0] == 0.0
+
+
+def test_initial_pose_closes_at_360_deg_with_the_toe_flat(planar, robot3d):
+    """Table 2: 10 + 135 + 145 + 45 + 25 = 360 deg, the toe flat on the ground."""
+    for robot in (planar, robot3d):
+        data = robot.model.createData()
+        pin.framesForwardKinematics(robot.model, data, robot.q0)
+        for foot in robot.feet:
+            joint_point = data.oMf[foot.toe_joint_frame].translation
+            tip = data.oMf[foot.toe_tip_frame].translation
+            rot = data.oMf[foot.toe_tip_frame].rotation
+            assert abs(math.atan2(rot[2, 0], rot[0, 0])) < 1e-9
+            assert joint_point[2] == pytest.approx(0.0, abs=1e-12)
+            assert tip[2] == pytest.approx(0.0, abs=1e-12)
+    leg = planar.params.leg
+    closure = planar.q0[2] + planar.q0[3] + planar.q0[4] + leg.theta3 + planar.q0[5]
+    assert math.degrees(closure) == pytest.approx(360.0, abs=1e-12)
+
+
+def test_crouch_leaves_at_least_15_cm_of_stroke(planar):
+    """Hip-to-toe-joint distance: 0.065 m in the crouch, 0.257 m with the leg straight."""
+    data = planar.model.createData()
+
+    def hip_to_toe_joint(q):
+        pin.framesForwardKinematics(planar.model, data, q)
+        hip = data.oMf[planar.frame_id("base")].translation
+        return float(np.linalg.norm(data.oMf[planar.feet[0].toe_joint_frame].translation - hip))
+
+    crouch = hip_to_toe_joint(planar.q0)
+    q = planar.q0.copy()
+    q[4] = planar.model.lowerPositionLimit[4]  # straight leg
+    straight = hip_to_toe_joint(q)
+    assert crouch == pytest.approx(0.0649, abs=5e-4)
+    assert straight - crouch >= 0.15
 
 
 def test_3d_feet_mirror(robot3d, rng):
@@ -354,7 +387,7 @@ def test_state_validation_limits(robot):
     hip = robot.feet[0].hip_q
     q = robot.q0.copy()
     q[hip] = 0.0
-    with pytest.raises(rw.StateError, match="0.349066"):  # the hip's lower limit, 20 deg
+    with pytest.raises(rw.StateError, match="1.0472"):  # the hip's lower limit, 60 deg
         robot.check_configuration(q)
 
 

@@ -80,7 +80,6 @@ def test_unknowns_are_assumptions():
     for name in (
         "body.com_from_hip",
         "leg.ankle_spring_rest",
-        "leg.toe_rest_offset",
         "leg.toe_stop",
         "leg.hip_limits",
         "leg.ankle_limits",
@@ -92,6 +91,8 @@ def test_unknowns_are_assumptions():
     ):
         assert rows[name].origin == "assumption", name
         assert rows[name].note.strip(), name
+    # The cumulative reading puts the toe flat with no invented rest offset.
+    assert "leg.toe_rest_offset" not in rows
 
 
 def test_table_rows_cover_every_field():

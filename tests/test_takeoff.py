@@ -90,13 +90,18 @@ def test_hqp_takeoff_respects_every_limit(hqp_run):
     assert diag["relaxed_ticks"] == 0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="range-limited push-off: the model takes off at about "
-    "1.06 m/s (ankle straightens), not within 2 % of 2.5 m/s; see README",
-)
 def test_hqp_takeoff_speed_within_two_percent_of_commanded(hqp_run):
-    assert hqp_run.summary.takeoff_speed_mps == pytest.approx(2.5, rel=0.02)
+    """From the paper's crouch the push reaches the commanded 2.5 m/s within every limit."""
+    s = hqp_run.summary
+    assert s.takeoff_speed_mps == pytest.approx(2.5, rel=0.02)
+    assert abs(s.takeoff_pitch_rate_radps) <= 0.05
+    assert s.torque_limit_excess_Nm == pytest.approx(0.0, abs=1e-9)
+    assert s.joint_limit_excess_deg == pytest.approx(0.0, abs=1e-9)
+    lift = min(v for v in s.feet_liftoff_s.values() if v is not None)
+    assert not [e for e in hqp_run.log.events_of("slip") if e.time_s < lift]
+    assert s.commanded_direction_deg == pytest.approx(30.0)
+    assert abs(s.takeoff_direction_deg - s.commanded_direction_deg) < 5.0
+    assert s.push_com_travel_m > 0.15
 
 
 def test_nullspace_runs_and_reports_what_it_violates(nullspace_run):

@@ -9,9 +9,9 @@
   <material name="foot"><color rgba="0.2 0.5 0.8 1"/></material>
   <link name="base">
     <inertial>
-      <origin xyz="0.017 0 0.03" rpy="0 0 0"/>
+      <origin xyz="0.037 0 0.03" rpy="0 0 0"/>
       <mass value="0.5"/>
-      <inertia ixx="0.005498666667" ixy="0" ixz="0" iyy="0.009431173333" iyz="0" izz="0.0146668"/>
+      <inertia ixx="0.0054986666666666665" ixy="0" ixz="0" iyy="0.009431173333333332" iyz="0" izz="0.0146668"/>
     </inertial>
     <visual name="fuselage">
       <origin xyz="-0.03 0 0.03" rpy="0 0 0"/>
@@ -19,34 +19,34 @@
       <material name="body"/>
     </visual>
     <visual name="wings">
-      <origin xyz="-0.02 0 0.042" rpy="0 -0.1221730476 0"/>
+      <origin xyz="-0.02 0 0.042" rpy="0 -0.12217304763960307 0"/>
       <geometry><box size="0.18 1 0.006"/></geometry>
       <material name="wing"/>
     </visual>
     <visual name="tail_left">
-      <origin xyz="-0.28 0.09829824531 0.1428291724" rpy="0.6108652382 -0.01745329252 0"/>
-      <geometry><box size="0.18 0.24 0.004"/></geometry>
+      <origin xyz="-0.28 0.09829824531467903 0.14282917236212553" rpy="0.6108652381980153 -0.017453292519943295 0"/>
+      <geometry><box size="0.18 0.24000000000000002 0.004"/></geometry>
       <material name="wing"/>
     </visual>
     <visual name="tail_right">
-      <origin xyz="-0.28 -0.09829824531 0.1428291724" rpy="-0.6108652382 -0.01745329252 0"/>
-      <geometry><box size="0.18 0.24 0.004"/></geometry>
+      <origin xyz="-0.28 -0.09829824531467903 0.14282917236212553" rpy="-0.6108652381980153 -0.017453292519943295 0"/>
+      <geometry><box size="0.18 0.24000000000000002 0.004"/></geometry>
       <material name="wing"/>
     </visual>
     <visual name="propeller">
-      <origin xyz="0.23 0 0.042" rpy="0 1.448623279 0"/>
+      <origin xyz="0.23 0 0.042" rpy="0 1.4486232791552935 0"/>
       <geometry><cylinder radius="0.1016" length="0.004"/></geometry>
       <material name="propeller"/>
     </visual>
     <visual name="motor">
-      <origin xyz="0.21 0 0.042" rpy="0 1.570796327 0"/>
+      <origin xyz="0.21 0 0.042" rpy="0 1.5707963267948966 0"/>
       <geometry><cylinder radius="0.014" length="0.03"/></geometry>
       <material name="dark"/>
     </visual>
   </link>
   <link name="body_com"/>
   <joint name="body_com_fixed" type="fixed">
-    <origin xyz="0.017 0 0.03" rpy="0 0 0"/>
+    <origin xyz="0.037 0 0.03" rpy="0 0 0"/>
     <parent link="base"/>
     <child link="body_com"/>
   </joint>
@@ -78,8 +78,8 @@
     <origin xyz="0 0.04 0" rpy="0 0 0"/>
     <parent link="base"/>
     <child link="left_upper_limb"/>
-    <axis xyz="0 1 0"/>
-    <limit lower="0.3490658504" upper="3.839724354" effort="3.510929368" velocity="91.14395832"/>
+    <axis xyz="0 -1 0"/>
+    <limit lower="1.0471975511965976" upper="5.235987755982989" effort="3.5109293680408884" velocity="91.14395832422035"/>
   </joint>
   <link name="left_upper_limb">
     <inertial>
@@ -88,17 +88,17 @@
       <inertia ixx="1.875e-07" ixy="0" ixz="0" iyy="1.809375e-05" iyz="0" izz="1.809375e-05"/>
     </inertial>
     <visual name="left_upper_limb_rod">
-      <origin xyz="0.06 0 0" rpy="0 1.570796327 0"/>
+      <origin xyz="0.06 0 0" rpy="0 1.5707963267948966 0"/>
       <geometry><cylinder radius="0.005" length="0.12"/></geometry>
       <material name="limb"/>
     </visual>
   </link>
   <joint name="left_ankle" type="revolute">
-    <origin xyz="0.12 0 0" rpy="0 3.141592654 0"/>
+    <origin xyz="0.12 0 0" rpy="0 0 0"/>
     <parent link="left_upper_limb"/>
     <child link="left_lower_limb"/>
-    <axis xyz="0 1 0"/>
-    <limit lower="0.5235987756" upper="3.141592654" effort="3.510929368" velocity="91.14395832"/>
+    <axis xyz="0 -1 0"/>
+    <limit lower="0" upper="2.792526803190927" effort="3.5109293680408884" velocity="91.14395832422035"/>
   </joint>
   <link name="left_lower_limb">
     <inertial>
@@ -107,7 +107,7 @@
       <inertia ixx="1.875e-07" ixy="0" ixz="0" iyy="1.809375e-05" iyz="0" izz="1.809375e-05"/>
     </inertial>
     <visual name="left_lower_limb_rod">
-      <origin xyz="0.06 0 0" rpy="0 1.570796327 0"/>
+      <origin xyz="0.06 0 0" rpy="0 1.5707963267948966 0"/>
       <geometry><cylinder radius="0.005" length="0.12"/></geometry>
       <material name="limb"/>
     </visual>
@@ -119,34 +119,34 @@
   </joint>
   <link name="left_palm">
     <inertial>
-      <origin xyz="0.128131728 0 0.008131727984" rpy="0 -0.7853981634 0"/>
+      <origin xyz="0.1281317279836453 0 0.008131727983645295" rpy="0 -0.7853981633974483 0"/>
       <mass value="0.015"/>
-      <inertia ixx="7.5e-07" ixy="0" ixz="0" iyy="1.03625e-06" iyz="0" izz="1.03625e-06"/>
+      <inertia ixx="7.5e-07" ixy="0" ixz="0" iyy="1.0362499999999998e-06" iyz="0" izz="1.0362499999999998e-06"/>
     </inertial>
     <visual name="left_palm_plate">
-      <origin xyz="0.128131728 0 0.008131727984" rpy="0 -0.7853981634 0"/>
+      <origin xyz="0.1281317279836453 0 0.008131727983645295" rpy="0 -0.7853981633974483 0"/>
       <geometry><box size="0.033 0.03 0.004"/></geometry>
       <material name="foot"/>
     </visual>
   </link>
   <link name="left_back_claw"/>
   <joint name="left_back_claw_fixed" type="fixed">
-    <origin xyz="0.13 0 -0.01732050808" rpy="0 0 0"/>
+    <origin xyz="0.11315959713348663 0 -0.018793852415718168" rpy="0 0 0"/>
     <parent link="left_palm"/>
     <child link="left_back_claw"/>
   </joint>
   <joint name="left_toe" type="revolute">
-    <origin xyz="0.136263456 0 0.01626345597" rpy="0 -1.134464014 0"/>
+    <origin xyz="0.1362634559672906 0 0.01626345596729059" rpy="0 -0.7853981633974483 0"/>
     <parent link="left_palm"/>
     <child link="left_toe_segment"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-0.5235987756" upper="0.872664626" effort="0" velocity="1000"/>
+    <limit lower="-0.5235987755982988" upper="0.8726646259971648" effort="0" velocity="1000"/>
   </joint>
   <link name="left_toe_segment">
     <inertial>
       <origin xyz="0.03 0 0" rpy="0 0 0"/>
       <mass value="0.005"/>
-      <inertia ixx="6.25e-08" ixy="0" ixz="0" iyy="1.53125e-06" iyz="0" izz="1.53125e-06"/>
+      <inertia ixx="6.250000000000001e-08" ixy="0" ixz="0" iyy="1.53125e-06" iyz="0" izz="1.53125e-06"/>
     </inertial>
     <visual name="left_toe_segment_plate">
       <origin xyz="0.03 0 0" rpy="0 0 0"/>
@@ -176,8 +176,8 @@
     <origin xyz="0 -0.04 0" rpy="0 0 0"/>
     <parent link="base"/>
     <child link="right_upper_limb"/>
-    <axis xyz="0 1 0"/>
-    <limit lower="0.3490658504" upper="3.839724354" effort="3.510929368" velocity="91.14395832"/>
+    <axis xyz="0 -1 0"/>
+    <limit lower="1.0471975511965976" upper="5.235987755982989" effort="3.5109293680408884" velocity="91.14395832422035"/>
   </joint>
   <link name="right_upper_limb">
     <inertial>
@@ -186,17 +186,17 @@
       <inertia ixx="1.875e-07" ixy="0" ixz="0" iyy="1.809375e-05" iyz="0" izz="1.809375e-05"/>
     </inertial>
     <visual name="right_upper_limb_rod">
-      <origin xyz="0.06 0 0" rpy="0 1.570796327 0"/>
+      <origin xyz="0.06 0 0" rpy="0 1.5707963267948966 0"/>
       <geometry><cylinder radius="0.005" length="0.12"/></geometry>
       <material name="limb"/>
     </visual>
   </link>
   <joint name="right_ankle" type="revolute">
-    <origin xyz="0.12 0 0" rpy="0 3.141592654 0"/>
+    <origin xyz="0.12 0 0" rpy="0 0 0"/>
     <parent link="right_upper_limb"/>
     <child link="right_lower_limb"/>
-    <axis xyz="0 1 0"/>
-    <limit lower="0.5235987756" upper="3.141592654" effort="3.510929368" velocity="91.14395832"/>
+    <axis xyz="0 -1 0"/>
+    <limit lower="0" upper="2.792526803190927" effort="3.5109293680408884" velocity="91.14395832422035"/>
   </joint>
   <link name="right_lower_limb">
     <inertial>
@@ -205,7 +205,7 @@
       <inertia ixx="1.875e-07" ixy="0" ixz="0" iyy="1.809375e-05" iyz="0" izz="1.809375e-05"/>
     </inertial>
     <visual name="right_lower_limb_rod">
-      <origin xyz="0.06 0 0" rpy="0 1.570796327 0"/>
+      <origin xyz="0.06 0 0" rpy="0 1.5707963267948966 0"/>
       <geometry><cylinder radius="0.005" length="0.12"/></geometry>
       <material name="limb"/>
     </visual>
@@ -217,34 +217,34 @@
   </joint>
   <link name="right_palm">
     <inertial>
-      <origin xyz="0.128131728 0 0.008131727984" rpy="0 -0.7853981634 0"/>
+      <origin xyz="0.1281317279836453 0 0.008131727983645295" rpy="0 -0.7853981633974483 0"/>
       <mass value="0.015"/>
-      <inertia ixx="7.5e-07" ixy="0" ixz="0" iyy="1.03625e-06" iyz="0" izz="1.03625e-06"/>
+      <inertia ixx="7.5e-07" ixy="0" ixz="0" iyy="1.0362499999999998e-06" iyz="0" izz="1.0362499999999998e-06"/>
     </inertial>
     <visual name="right_palm_plate">
-      <origin xyz="0.128131728 0 0.008131727984" rpy="0 -0.7853981634 0"/>
+      <origin xyz="0.1281317279836453 0 0.008131727983645295" rpy="0 -0.7853981633974483 0"/>
       <geometry><box size="0.033 0.03 0.004"/></geometry>
       <material name="foot"/>
     </visual>
   </link>
   <link name="right_back_claw"/>
   <joint name="right_back_claw_fixed" type="fixed">
-    <origin xyz="0.13 0 -0.01732050808" rpy="0 0 0"/>
+    <origin xyz="0.11315959713348663 0 -0.018793852415718168" rpy="0 0 0"/>
     <parent link="right_palm"/>
     <child link="right_back_claw"/>
   </joint>
   <joint name="right_toe" type="revolute">
-    <origin xyz="0.136263456 0 0.01626345597" rpy="0 -1.134464014 0"/>
+    <origin xyz="0.1362634559672906 0 0.01626345596729059" rpy="0 -0.7853981633974483 0"/>
     <parent link="right_palm"/>
     <child link="right_toe_segment"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-0.5235987756" upper="0.872664626" effort="0" velocity="1000"/>
+    <limit lower="-0.5235987755982988" upper="0.8726646259971648" effort="0" velocity="1000"/>
   </joint>
   <link name="right_toe_segment">
     <inertial>
       <origin xyz="0.03 0 0" rpy="0 0 0"/>
       <mass value="0.005"/>
-      <inertia ixx="6.25e-08" ixy="0" ixz="0" iyy="1.53125e-06" iyz="0" izz="1.53125e-06"/>
+      <inertia ixx="6.250000000000001e-08" ixy="0" ixz="0" iyy="1.53125e-06" iyz="0" izz="1.53125e-06"/>
     </inertial>
     <visual name="right_toe_segment_plate">
       <origin xyz="0.03 0 0" rpy="0 0 0"/>
