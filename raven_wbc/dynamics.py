@@ -8,7 +8,7 @@ Equation of motion (ground-reaction sign convention, see :mod:`raven_wbc.contact
 
 with r the Baumgarte-corrected constraint acceleration. We solve the KKT system ourselves
 (sizes are tiny) and check its residual: Pinocchio's own contact solvers return NaN or huge
-opposing forces on rank-deficient stacks without raising (PITFALLS.md).
+opposing forces on rank-deficient stacks without raising.
 """
 
 from __future__ import annotations

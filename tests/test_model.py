@@ -29,7 +29,7 @@ def u(angle):
 
 
 def hand_leg_points(q, leg):
-    """The paper's planar kinematics (RAVEN_SPEC.md), with the URDF's angle convention."""
+    """The paper's planar constraint equations, with the cumulative angle convention."""
     x, z, pitch, hip, ankle, toe = q
     phi_upper = pitch + hip
     phi_lower = phi_upper + ankle

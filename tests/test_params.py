@@ -1,4 +1,4 @@
-"""Parameters: the paper's values (RAVEN_SPEC.md, Extended Data Table 2) and their bookkeeping."""
+"""Parameters: the paper's values (Extended Data Table 2) and their bookkeeping."""
 
 from __future__ import annotations
 
@@ -75,7 +75,7 @@ def test_design_mass_is_0_6_kg():
 
 
 def test_unknowns_are_assumptions():
-    """What the paper does not give (RAVEN_SPEC.md) must be marked as an assumption."""
+    """What the paper does not give must be marked as an assumption."""
     rows = table()
     for name in (
         "body.com_from_hip",

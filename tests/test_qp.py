@@ -277,7 +277,7 @@ def test_check_qp_rejects_shapes_and_asymmetry():
 
 
 def test_proxqp_itself_reports_solved_on_crossed_bounds():
-    """The pitfall check_qp exists for (PITFALLS.md): raw ProxQP 'solves' l > u."""
+    """The pitfall check_qp exists for: raw ProxQP 'solves' l > u."""
     qp = proxsuite.proxqp.dense.QP(2, 0, 1)
     qp.settings.eps_abs = 1e-9
     qp.settings.max_iter = 50  # unbounded, it iterates for ~30 s

@@ -178,7 +178,7 @@ def test_swinging_flight_keeps_the_centroidal_momentum_identity(robot, swinging_
 # --------------------------------------------------------------------------- 2. energy
 def test_energy_drift_of_a_conservative_flight_shrinks_linearly_with_dt(swinging_flights):
     """Springs + gravity only, no contact: |E(T) - E(0)| ~ dt (semi-implicit Euler with a
-    q-dependent M is first order in energy, PITFALLS.md)."""
+    q-dependent M is first order in energy)."""
     drift = {
         dt: abs(float(log.total_energy[-1] - log.total_energy[0]))
         for dt, log in swinging_flights.items()

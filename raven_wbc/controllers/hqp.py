@@ -17,8 +17,10 @@ so that every QP keeps its size across contact phases.
 The equalities are eliminated once per tick: their solution set is affine in the torques,
 ``x = x_p + Z_0 tau`` (the constrained forward dynamics as a function of tau: one solve with
 M, one with the Delassus matrix), so each level is a small QP in y = tau subject only to
-inequalities. This avoids re-imposing near-dependent equalities (PITFALLS.md, "strict
-hierarchies on ProxQP") and shrinks every QP to the number of motors.
+inequalities. This avoids re-imposing near-dependent equalities (on ProxQP, re-imposing a
+higher level's residuals as equalities returned points violating them, or hit max_iter,
+when tasks conflicted with active torque limits) and shrinks every QP to the number of
+motors.
 
 **Task levels**, in priority order: level k minimizes ``|| T_k y - t_k ||^2`` over the
 optimal set of the levels above. Because the objective is strictly convex in ``T_k y``, that

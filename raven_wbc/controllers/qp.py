@@ -4,10 +4,10 @@ Every level of the hierarchy is a QP
 
 .. math:: \\min_w \\tfrac12 w^T H w + g^T w \\quad \\text{s.t.} \\quad l \\le C w \\le u.
 
-ProxQP neither rejects ``l > u`` nor NaN (it reports SOLVED or MAX_ITER with garbage, see
-PITFALLS.md), so :func:`check_qp` validates every problem before it is solved and
-:class:`LevelSolution` carries the solver's status so the caller can refuse anything that is
-not solved.
+ProxQP neither rejects ``l > u`` nor NaN (it reports SOLVED or MAX_ITER with garbage:
+a row with l > u returns SOLVED with x = 0), so :func:`check_qp` validates every problem
+before it is solved and :class:`LevelSolution` carries the solver's status so the caller
+can refuse anything that is not solved.
 """
 
 from __future__ import annotations
