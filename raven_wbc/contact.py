@@ -38,7 +38,7 @@ import numpy as np
 import pinocchio as pin
 
 from raven_wbc.exceptions import UnknownNameError
-from raven_wbc.feet import Element, Foot
+from raven_wbc.feet import Element, Foot, JointStop
 from raven_wbc.model import RobotModel
 
 WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -148,9 +148,26 @@ class FootContact:
 
 
 class ContactState(NamedTuple):
-    """Contact state of all feet (one entry per :attr:`RobotModel.feet`)."""
+    """Contact state of all feet (one entry per :attr:`RobotModel.feet`) and the joint stops.
+
+    Attributes:
+        feet: each foot's contact.
+        limits: indices into :attr:`RobotModel.joint_stops` of the joint limits the joints
+            rest against (each a unilateral constraint row, like a foot's stop). The
+            simulator engages them; controllers plan without them (they bound the joint
+            accelerations themselves).
+    """
 
     feet: tuple[FootContact, ...]
+    limits: frozenset[int] = frozenset()
+
+    def with_feet(self, feet: tuple[FootContact, ...] | list[FootContact]) -> ContactState:
+        """A copy with other foot contacts (the joint stops kept)."""
+        return ContactState(tuple(feet), self.limits)
+
+    def without_limits(self) -> ContactState:
+        """The feet's contact alone (what a controller plans with)."""
+        return self if not self.limits else ContactState(self.feet)
 
     @property
     def phases(self) -> tuple[Phase, ...]:
@@ -271,13 +288,11 @@ def contact_constraints(
             err.append((pos - target)[rows_of])
             kinds.extend(RowKind(i, element, ax) for ax in axes_of)
         if S_ in fc.active and foot.stop is not None:
-            row = np.zeros((1, robot.nv))
-            row[0, foot.stop.v] = -1.0
-            blocks.append(row)
-            gblocks.append(row)
-            drift.append(np.zeros(1))
-            err.append(np.array([foot.stop.position - q[foot.stop.q]]))
+            _append_stop(robot, foot.stop, q, blocks, gblocks, drift, err)
             kinds.append(RowKind(i, S_, "stop"))
+    for i in sorted(state.limits):
+        _append_stop(robot, robot.joint_stops[i], q, blocks, gblocks, drift, err)
+        kinds.append(RowKind(i, Element.LIMIT, "limit"))
     m = len(kinds)
     if m == 0:
         empty = np.zeros((0, robot.nv))
@@ -298,7 +313,9 @@ def contact_constraints(
     key = (tuple(kinds), mu)
     cached = cache.get(key) if cache is not None else None
     if cached is None:
-        normal = np.array([k for k, r in enumerate(kinds) if r.axis in ("z", "stop")], dtype=int)
+        normal = np.array(
+            [k for k, r in enumerate(kinds) if r.axis in ("z", "stop", "limit")], dtype=int
+        )
         pyramid = friction_pyramid(kinds, mu, len(state.feet))
         cached = (key[0], normal, pyramid)
         if cache is not None:
@@ -306,6 +323,24 @@ def contact_constraints(
     return ContactConstraints(
         jacobian, drift_v, jacobian @ v, err_v, cached[0], cached[1], cached[2], force_map
     )
+
+
+def _append_stop(
+    robot: RobotModel,
+    stop: JointStop,
+    q: np.ndarray,
+    blocks: list[np.ndarray],
+    gblocks: list[np.ndarray],
+    drift: list[np.ndarray],
+    err: list[np.ndarray],
+) -> None:
+    """One row holding a joint at its stop; its force (>= 0) pushes the joint back inside."""
+    row = np.zeros((1, robot.nv))
+    row[0, stop.v] = -float(stop.side)
+    blocks.append(row)
+    gblocks.append(row)
+    drift.append(np.zeros(1))
+    err.append(np.array([-stop.excess(q[stop.q])]))
 
 
 def _line_selection(data: pin.Data, foot: Foot) -> _Selection:

@@ -267,7 +267,7 @@ def unilateral_dynamics(
     """
     released: list[tuple[int, Element, float]] = []
     mu = robot.friction_coefficient if mu is None else mu
-    for _ in range(5 * len(state.feet) + 1):
+    for _ in range(5 * len(state.feet) + len(state.limits) + 1):
         cons = contact_constraints(robot, data, q, v, state, mu, cache)
         result = constrained_dynamics(robot, terms, cons, generalized_force, baumgarte=baumgarte)
         if cons.normal_rows.size == 0:
@@ -283,13 +283,16 @@ def unilateral_dynamics(
             feet = list(state.feet)
             for foot, direction in slipping:
                 feet[foot] = feet[foot].sliding_along(direction)
-            state = ContactState(tuple(feet))
+            state = state.with_feet(feet)
             continue
         foot, element = worst
-        fc = state.feet[foot]
-        feet = list(state.feet)
-        feet[foot] = fc.with_active(fc.active - {element}, {})
-        state = ContactState(tuple(feet))
+        if element is Element.LIMIT:  # ``foot`` is the joint stop's index
+            state = ContactState(state.feet, state.limits - {foot})
+        else:
+            fc = state.feet[foot]
+            feet = list(state.feet)
+            feet[foot] = fc.with_active(fc.active - {element}, {})
+            state = state.with_feet(feet)
         released.append((foot, element, unilateral[worst]))
     raise DynamicsError("contact active-set iteration did not settle")
 

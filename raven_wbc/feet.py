@@ -3,7 +3,7 @@
 A foot has one or two ground-contact *points* (frames), each a contact :class:`Element`:
 
 * RAVEN's toe: ``JOINT_POINT`` (the toe joint) and ``TIP`` (the toe tip), plus the ``STOP`` of
-  its passive toe joint;
+  its passive toe joint (the toe's maximum deflection, where the foot starts to pivot);
 * a point foot (solo12, bolt): one point, its ``TIP``;
 * a line foot (a biped's sole seen as its heel-toe line): ``JOINT_POINT`` = heel, ``TIP`` = toe.
 
@@ -22,21 +22,44 @@ class Element(str, Enum):
     JOINT_POINT = "joint_point"
     TIP = "tip"
     STOP = "stop"
+    LIMIT = "limit"
+    """A joint's position limit reached (not a foot's: :attr:`RobotModel.joint_stops`)."""
 
 
 @dataclass(frozen=True)
 class JointStop:
-    """A one-sided stop on a joint coordinate: ``q <= position``, pushed back when reached.
+    """A one-sided stop on a joint coordinate, pushed back when reached.
+
+    ``side = +1`` is an upper stop (``q <= position``), ``side = -1`` a lower one
+    (``q >= position``).
 
     Attributes:
         q: index of the coordinate in q.
         v: index of its rate in v.
-        position: the stop (rad).
+        position: the stop (rad, or m for a prismatic joint).
+        side: +1 (upper) or -1 (lower).
+        joint: the joint's name (for events; may be empty).
     """
 
     q: int
     v: int
     position: float
+    side: int = 1
+    joint: str = ""
+
+    def excess(self, q: float) -> float:
+        """How far ``q`` (the coordinate's value) is beyond the stop; <= 0 inside."""
+        return self.side * (q - self.position)
+
+    @property
+    def label(self) -> str:
+        """``"upper"`` or ``"lower"``."""
+        return "upper" if self.side > 0 else "lower"
+
+    @property
+    def name(self) -> str:
+        """``"<joint>.<upper|lower>"``, e.g. ``"ankle.lower"`` (the element of its events)."""
+        return f"{self.joint}.{self.label}"
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -132,6 +132,25 @@ class RobotModel:
             base_frame = "root_joint" if "root_joint" in self._frame_ids else model.frames[0].name
         self.frame_id(base_frame)
         self.base_frame = base_frame
+        self.joint_stops = self._joint_stops()
+        """Every finite position limit of a one-dof joint as a :class:`JointStop` (both sides),
+        except the feet's own stops: the simulator makes them unilateral constraints."""
+
+    def _joint_stops(self) -> tuple[JointStop, ...]:
+        model = self.model
+        own = {(f.stop.q, f.stop.side) for f in self.feet if f.stop is not None}
+        stops = []
+        for j in range(1, model.njoints):
+            if model.nqs[j] != 1 or model.nvs[j] != 1:
+                continue
+            iq, iv = model.idx_qs[j], model.idx_vs[j]
+            for side, bound in (
+                (-1, model.lowerPositionLimit[iq]),
+                (1, model.upperPositionLimit[iq]),
+            ):
+                if math.isfinite(bound) and (iq, side) not in own:
+                    stops.append(JointStop(iq, iv, float(bound), side, model.names[j]))
+        return tuple(stops)
 
     def _limits(self, given: np.ndarray | None, default: np.ndarray, label: str) -> np.ndarray:
         na = len(self.actuated_v)

@@ -30,7 +30,9 @@ class TakeoffSummary:
     -y), roll about x, yaw about z (0 in the planar model). ``feet_liftoff_s`` is when each
     foot last left the ground before the take-off instant and ``first_foot_off`` the foot
     that left first (``both`` within 1 ms). Excesses (torque envelope, joint limits) count up
-    to the take-off; ``joint_limit_excess_run_deg`` over the whole run, flight included.
+    to the take-off; ``joint_limit_excess_run_deg`` over the whole run, flight included (the
+    simulator's joint stops keep both at the level of their drift correction).
+    ``joint_stop_events`` counts the joints hitting one of their stops.
     """
 
     scenario: str
@@ -59,6 +61,7 @@ class TakeoffSummary:
     max_friction_ratio: float
     friction_coefficient: float
     slip_events: int
+    joint_stop_events: int
     energy_out_J: float
     energy_in_J: float
     efficiency: float
@@ -253,6 +256,7 @@ def summarize(
         max_friction_ratio=max_ratio,
         friction_coefficient=mu,
         slip_events=len(log.events_of("slip")),
+        joint_stop_events=len(log.events_of("limit_engaged")),
         energy_out_J=float(e_out),
         energy_in_J=e_in,
         efficiency=float(e_out / e_in) if e_in > 0 else float("nan"),

@@ -152,7 +152,7 @@ def newton_residuals(robot, log) -> np.ndarray:
 @pytest.mark.parametrize("frame", ["body_com", "base", "left_toe_tip"])
 def test_push_changes_momentum_by_force_times_duration(raven3d, frame):
     log = free_fall(raven3d, [ExternalPush(frame, FORCE, START, DURATION)])
-    assert not log.events  # no contact ever
+    assert not [e for e in log.events if not e.kind.startswith("limit_")]  # no contact ever
     assert np.abs(log.tau_applied).max() == 0.0
     assert np.abs(log.thrust_world).max() == 0.0
     force = np.array(FORCE)

@@ -20,7 +20,16 @@ from raven_wbc.sim.log import SERIES
 from raven_wbc.sim.scenario import Scenario
 from raven_wbc.takeoff import run_takeoff
 
-EVENT_KINDS = {"touchdown", "liftoff", "takeoff", "stop_engaged", "stop_released", "slip"}
+EVENT_KINDS = {
+    "touchdown",
+    "liftoff",
+    "takeoff",
+    "stop_engaged",
+    "stop_released",
+    "slip",
+    "limit_engaged",
+    "limit_released",
+}
 PHASE_NAMES = {p.value for p in Phase}
 WALL_CLOCK_META = {"wall_time_s", "control_step_us"}
 
@@ -239,6 +248,9 @@ def test_passive_drop_events_are_well_formed(drop):
         assert isinstance(e.rule, str) and len(e.rule) > 5, e
         if e.kind == "takeoff":
             assert e.rule == "last ground contact released"
+            continue
+        if e.kind.startswith("limit_"):  # a joint stop, not a foot
+            assert e.foot == "" and e.element in {s.name for s in drop.robot.joint_stops}, e
             continue
         assert e.foot == "leg", e
         assert e.phase_before in PHASE_NAMES and e.phase_after in PHASE_NAMES, e

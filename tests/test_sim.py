@@ -107,9 +107,9 @@ def test_rigid_ballistic_flight_is_the_exact_semi_implicit_euler_parabola(robot)
     q0 = robot.configuration(0.0, 1.0, p.initial.pitch, p.initial.hip, p.leg.ankle_spring_rest, 0.0)
     v0 = robot.velocity(q0, 0.8, 1.5, 0.0, 0.0, 0.0, 0.0)
     dt = 1e-3
-    log = Simulator(
+    log = Simulator(  # the ankle rests at its spring rest, which is its straight-leg stop
         robot,
-        SimSettings(dt=dt, control_period=dt, duration=0.3, aero=False),
+        SimSettings(dt=dt, control_period=dt, duration=0.3, aero=False, joint_stops=False),
         controller=ZeroTorque(robot),
     ).run(q0, v0, initial_contact(robot, q0, "FLIGHT"))
     k = np.arange(len(log))
@@ -141,7 +141,11 @@ def swinging_flights(robot):
     v0 = robot.velocity(q0, 0.8, 1.5, 0.0, 0.0, 0.0, 0.0)
     logs = {}
     for dt in (2e-4, 1e-4, 5e-5):
-        settings = SimSettings(dt=dt, control_period=20 * dt, duration=0.2, aero=False)
+        # The integrator on a conservative motion: the swing passes the ankle's straight-leg
+        # stop, whose plastic impact would dissipate energy, so the stops are off here.
+        settings = SimSettings(
+            dt=dt, control_period=20 * dt, duration=0.2, aero=False, joint_stops=False
+        )
         logs[dt] = Simulator(robot, settings, controller=ZeroTorque(robot)).run(q0, v0, contact0)
     return logs
 

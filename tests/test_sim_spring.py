@@ -38,7 +38,10 @@ def spring_modes(robot, q0):
 def oscillate(robot, q0, mode, omega, dt, periods=1.0, amplitude=1e-6):
     v0 = amplitude * mode
     duration = periods * 2 * np.pi / omega
-    settings = SimSettings(dt=dt, control_period=dt, duration=duration, aero=False)
+    # An oscillation about the ankle spring's rest, the straight-leg stop: stops off.
+    settings = SimSettings(
+        dt=dt, control_period=dt, duration=duration, aero=False, joint_stops=False
+    )
     log = Simulator(robot, settings).run(q0, v0, initial_contact(robot, q0, "FLIGHT"))
     expected = q0[None, :] + amplitude * np.outer(np.sin(omega * log.t), mode) / omega
     error = np.abs(log.q - expected).max()

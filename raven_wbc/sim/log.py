@@ -25,9 +25,11 @@ class Event:
     Attributes:
         time_s: time of the event (s), interpolated inside the integration step.
         kind: ``takeoff``, ``touchdown``, ``liftoff``, ``stop_engaged``, ``stop_released``,
-            ``slip`` or ``phase``.
-        foot: foot name (``leg`` planar, ``left``/``right`` in 3D), or ``""``.
-        element: contact element concerned, or ``""``.
+            ``limit_engaged``, ``limit_released``, ``slip`` or ``phase``.
+        foot: foot name (``leg`` planar, ``left``/``right`` in 3D), or ``""`` (take-off,
+            joint limits).
+        element: contact element concerned, the joint stop (``ankle.lower``) of a
+            ``limit_`` event, or ``""``.
         rule: the rule that fired, in words (e.g. ``normal force crossed zero``).
         phase_before: the foot's phase before the event.
         phase_after: the foot's phase after.
@@ -54,6 +56,7 @@ SERIES = (
     "tau_command",
     "tau_applied",
     "contact_forces",
+    "limit_forces",
     "phase_codes",
     "kinetic_energy",
     "potential_energy",
@@ -84,6 +87,8 @@ class SimLog:
         contact_forces: per foot, the forces of (joint point x, y, z, tip x, y, z, stop)
             (N, 7 n_feet), world axes; zero where an element is inactive. A sliding point's
             x, y hold its Coulomb friction, mu f_n along the friction direction.
+        limit_forces: reaction of each joint stop (N, len(robot.joint_stops)), N m (N for a
+            prismatic joint); zero while the joint is inside its limits.
         phase_codes: per foot, the index of its phase in ``phase_names`` (N, n_feet).
         kinetic_energy, potential_energy, spring_energy: (N,), J.
         com, com_velocity: centre of mass position and velocity (N, 3).
@@ -104,6 +109,7 @@ class SimLog:
     tau_command: np.ndarray
     tau_applied: np.ndarray
     contact_forces: np.ndarray
+    limit_forces: np.ndarray
     phase_codes: np.ndarray
     kinetic_energy: np.ndarray
     potential_energy: np.ndarray

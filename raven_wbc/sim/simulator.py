@@ -79,6 +79,9 @@ class SimSettings:
             its latest lift-off; None runs the whole duration.
         log_every: log one integration step in this many.
         progress: print a progress bar on stderr.
+        joint_stops: the joints' position limits are physical stops (unilateral constraints
+            with a plastic impact, :attr:`RobotModel.joint_stops`); False lets joints pass
+            them (only for studying the integrator on conservative motions).
     """
 
     dt: float = 5e-4
@@ -90,6 +93,7 @@ class SimSettings:
     stop_after_takeoff: float | None = None
     log_every: int = 1
     progress: bool = False
+    joint_stops: bool = True
 
     def __post_init__(self) -> None:
         for name in ("dt", "control_period", "duration"):
@@ -273,7 +277,7 @@ class Simulator:
             else:
                 feet[i] = fc.sliding_along(-vel / speed)
             changed = True
-        return ContactState(tuple(feet)) if changed else state
+        return state.with_feet(feet) if changed else state
 
     def _activate(
         self,
@@ -284,8 +288,13 @@ class Simulator:
         prev: dict[tuple[int, Element], float],
         prev_toe: list[float],
         events: list[Event],
+        q_prev: np.ndarray,
     ) -> tuple[np.ndarray, ContactState]:
-        """Engage points that crossed the ground and stops that were crossed; impact map."""
+        """Engage points that crossed the ground and stops that were crossed; impact map.
+
+        A joint that crossed one of its position limits moving outward engages that joint
+        stop (:attr:`RobotModel.joint_stops`) the same way: a plastic impact stops it.
+        """
         robot, model, data = self.robot, self.robot.model, self.data
         pin.forwardKinematics(model, data, q, v)
         pin.updateFramePlacements(model, data)
@@ -333,9 +342,28 @@ class Simulator:
                 )
             if add:
                 new_feet[i] = fc.with_active(fc.active | add, anchors)
-        if not fired:
+        limits = set(state.limits)
+        limit_events: list[Event] = []
+        for j, stop in enumerate(robot.joint_stops if self.settings.joint_stops else ()):
+            beyond = stop.excess(q[stop.q])
+            if j in limits or beyond <= 0.0 or stop.side * v[stop.v] <= 0.0:
+                continue
+            before = stop.excess(q_prev[stop.q])
+            frac = min(max(-before / (beyond - before), 0.0), 1.0) if before < 0 else 1.0
+            limits.add(j)
+            q[stop.q] = stop.position  # project onto the stop: no run passes a limit
+            limit_events.append(
+                Event(
+                    float(t - dt + frac * dt),
+                    "limit_engaged",
+                    "",
+                    stop.name,
+                    "joint crossed its position limit moving outward",
+                )
+            )
+        if not fired and not limit_events:
             return v, state
-        new_state = ContactState(tuple(new_feet))
+        new_state = ContactState(tuple(new_feet), frozenset(limits))
         # Plastic impact with the new active set. First let a foot slide if sticking needs a
         # tangential impulse outside the friction cone (a sliding toe that touches down must
         # not be dropped for the pull its sticking impact would need), then release elements
@@ -355,7 +383,7 @@ class Simulator:
                     feet[i] = fc.sliding_along(ft / norm)
                     changed = True
             if changed:
-                new_state = ContactState(tuple(feet))
+                new_state = new_state.with_feet(feet)
                 continue
             pulling = [
                 (impulses[k], cons.kinds[k]) for k in cons.normal_rows if impulses[k] < -1e-12
@@ -363,12 +391,16 @@ class Simulator:
             if not pulling:
                 break
             _, kind = min(pulling, key=lambda p: p[0])
+            if kind.element is Element.LIMIT:
+                new_state = ContactState(new_state.feet, new_state.limits - {kind.foot})
+                continue
             fc = new_state.feet[kind.foot]
             feet = list(new_state.feet)
             feet[kind.foot] = fc.with_active(fc.active - {kind.element}, {})
-            new_state = ContactState(tuple(feet))
+            new_state = new_state.with_feet(feet)
         else:
             raise SimulationError("impact active set did not settle")
+        events.extend(limit_events)
         for ev in fired:
             foot_index = [f.name for f in robot.feet].index(ev.foot)
             events.append(
@@ -420,7 +452,7 @@ class Simulator:
             if k % s.steps_per_tick == 0:
                 if self.controller is not None:
                     tic = time.perf_counter()
-                    command = self.controller.compute(RobotState(q, v, state), t)
+                    command = self.controller.compute(RobotState(q, v, state.without_limits()), t)
                     control_us.append((time.perf_counter() - tic) * 1e6)
                     tau_cmd = robot.check_torque(command.tau, name="controller tau")
             terms = compute_terms(robot, self.data, q, v)
@@ -462,6 +494,19 @@ class Simulator:
             for foot_i, element, reaction in released:
                 f_prev = prev_force.get((foot_i, element), 0.0)
                 frac = min(max(f_prev / (f_prev - reaction), 0.0), 1.0) if f_prev > 0.0 else 0.0
+                if element is Element.LIMIT:
+                    stop = robot.joint_stops[foot_i]
+                    engaged = max((e.time_s for e in events if e.element == stop.name), default=0.0)
+                    events.append(
+                        Event(
+                            max(t - s.dt + frac * s.dt, engaged, 0.0),
+                            "limit_released",
+                            "",
+                            stop.name,
+                            "joint stop reaction crossed zero",
+                        )
+                    )
+                    continue
                 kind = "stop_released" if element is Element.STOP else "liftoff"
                 rule = (
                     "stop torque crossed zero"
@@ -488,7 +533,7 @@ class Simulator:
             prev_force = {
                 (kd.foot, kd.element): float(result.forces[j])
                 for j, kd in enumerate(cons.kinds)
-                if kd.axis in ("z", "stop")
+                if kd.axis in ("z", "stop", "limit")
             }
             if was_in_contact and not state.in_contact:
                 lifts = [e.time_s for e in events[-len(released) :] if e.kind == "liftoff"]
@@ -510,7 +555,11 @@ class Simulator:
                     )
             if k % s.log_every == 0:
                 forces = np.zeros(7 * len(robot.feet))
+                limit_forces = np.zeros(len(robot.joint_stops))
                 for j, kd in enumerate(cons.kinds):
+                    if kd.element is Element.LIMIT:
+                        limit_forces[kd.foot] = result.forces[j]
+                        continue
                     forces[7 * kd.foot + _FORCE_SLOTS[(kd.element, kd.axis)]] = result.forces[j]
                     direction = state.feet[kd.foot].friction_direction
                     if kd.axis == "z" and direction is not None:  # a sliding point's friction
@@ -527,6 +576,7 @@ class Simulator:
                     tau_command=tau_cmd.copy(),
                     tau_applied=tau,
                     contact_forces=forces,
+                    limit_forces=limit_forces,
                     phase_codes=np.array([_PHASE_CODE[f.phase] for f in state.feet]),
                     kinetic_energy=float(self.data.kinetic_energy),
                     potential_energy=float(self.data.potential_energy),
@@ -551,8 +601,9 @@ class Simulator:
             ):
                 break
             v = v + s.dt * result.acceleration
+            q_prev = q
             q = pin.integrate(robot.model, q, s.dt * v)
-            v, state = self._activate(q, v, state, t + s.dt, heights, prev_toe, events)
+            v, state = self._activate(q, v, state, t + s.dt, heights, prev_toe, events, q_prev)
             if s.progress and k % max(1, n_steps // 50) == 0:
                 _progress(k / n_steps, time.perf_counter() - started)
         if s.progress:
