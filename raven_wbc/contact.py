@@ -37,7 +37,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from raven_wbc.exceptions import UnknownNameError
+from raven_wbc.exceptions import StateError, UnknownNameError
 from raven_wbc.feet import Element, Foot, JointStop
 from raven_wbc.model import RobotModel
 
@@ -165,9 +165,11 @@ class ContactState(NamedTuple):
         """A copy with other foot contacts (the joint stops kept)."""
         return ContactState(tuple(feet), self.limits)
 
-    def without_limits(self) -> ContactState:
-        """The feet's contact alone (what a controller plans with)."""
-        return self if not self.limits else ContactState(self.feet)
+    def for_controller(self, n_feet: int) -> ContactState:
+        """The feet's contact alone (what a controller plans with): no joint stops, no body."""
+        if not self.limits and len(self.feet) == n_feet:
+            return self
+        return ContactState(self.feet[:n_feet])
 
     @property
     def phases(self) -> tuple[Phase, ...]:
@@ -259,7 +261,7 @@ def contact_constraints(
     kinds: list[RowKind] = []
     planar = robot.kind == "planar"
     model = robot.model
-    for i, (foot, fc) in enumerate(zip(robot.feet, state.feet, strict=True)):
+    for i, (foot, fc) in enumerate(zip(_groups(robot, state), state.feet, strict=True)):
         sliding = fc.friction_direction is not None
         for element, fid in foot.points:
             if element not in fc.active:
@@ -323,6 +325,80 @@ def contact_constraints(
     return ContactConstraints(
         jacobian, drift_v, jacobian @ v, err_v, cached[0], cached[1], cached[2], force_map
     )
+
+
+def _groups(robot: RobotModel, state: ContactState) -> tuple[Foot, ...]:
+    """The contact groups ``state`` describes: the feet, or the feet and the body contacts."""
+    n = len(state.feet)
+    if n == len(robot.feet):
+        return tuple(robot.feet)
+    if n == len(robot.contact_groups):
+        return robot.contact_groups
+    raise UnknownNameError(
+        "contact state size",
+        str(n),
+        [str(len(robot.feet)), str(len(robot.contact_groups))],
+    )
+
+
+GROUND_TOLERANCE = 1e-4
+"""How far (m) a point may be from the ground and still count as on it at the start."""
+
+
+def with_body_contacts(robot: RobotModel, state: ContactState, q: np.ndarray) -> ContactState:
+    """``state`` (feet only) extended with the body contacts, checked against ``q``.
+
+    A body point within :data:`GROUND_TOLERANCE` of the ground at ``q`` starts resting on it
+    (the tail of a robot standing on its tail); the body's ground is the lowest of the
+    feet's grounds.
+
+    Raises:
+        StateError: a point of the robot is under the ground, or a foot said to touch the
+            ground is above it: a start no real robot can be in.
+    """
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    for foot, fc in zip(robot.feet, state.feet[: len(robot.feet)], strict=True):
+        for element, fid in foot.points:
+            z = float(data.oMf[fid].translation[2]) - fc.ground_height
+            if z < -GROUND_TOLERANCE:
+                raise StateError(
+                    "q0",
+                    f"foot {foot.name!r} {element.value} is {-z:.4g} m under its ground: "
+                    "an impossible start (put the feet on the ground, e.g. [initial] height "
+                    ">= 0)",
+                )
+            if element in fc.active and z > GROUND_TOLERANCE:
+                raise StateError(
+                    "q0",
+                    f"foot {foot.name!r} {element.value} is in contact ({fc.phase.value}) but "
+                    f"{z:.4g} m above its ground: use phase FLIGHT or height 0",
+                )
+    if len(state.feet) == len(robot.contact_groups):
+        return state
+    ground = min((f.ground_height for f in state.feet), default=0.0)
+    body = []
+    for group in robot.body_contacts:
+        fid = group.points[0][1]
+        position = data.oMf[fid].translation.copy()
+        z = float(position[2]) - ground
+        if z < -GROUND_TOLERANCE:
+            raise StateError(
+                "q0",
+                f"body point {group.name!r} is {-z:.4g} m under the ground: an impossible "
+                "start (lower the pitch, raise the robot, or let the body rest on the ground)",
+            )
+        if z <= GROUND_TOLERANCE:
+            position[2] = ground
+            body.append(FootContact(frozenset({T_}), {T_: position}, ground))
+        else:
+            body.append(FootContact(ground_height=ground))
+    return ContactState((*state.feet, *body), state.limits)
+
+
+def feet_in_contact(robot: RobotModel, state: ContactState) -> bool:
+    """True if a foot (not the body) touches the ground."""
+    return any(f.active & {J_, T_} for f in state.feet[: len(robot.feet)])
 
 
 def _append_stop(

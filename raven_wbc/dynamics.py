@@ -144,7 +144,7 @@ def solve_delassus(delassus: np.ndarray, rhs: np.ndarray, *, symmetric: bool) ->
         chol = eigenpy.LLT(delassus)
         if chol.info() == eigenpy.ComputationInfo.Success:
             pivots = np.diag(np.asarray(chol.matrixL())) ** 2
-            if pivots.min() > 1e-8 * pivots.max():  # clearly regular: no SVD needed
+            if pivots.min() > 1e-6 * pivots.max():  # clearly regular: no SVD needed
                 sol = np.asarray(chol.solve(rhs)).reshape(rhs.shape)
                 return DelassusSolution(sol, np.zeros_like(rhs), False)
     forces, inconsistent, basis = minimum_norm_solve(delassus, rhs)

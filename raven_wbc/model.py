@@ -29,7 +29,19 @@ from raven_wbc.urdf import LEG_SIDES, raven_urdf
 
 KINDS = ("planar", "3d")
 LEG_JOINTS = ("hip", "ankle", "toe")
-BODY_FRAMES = ("base", "body_com", "wing_force_point", "tail_force_point", "thrust_point")
+BODY_FRAMES = (
+    "base",
+    "body_com",
+    "wing_force_point",
+    "tail_force_point",
+    "thrust_point",
+    "tail_tip",
+    "nose",
+    "nose_top",
+    "fin_tip",
+)
+BODY_CONTACTS = ("tail_tip", "nose", "nose_top", "fin_tip")
+"""RAVEN's body points that can touch the ground (simulator body contacts)."""
 LEG_FRAMES = ("hip_point", "hip", "ankle", "toe", "toe_joint_point", "toe_tip", "back_claw")
 
 
@@ -58,6 +70,9 @@ class RobotModel:
         visual_model: ``pin.GeometryModel`` of the visual meshes for meshcat (None: none).
         base_frame: the base's frame (orientation tasks, pushes); default ``root_joint`` if
             the model has it, else the world frame (a fixed-base model).
+        body_contacts: points of the body that can touch the ground (each a one-point
+            :class:`Foot`): the simulator makes them frictional unilateral contacts like
+            the feet's; controllers plan with the feet only.
 
     Raises:
         ModelError: inconsistent sizes, unknown joint names, bad limits.
@@ -80,6 +95,7 @@ class RobotModel:
         torque_scale: dict[str, float] | None = None,
         visual_model: pin.GeometryModel | None = None,
         base_frame: str | None = None,
+        body_contacts: Sequence[Foot] = (),
     ) -> None:
         self.name = name
         self.kind = kind
@@ -132,6 +148,9 @@ class RobotModel:
             base_frame = "root_joint" if "root_joint" in self._frame_ids else model.frames[0].name
         self.frame_id(base_frame)
         self.base_frame = base_frame
+        self.body_contacts: tuple[Foot, ...] = tuple(body_contacts)
+        self.contact_groups: tuple[Foot, ...] = (*self.feet, *self.body_contacts)
+        """The feet, then the body contacts: the simulator's contact state has one entry each."""
         self.joint_stops = self._joint_stops()
         """Every finite position limit of a one-dof joint as a :class:`JointStop` (both sides),
         except the feet's own stops: the simulator makes them unilateral constraints."""
@@ -346,8 +365,19 @@ class RavenModel(RobotModel):
             leg_multiplicity=multiplicity,
             torque_scale=torque_scale,
             base_frame="base",
+            body_contacts=[
+                Foot(name=name, points=((Element.TIP, self._first_frame(model, name)),))
+                for name in BODY_CONTACTS
+            ],
         )
         self.feet = feet
+
+    @staticmethod
+    def _first_frame(model: pin.Model, name: str) -> int:
+        for i, frame in enumerate(model.frames):
+            if frame.name == name:
+                return i
+        raise FrameNotFoundError(name, [f.name for f in model.frames])
 
     # ------------------------------------------------------------------ configurations
     def configuration(

@@ -90,6 +90,25 @@ class BodyParams:
     hip_lateral_offset: float = assumed(
         0.04, "legs 8 cm apart, about the fuselage width (3D model only)", "m"
     )
+    tail_contact: tuple[float, float] = assumed(
+        (-0.28, 0.0),
+        "where the tail touches the ground: the fuselage's rear bottom corner under the tail "
+        "force point (the V-tail surfaces sit above it, at 0.074 m); 5 mm above the ground in "
+        "the paper's crouch",
+        "m, body frame (x, z)",
+    )
+    nose_contact: tuple[float, float] = assumed(
+        (0.22, 0.0), "the fuselage's front bottom corner under the propeller", "m, body frame"
+    )
+    nose_top_contact: tuple[float, float] = assumed(
+        (0.22, 0.06), "the fuselage's front top corner (fuselage 6 cm high)", "m, body frame"
+    )
+    fin_contact: tuple[float, float] = assumed(
+        (-0.28, 0.21),
+        "the V-tail tips (0.24 m panels at 35 deg dihedral above the tail force point): with "
+        "the four points above, the body's outline in the sagittal plane",
+        "m, body frame (x, z)",
+    )
 
 
 @dataclass(frozen=True)

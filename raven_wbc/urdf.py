@@ -186,6 +186,13 @@ def _body(params: RavenParams) -> str:
     out.append(_fixed_frame("wing_force_point", "base", (wing_x, 0.0, wing_z)))
     out.append(_fixed_frame("tail_force_point", "base", (tail_x, 0.0, tail_z)))
     out.append(_fixed_frame("thrust_point", "base", (tx, 0.0, tz)))
+    # Body points that can touch the ground (the simulator's body contacts).
+    out.append(_fixed_frame("tail_tip", "base", (b.tail_contact[0], 0.0, b.tail_contact[1])))
+    out.append(_fixed_frame("nose", "base", (b.nose_contact[0], 0.0, b.nose_contact[1])))
+    out.append(
+        _fixed_frame("nose_top", "base", (b.nose_top_contact[0], 0.0, b.nose_top_contact[1]))
+    )
+    out.append(_fixed_frame("fin_tip", "base", (b.fin_contact[0], 0.0, b.fin_contact[1])))
     return "".join(out)
 
 

@@ -252,14 +252,14 @@ def test_passive_drop_events_are_well_formed(drop):
         if e.kind.startswith("limit_"):  # a joint stop, not a foot
             assert e.foot == "" and e.element in {s.name for s in drop.robot.joint_stops}, e
             continue
-        assert e.foot == "leg", e
+        assert e.foot in {g.name for g in drop.robot.contact_groups}, e  # a foot, tail or nose
         assert e.phase_before in PHASE_NAMES and e.phase_after in PHASE_NAMES, e
     for e in log.events_of("touchdown"):
         assert e.rule == "point crossed the ground moving down"
         assert e.element in ("joint_point", "tip")
         assert Element(e.element) not in Phase(e.phase_before).elements
     for e in log.events_of("liftoff"):
-        assert e.rule == "normal force crossed zero"
+        assert e.rule in ("normal force crossed zero", "impact impulse would pull")
         assert Element(e.element) in Phase(e.phase_before).elements
         assert Element(e.element) not in Phase(e.phase_after).elements
     # The first touchdown: the point's height crosses zero in the step of the event, and the
@@ -291,11 +291,17 @@ def test_passive_drop_log_agrees_with_its_events(drop):
 
 
 def foot_phase_chain_breaks(events, dt):
+    """Events of each foot (and body contact) whose phase_before is not the last phase_after."""
+    breaks = []
+    for name in sorted({e.foot for e in events if e.foot}):
+        breaks += _chain_breaks([e for e in events if e.foot == name], dt)
+    return breaks
+
+
+def _chain_breaks(events, dt):
     breaks = []
     last = None
     for e in events:
-        if not e.foot:
-            continue
         if last is not None:
             same_step = abs(e.time_s - last.time_s) <= dt and (e.phase_before, e.phase_after) == (
                 last.phase_before,
@@ -316,9 +322,15 @@ def test_every_loss_of_ground_contact_emits_a_takeoff_event(drop):
     takeoffs = [e.time_s for e in log.events_of("takeoff")]
     ground = {Element.JOINT_POINT, Element.TIP}
     missing = []
+    feet = {f.name for f in drop.robot.feet}  # the take-off is the feet's: not the body's
     for e in log.events:
-        if e.kind in ("liftoff", "stop_released") and (
-            Phase(e.phase_before).elements & ground and not Phase(e.phase_after).elements & ground
+        if (
+            e.foot in feet
+            and e.kind in ("liftoff", "stop_released")
+            and (
+                Phase(e.phase_before).elements & ground
+                and not Phase(e.phase_after).elements & ground
+            )
         ):
             if not any(abs(t - e.time_s) <= dt for t in takeoffs):
                 missing.append(e)

@@ -357,11 +357,6 @@ def _check_liftoffs(run):
         assert s.feet_liftoff_s[s.first_foot_off] == times[0]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="found with the crouched start (2026-12-16): in a 3D run a toe tip touches down "
-    "again 0.2 ms after its lift-off (a bounce inside the take-off window) (issue 11 open)",
-)
 def test_feet_liftoff_times_agree_with_the_log_events(sym_run, asym_runs, weak_run):
     for run in (sym_run, weak_run, *asym_runs.values()):
         _check_liftoffs(run)

@@ -68,6 +68,30 @@
     <parent link="base"/>
     <child link="thrust_point"/>
   </joint>
+  <link name="tail_tip"/>
+  <joint name="tail_tip_fixed" type="fixed">
+    <origin xyz="-0.28 0 0" rpy="0 0 0"/>
+    <parent link="base"/>
+    <child link="tail_tip"/>
+  </joint>
+  <link name="nose"/>
+  <joint name="nose_fixed" type="fixed">
+    <origin xyz="0.22 0 0" rpy="0 0 0"/>
+    <parent link="base"/>
+    <child link="nose"/>
+  </joint>
+  <link name="nose_top"/>
+  <joint name="nose_top_fixed" type="fixed">
+    <origin xyz="0.22 0 0.06" rpy="0 0 0"/>
+    <parent link="base"/>
+    <child link="nose_top"/>
+  </joint>
+  <link name="fin_tip"/>
+  <joint name="fin_tip_fixed" type="fixed">
+    <origin xyz="-0.28 0 0.21" rpy="0 0 0"/>
+    <parent link="base"/>
+    <child link="fin_tip"/>
+  </joint>
   <link name="left_hip_point"/>
   <joint name="left_hip_point_fixed" type="fixed">
     <origin xyz="0 0.04 0" rpy="0 0 0"/>

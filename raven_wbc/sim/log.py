@@ -57,6 +57,7 @@ SERIES = (
     "tau_applied",
     "contact_forces",
     "limit_forces",
+    "body_forces",
     "phase_codes",
     "kinetic_energy",
     "potential_energy",
@@ -89,6 +90,8 @@ class SimLog:
             x, y hold its Coulomb friction, mu f_n along the friction direction.
         limit_forces: reaction of each joint stop (N, len(robot.joint_stops)), N m (N for a
             prismatic joint); zero while the joint is inside its limits.
+        body_forces: ground force on each body contact (N, 3 n_body), world x, y, z; zero
+            while it does not touch.
         phase_codes: per foot, the index of its phase in ``phase_names`` (N, n_feet).
         kinetic_energy, potential_energy, spring_energy: (N,), J.
         com, com_velocity: centre of mass position and velocity (N, 3).
@@ -110,6 +113,7 @@ class SimLog:
     tau_applied: np.ndarray
     contact_forces: np.ndarray
     limit_forces: np.ndarray
+    body_forces: np.ndarray
     phase_codes: np.ndarray
     kinetic_energy: np.ndarray
     potential_energy: np.ndarray

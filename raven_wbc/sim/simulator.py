@@ -33,7 +33,9 @@ from raven_wbc.contact import (
     FootContact,
     Phase,
     contact_constraints,
+    feet_in_contact,
     foot_tangential_force,
+    with_body_contacts,
 )
 from raven_wbc.controllers.base import ControlCommand, Controller, RobotState
 from raven_wbc.dynamics import compute_terms, impact_map, unilateral_dynamics
@@ -249,7 +251,7 @@ class Simulator:
     def _point_heights(self, state: ContactState) -> dict[tuple[int, Element], float]:
         """Height above the ground (m) of every point (needs the placements in data)."""
         out = {}
-        for i, (foot, fc) in enumerate(zip(self.robot.feet, state.feet, strict=True)):
+        for i, (foot, fc) in enumerate(zip(self.robot.contact_groups, state.feet, strict=True)):
             for element, fid in foot.points:
                 out[(i, element)] = float(self.data.oMf[fid].translation[2]) - fc.ground_height
         return out
@@ -261,7 +263,7 @@ class Simulator:
         """
         feet = list(state.feet)
         changed = False
-        for i, (foot, fc) in enumerate(zip(self.robot.feet, state.feet, strict=True)):
+        for i, (foot, fc) in enumerate(zip(self.robot.contact_groups, state.feet, strict=True)):
             if not fc.sliding:
                 continue
             fid = next(f for e, f in foot.points if e in fc.active)
@@ -302,7 +304,7 @@ class Simulator:
         new_feet = list(state.feet)
         fired: list[Event] = []
         dt = self.settings.dt
-        for i, (foot, fc) in enumerate(zip(robot.feet, state.feet, strict=True)):
+        for i, (foot, fc) in enumerate(zip(robot.contact_groups, state.feet, strict=True)):
             add: set[Element] = set()
             anchors: dict[Element, np.ndarray] = {}
             for element, fid in foot.points:
@@ -331,6 +333,7 @@ class Simulator:
                 toe_prev = prev_toe[i]
                 frac = min(max(toe_prev / (toe_prev - toe), 0.0), 1.0) if toe_prev < 0 else 1.0
                 add.add(Element.STOP)
+                q[stop.q] = stop.position  # project onto the stop, like a joint limit
                 fired.append(
                     Event(
                         float(t - dt + frac * dt),
@@ -364,6 +367,7 @@ class Simulator:
         if not fired and not limit_events:
             return v, state
         new_state = ContactState(tuple(new_feet), frozenset(limits))
+        released: list[tuple[int, Element]] = []  # elements the impact lifts
         # Plastic impact with the new active set. First let a foot slide if sticking needs a
         # tangential impulse outside the friction cone (a sliding toe that touches down must
         # not be dropped for the pull its sticking impact would need), then release elements
@@ -393,16 +397,26 @@ class Simulator:
             _, kind = min(pulling, key=lambda p: p[0])
             if kind.element is Element.LIMIT:
                 new_state = ContactState(new_state.feet, new_state.limits - {kind.foot})
+                stop = robot.joint_stops[kind.foot]
+                limit_events.append(
+                    Event(t, "limit_released", "", stop.name, "impact impulse would pull")
+                )
                 continue
             fc = new_state.feet[kind.foot]
             feet = list(new_state.feet)
             feet[kind.foot] = fc.with_active(fc.active - {kind.element}, {})
             new_state = new_state.with_feet(feet)
+            if kind.element in state.feet[kind.foot].active:  # was on before this impact
+                released.append((kind.foot, kind.element))
         else:
             raise SimulationError("impact active set did not settle")
         events.extend(limit_events)
+        for i, element in released:
+            name = robot.contact_groups[i].name
+            kind_name = "stop_released" if element is Element.STOP else "liftoff"
+            fired.append(Event(t, kind_name, name, element.value, "impact impulse would pull"))
         for ev in fired:
-            foot_index = [f.name for f in robot.feet].index(ev.foot)
+            foot_index = [f.name for f in robot.contact_groups].index(ev.foot)
             events.append(
                 Event(
                     ev.time_s,
@@ -433,7 +447,8 @@ class Simulator:
             )
         if self.controller is not None:
             self.controller.reset()
-        state = contact0
+        state = with_body_contacts(robot, contact0, q)  # checks the start, adds the body
+        n_feet = len(robot.feet)
         n_steps = int(round(s.duration / s.dt))
         events: list[Event] = []
         buf = _Buffers()
@@ -441,7 +456,7 @@ class Simulator:
         command = ControlCommand(tau_cmd)
         prev_force: dict[tuple[int, Element], float] = {}
         takeoff_time: float | None = None
-        was_in_contact = state.in_contact
+        was_in_contact = feet_in_contact(robot, state)
         control_us: list[float] = []
         started = time.perf_counter()
         sel = robot.selection
@@ -452,7 +467,9 @@ class Simulator:
             if k % s.steps_per_tick == 0:
                 if self.controller is not None:
                     tic = time.perf_counter()
-                    command = self.controller.compute(RobotState(q, v, state.without_limits()), t)
+                    command = self.controller.compute(
+                        RobotState(q, v, state.for_controller(n_feet)), t
+                    )
                     control_us.append((time.perf_counter() - tic) * 1e6)
                     tau_cmd = robot.check_torque(command.tau, name="controller tau")
             terms = compute_terms(robot, self.data, q, v)
@@ -478,7 +495,7 @@ class Simulator:
                 0.0 if f.stop is None else q[f.stop.q] - f.stop.position for f in robot.feet
             ]
             sliding_before = [f.sliding for f in state.feet]
-            was_in_contact = state.in_contact  # includes last step's touchdowns
+            was_in_contact = feet_in_contact(robot, state)  # includes last step's touchdowns
             result, new_state, released = unilateral_dynamics(
                 robot,
                 self.data,
@@ -514,14 +531,14 @@ class Simulator:
                     else "normal force crossed zero"
                 )
                 # Never before the event that engaged the element (same or previous step).
-                foot_name = robot.feet[foot_i].name
+                foot_name = robot.contact_groups[foot_i].name
                 latest = max((e.time_s for e in events if e.foot == foot_name), default=-np.inf)
                 t_event = max(t - s.dt + frac * s.dt, latest, 0.0)  # not before the start
                 events.append(
                     Event(
                         t_event,
                         kind,
-                        robot.feet[foot_i].name,
+                        robot.contact_groups[foot_i].name,
                         element.value,
                         rule,
                         state.feet[foot_i].phase.value,
@@ -535,7 +552,7 @@ class Simulator:
                 for j, kd in enumerate(cons.kinds)
                 if kd.axis in ("z", "stop", "limit")
             }
-            if was_in_contact and not state.in_contact:
+            if was_in_contact and not feet_in_contact(robot, state):
                 lifts = [e.time_s for e in events[-len(released) :] if e.kind == "liftoff"]
                 t_release = max(lifts) if lifts else t  # a toe-stop release is not ground
                 events.append(Event(t_release, "takeoff", "", "", "last ground contact released"))
@@ -546,7 +563,7 @@ class Simulator:
                         Event(
                             t,
                             "slip",
-                            robot.feet[i].name,
+                            robot.contact_groups[i].name,
                             "",
                             "tangential force needed to stick left the friction cone",
                             fc.phase.value,
@@ -554,11 +571,22 @@ class Simulator:
                         )
                     )
             if k % s.log_every == 0:
-                forces = np.zeros(7 * len(robot.feet))
+                forces = np.zeros(7 * n_feet)
                 limit_forces = np.zeros(len(robot.joint_stops))
+                body_forces = np.zeros(3 * len(robot.body_contacts))
                 for j, kd in enumerate(cons.kinds):
                     if kd.element is Element.LIMIT:
                         limit_forces[kd.foot] = result.forces[j]
+                        continue
+                    if kd.foot >= n_feet:  # a body contact: world x, y, z
+                        axis = "xyz".index(kd.axis)
+                        body_forces[3 * (kd.foot - n_feet) + axis] = result.forces[j]
+                        direction = state.feet[kd.foot].friction_direction
+                        if kd.axis == "z" and direction is not None:
+                            for a in (0, 1):
+                                body_forces[3 * (kd.foot - n_feet) + a] = (
+                                    self.mu * result.forces[j] * direction[a]
+                                )
                         continue
                     forces[7 * kd.foot + _FORCE_SLOTS[(kd.element, kd.axis)]] = result.forces[j]
                     direction = state.feet[kd.foot].friction_direction
@@ -577,7 +605,8 @@ class Simulator:
                     tau_applied=tau,
                     contact_forces=forces,
                     limit_forces=limit_forces,
-                    phase_codes=np.array([_PHASE_CODE[f.phase] for f in state.feet]),
+                    body_forces=body_forces,
+                    phase_codes=np.array([_PHASE_CODE[f.phase] for f in state.feet[:n_feet]]),
                     kinetic_energy=float(self.data.kinetic_energy),
                     potential_energy=float(self.data.potential_energy),
                     com=self.data.com[0].copy(),
@@ -596,14 +625,18 @@ class Simulator:
             if (
                 takeoff_time is not None
                 and s.stop_after_takeoff is not None
-                and not state.in_contact
+                and not feet_in_contact(robot, state)
                 and t >= takeoff_time + s.stop_after_takeoff
             ):
                 break
             v = v + s.dt * result.acceleration
             q_prev = q
             q = pin.integrate(robot.model, q, s.dt * v)
+            feet_down = feet_in_contact(robot, state)
             v, state = self._activate(q, v, state, t + s.dt, heights, prev_toe, events, q_prev)
+            if feet_down and not feet_in_contact(robot, state):  # an impact lifted the feet
+                events.append(Event(t + s.dt, "takeoff", "", "", "last ground contact released"))
+                takeoff_time = t + s.dt
             if s.progress and k % max(1, n_steps // 50) == 0:
                 _progress(k / n_steps, time.perf_counter() - started)
         if s.progress:
