@@ -43,7 +43,12 @@ try:
 except ImportError:  # run as a script: benchmarks/ is on sys.path
     import common  # type: ignore[no-redef]
 
+import pinocchio as pin  # noqa: E402
+
+from raven_wbc.forces import thrust_force  # noqa: E402
+from raven_wbc.model import load_raven  # noqa: E402
 from raven_wbc.params import RavenParams  # noqa: E402
+from raven_wbc.push_bound import push_friction_bound  # noqa: E402
 from raven_wbc.sim.scenario import Scenario  # noqa: E402
 
 CONTROLLERS = ("hqp_proxqp", "nullspace")
@@ -100,6 +105,7 @@ def run_case(job: tuple[str, dict[str, Any], str, bool]) -> dict[str, Any]:
             sim_friction=case["friction"],
         )
     record: dict[str, Any] = {"controller": label, **case, "error": run.error, "wall_s": run.wall_s}
+    record.update(reachability(scenario, params, case))
     s = run.summary
     if s is None:
         record.update(
@@ -149,6 +155,27 @@ def run_case(job: tuple[str, dict[str, Any], str, bool]) -> dict[str, Any]:
     return record
 
 
+def reachability(scenario: Scenario, params: RavenParams, case: dict[str, Any]) -> dict[str, Any]:
+    """Whether the commanded speed along the commanded direction is within physical reach.
+
+    The point-mass bound of :func:`raven_wbc.push_bound.push_friction_bound` on the simulated
+    robot (its mass and CoM) with this case's thrust: if the least friction ratio a push needs
+    exceeds the case's mu, no controller can succeed.
+    """
+    robot = load_raven(scenario.model, params)
+    q0, _, _ = scenario.initial_state(robot)
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q0)
+    thrust = thrust_force(robot, data, THROTTLE_ON)[1] if case["thrust"] else np.zeros(3)
+    bound = push_friction_bound(
+        robot, q0, scenario.takeoff.direction, scenario.takeoff.speed, thrust
+    )
+    return {
+        "needed_friction_ratio": bound.friction_ratio,
+        "reachable": bool(bound.friction_ratio <= case["friction"]),
+    }
+
+
 def aggregate(records: list[dict[str, Any]]) -> dict[str, Any]:
     """Counts and distributions of one controller's runs."""
     n = len(records)
@@ -188,7 +215,15 @@ def aggregate(records: list[dict[str, Any]]) -> dict[str, Any]:
         "abs_pitch_rate_radps": common.stats(
             [abs(r["pitch_rate_radps"]) for r in ok if r.get("took_off")]
         ),
+        "reachable_runs": count(lambda r: r["reachable"]),
+        "successes_reachable": count(lambda r: r["reachable"] and r["success"]),
+        "success_rate_reachable": (
+            count(lambda r: r["reachable"] and r["success"]) / count(lambda r: r["reachable"])
+            if count(lambda r: r["reachable"])
+            else None
+        ),
         "by_thrust": by("thrust"),
+        "by_reachable": by("reachable"),
         "by_torque_tightened": by("torque_tightened"),
     }
 
@@ -281,11 +316,28 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             f"limit; 2nd = |pitch rate| <= {PITCH_RATE_TOL} rad/s and no violated limit",
         )
     )
+    unreachable = [r for r in records if r["controller"] == labels[0] and not r["reachable"]]
+    print(
+        f"\n{len(unreachable)} of {n_runs} cases are out of physical reach along the commanded "
+        "direction: the least friction ratio a point-mass push over the whole leg stroke needs "
+        "exceeds the ground's mu (raven_wbc.push_bound):"
+    )
+    for r in unreachable:
+        print(
+            f"  case {r['index']}: needs {r['needed_friction_ratio']:.2f} > mu "
+            f"{r['friction']:.2f} (thrust {'on' if r['thrust'] else 'off'})"
+        )
+    for label in labels:
+        a = per[label]
+        print(
+            f"{label}: {a['successes']} / {a['runs']} succeed overall, "
+            f"{a['successes_reachable']} / {a['reachable_runs']} of the reachable cases"
+        )
     print()
     rows = []
     for label in labels:
         a = per[label]
-        for flag in ("by_thrust", "by_torque_tightened"):
+        for flag in ("by_reachable", "by_thrust", "by_torque_tightened"):
             for value, sub in a[flag].items():
                 rows.append(
                     [

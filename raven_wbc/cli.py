@@ -72,6 +72,17 @@ def print_summary(summary: dict, stream=None) -> None:  # noqa: ANN001
     ):
         if key in diag:
             print(f"  {key:34s} {_fmt('{:.3f}', diag[key])}", file=stream)
+    given = {
+        name: r["gave_way_share"]
+        for name, r in summary.get("task_residuals", {}).items()
+        if r["gave_way_share"] > 0
+    }
+    if given:
+        shares = ", ".join(f"{name} {100 * share:.0f} %" for name, share in given.items())
+        print(f"  {'tasks gave way (contact ticks)':34s} {shares}", file=stream)
+    stops = summary.get("joint_stop_events")
+    if stops:
+        print(f"  {'joint stops hit':34s} {stops}", file=stream)
 
 
 def _run(scenario: str, controller: str | None, quiet: bool):  # noqa: ANN202

@@ -69,6 +69,7 @@ class TakeoffSummary:
     events: list[dict[str, Any]]
     control_step_us: dict[str, float]
     controller_diagnostics: dict[str, float] = field(default_factory=dict)
+    task_residuals: dict[str, dict[str, float]] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (None and NaN become null)."""
@@ -159,6 +160,7 @@ def summarize(
     diagnostics: dict[str, float] | None = None,
     min_flight: float = 0.02,
     commanded_direction_deg: float | None = None,
+    task_residuals: dict[str, dict[str, float]] | None = None,
 ) -> TakeoffSummary:
     """Compute the take-off summary of a run.
 
@@ -166,7 +168,8 @@ def summarize(
     ``min_flight`` seconds are bounces, not the take-off. ``takeoff_direction_deg`` is the
     achieved direction of the CoM velocity above the horizontal, reported beside the
     commanded one (None for a take-off without a push); ``push_com_travel_m`` is how far the
-    CoM moved from t = 0 to the take-off.
+    CoM moved from t = 0 to the take-off. ``task_residuals`` (HQP): per task, the share of
+    the ground-contact ticks in which it gave way and its largest acceleration residual.
     """
     t = log.t
     t_off_event = takeoff_instant(log, min_flight)
@@ -273,4 +276,5 @@ def summarize(
         ],
         control_step_us=step_time_stats(log.meta.get("control_step_us", [])),
         controller_diagnostics=dict(diagnostics or {}),
+        task_residuals=dict(task_residuals or {}),
     )

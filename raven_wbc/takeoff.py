@@ -24,6 +24,9 @@ from raven_wbc.sim.scenario import Scenario
 from raven_wbc.sim.simulator import Simulator
 from raven_wbc.summary import TakeoffSummary, summarize
 
+GAVE_WAY = 0.1
+"""Task-acceleration residual (m/s^2 or rad/s^2) above which a task level gave way."""
+
 
 class RecordingController:
     """Wraps a controller and keeps the diagnostics of every tick (for summaries)."""
@@ -31,17 +34,40 @@ class RecordingController:
     def __init__(self, controller: Any) -> None:
         self.controller = controller
         self.ticks: list[tuple[float, dict[str, Any]]] = []
+        self._task_residuals: dict[str, list[float]] = {}
 
     def reset(self) -> None:
         """Reset the wrapped controller and forget the recorded ticks."""
         self.controller.reset()
         self.ticks = []
+        self._task_residuals = {}
 
     def compute(self, state: RobotState, t: float) -> ControlCommand:
         """Delegate and record."""
         command = self.controller.compute(state, t)
         self.ticks.append((t, command.info))
+        levels = command.info.get("levels")
+        if levels and state.contact.in_contact:
+            for level in levels:
+                if level.name == "regularization":
+                    continue
+                worst = self._task_residuals.setdefault(level.name, [0, 0, 0.0])
+                worst[0] += 1
+                worst[1] += int(level.residual > GAVE_WAY)
+                worst[2] = max(worst[2], float(level.residual))
         return command
+
+    def task_residuals(self) -> dict[str, dict[str, float]]:
+        """Per task level, how often it gave way while a foot was on the ground.
+
+        Over the control ticks with a foot on the ground: the share of ticks whose
+        task-acceleration residual exceeded :data:`GAVE_WAY` (the task gave way to the levels
+        above it or to a hard limit) and the largest residual.
+        """
+        return {
+            name: {"gave_way_share": given / ticks, "max_residual": worst}
+            for name, (ticks, given, worst) in self._task_residuals.items()
+        }
 
     def diagnostics(self) -> dict[str, float]:
         """Aggregates over the recorded ticks (NaN-free; absent keys are skipped)."""
@@ -155,6 +181,7 @@ def run_takeoff(
         controller=definition.name,
         diagnostics=recorder.diagnostics(),
         commanded_direction_deg=sc.takeoff.angle_deg if sc.takeoff.legs == "push" else None,
+        task_residuals=recorder.task_residuals(),
     )
     return TakeoffRun(sc, robot, definition.name, log, summary, recorder.ticks)
 

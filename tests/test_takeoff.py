@@ -169,3 +169,14 @@ def test_atomic_write_keeps_the_old_file_on_failure(tmp_path):
     assert json.loads(target.read_text()) == {"old": 1}
     assert not list(tmp_path.glob("*.part"))
     assert oct(target.stat().st_mode & 0o777) == "0o644"
+
+
+def test_summary_says_which_tasks_gave_way(hqp_run):
+    """With a foot on the ground the planar robot moves with 3 degrees of freedom and 2 motors:
+    the HQP holds pitch (top) and, mostly, the push along d; the cross-track task below them
+    has no freedom left and gives way on every contact tick, and the summary says so."""
+    residuals = hqp_run.summary.task_residuals
+    assert set(residuals) == {"pitch", "along", "cross", "posture"}
+    assert residuals["pitch"]["gave_way_share"] == 0.0
+    assert residuals["along"]["gave_way_share"] < 0.5
+    assert residuals["cross"]["gave_way_share"] > 0.9
