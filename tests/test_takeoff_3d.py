@@ -18,6 +18,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pinocchio as pin
@@ -26,6 +27,7 @@ import pytest
 import raven_wbc
 from raven_wbc.config import read_toml
 from raven_wbc.contact import Phase, initial_contact
+from raven_wbc.controllers.definition import ControllerDefinition
 from raven_wbc.dynamics import compute_terms, unilateral_dynamics
 from raven_wbc.exceptions import ConfigError, RavenError
 from raven_wbc.forces import external_forces
@@ -106,27 +108,35 @@ def test_default_controller_of_the_3d_scenarios_is_hqp_3d(sym_run):
         assert (sc.model, sc.controller) == ("3d", "hqp_3d"), name
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="found with the crouched start (2026-12-16): the symmetric 3D take-off (hqp_3d) "
-    "leaves at 2.469 m/s with a pitch rate of -0.081 rad/s against the planar 2.494 m/s and "
-    "-0.004 rad/s; the previous start matched to 1e-6 (issue 11 open)",
-)
-def test_symmetric_3d_takeoff_matches_the_planar_one(planar_run, sym_run):
-    p, s = planar_run.summary, sym_run.summary
-    assert p.took_off and s.took_off
-    assert s.takeoff_speed_mps == pytest.approx(p.takeoff_speed_mps, rel=0.01), (
+def test_symmetric_3d_takeoff_matches_the_planar_one(sym_run):
+    """The 3D model and the planar one agree when their controllers plan the same friction.
+
+    The planar HQP's friction cone is exact (two rows); the 3D HQP's is an 8-face pyramid
+    inscribed in the simulator's cone, 7.6 % tighter (cos(pi / 8)). In the toe-tip phase the
+    push runs at the friction limit, so the shipped hqp and hqp_3d differ (2.495 against 2.470
+    m/s). Planned with the same friction, the planar run reproduces the 3D one.
+    """
+    definition = ControllerDefinition.load("hqp")
+    inscribed = replace(
+        definition.limits, friction_scale=definition.limits.friction_scale * math.cos(math.pi / 8)
+    )
+    planar = run_takeoff("jumping_takeoff", replace(definition, limits=inscribed)).summary
+    s = sym_run.summary
+    assert planar.took_off and s.took_off
+    assert s.takeoff_speed_mps == pytest.approx(planar.takeoff_speed_mps, rel=5e-3), (
         s.takeoff_speed_mps,
-        p.takeoff_speed_mps,
+        planar.takeoff_speed_mps,
     )
-    assert abs(s.takeoff_pitch_rate_radps - p.takeoff_pitch_rate_radps) < 1e-3, (
-        s.takeoff_pitch_rate_radps,
-        p.takeoff_pitch_rate_radps,
-    )
-    assert s.takeoff_pitch_deg == pytest.approx(p.takeoff_pitch_deg, abs=0.05)
-    assert s.takeoff_time_s == pytest.approx(p.takeoff_time_s, abs=1e-3)
-    # the guard against a trivially passing comparison: a real jump happened
-    assert p.takeoff_speed_mps > 0.8
+    assert abs(s.takeoff_pitch_rate_radps - planar.takeoff_pitch_rate_radps) < 1e-3
+    assert s.takeoff_pitch_deg == pytest.approx(planar.takeoff_pitch_deg, abs=0.05)
+    assert s.takeoff_time_s == pytest.approx(planar.takeoff_time_s, abs=1e-3)
+    assert planar.takeoff_speed_mps > 2.0  # a real jump happened
+
+
+def test_the_3d_pyramid_is_what_separates_hqp_and_hqp_3d(planar_run, sym_run):
+    """With their own friction models they differ by about 1 %: not a model mismatch."""
+    p, s = planar_run.summary, sym_run.summary
+    assert s.takeoff_speed_mps == pytest.approx(p.takeoff_speed_mps, rel=0.02)
 
 
 def test_symmetric_3d_takeoff_has_no_roll_or_yaw(sym_run):
@@ -212,7 +222,8 @@ def test_asymmetries_do_break_the_symmetry(asym_runs):
 @pytest.mark.xfail(
     strict=True,
     reason="found with the crouched start (2026-12-16): on the 1 cm step the raised left foot "
-    "leaves 11 ms before the right one, not >= 50 ms (issue 11 open)",
+    "leaves 13 ms before the right one (0.143 vs 0.156 s), not >= 50 ms as it did with the "
+    "straight-leg start: the deep crouch's long push ends about when both toes unload",
 )
 def test_step_left_foot_leaves_first(asym_runs):
     s = asym_runs["jumping_takeoff_3d_step"].summary
@@ -284,8 +295,9 @@ def test_weak_leg_controller_plans_with_the_weakened_envelope():
 # ----------------------------------------------------------------------------- cascade
 @pytest.mark.xfail(
     strict=True,
-    reason="found with the crouched start (2026-12-16): hqp_3d itself pitches at -0.081 rad/s "
-    "(planar 0.004), so the cascade's -2.0 rad/s is 25x, not 100x, the HQP's (issue 11 open)",
+    reason="found with the crouched start (2026-12-16): hqp_3d pitches at -0.075 rad/s (its "
+    "inscribed friction pyramid is active in the toe-tip phase), so the cascade's -2.0 rad/s "
+    "(with 2.1 N m of torque beyond the envelope) is 27x, not 100x, the HQP's",
 )
 def test_nullspace_cascade_pitches_far_more_than_the_hqp(sym_run, cascade_run):
     hqp, ns = sym_run.summary, cascade_run.summary
