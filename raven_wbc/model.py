@@ -366,18 +366,10 @@ class RavenModel(RobotModel):
             torque_scale=torque_scale,
             base_frame="base",
             body_contacts=[
-                Foot(name=name, points=((Element.TIP, self._first_frame(model, name)),))
-                for name in BODY_CONTACTS
+                Foot(name=name, points=((Element.TIP, fid(name)),)) for name in BODY_CONTACTS
             ],
         )
         self.feet = feet
-
-    @staticmethod
-    def _first_frame(model: pin.Model, name: str) -> int:
-        for i, frame in enumerate(model.frames):
-            if frame.name == name:
-                return i
-        raise FrameNotFoundError(name, [f.name for f in model.frames])
 
     # ------------------------------------------------------------------ configurations
     def configuration(

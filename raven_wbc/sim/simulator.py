@@ -295,7 +295,9 @@ class Simulator:
         """Engage points that crossed the ground and stops that were crossed; impact map.
 
         A joint that crossed one of its position limits moving outward engages that joint
-        stop (:attr:`RobotModel.joint_stops`) the same way: a plastic impact stops it.
+        stop (:attr:`RobotModel.joint_stops`) the same way: a plastic impact stops it. A joint
+        engaging a stop (a joint limit or a toe's stop) is also put back onto it: ``q`` is
+        changed in place, so that no step ends beyond a limit.
         """
         robot, model, data = self.robot, self.robot.model, self.data
         pin.forwardKinematics(model, data, q, v)
