@@ -132,6 +132,7 @@ def run_case(job: tuple[str, dict[str, Any], str, bool]) -> dict[str, Any]:
     record.update(
         took_off=s.took_off,
         takeoff_speed_mps=s.takeoff_speed_mps,
+        takeoff_direction_deg=s.takeoff_direction_deg,
         speed_error_rel=(s.takeoff_speed_mps - target) / target,
         pitch_rate_radps=s.takeoff_pitch_rate_radps,
         pitch_deg=s.takeoff_pitch_deg,
