@@ -20,6 +20,7 @@ import numpy as np
 import pinocchio as pin
 
 from raven_wbc.exceptions import StateError
+from raven_wbc.feet import RavenFoot
 from raven_wbc.model import RavenModel, RobotModel
 
 WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -64,6 +65,11 @@ def spring_torques(robot: RavenModel, q: np.ndarray) -> np.ndarray:
     return out
 
 
+def toe_spring_energy(robot: RavenModel, q: np.ndarray, foot: RavenFoot) -> float:
+    """Elastic energy (J) in one modelled foot's toe spring (both legs' in the planar model)."""
+    return 0.5 * robot.leg_multiplicity * robot.params.leg.toe_spring_stiffness * q[foot.toe_q] ** 2
+
+
 def spring_energy(robot: RavenModel, q: np.ndarray) -> float:
     """Elastic energy stored in the ankle and toe springs (J)."""
     leg = robot.params.leg
@@ -73,7 +79,7 @@ def spring_energy(robot: RavenModel, q: np.ndarray) -> float:
         energy += (
             0.5 * n * leg.ankle_spring_stiffness * (q[foot.ankle_q] - leg.ankle_spring_rest) ** 2
         )
-        energy += 0.5 * n * leg.toe_spring_stiffness * q[foot.toe_q] ** 2
+        energy += toe_spring_energy(robot, q, foot)
     return energy
 
 

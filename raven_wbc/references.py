@@ -42,7 +42,7 @@ import pinocchio as pin
 from raven_wbc.contact import ContactState, FootContact
 from raven_wbc.controllers.base import RobotState
 from raven_wbc.exceptions import ConfigError
-from raven_wbc.forces import external_forces
+from raven_wbc.forces import external_forces, toe_spring_energy
 from raven_wbc.model import RavenModel
 from raven_wbc.params import GRAVITY
 from raven_wbc.tasks.base import TaskReference, constant_reference
@@ -220,9 +220,8 @@ class TakeoffReference:
         before the foot leaves (measured: 2.46 -> 2.64 m/s with the toes at their stop), so
         the take-off speed is sqrt(v_along^2 + 2 E / m).
         """
-        leg = self.robot.params.leg
         energy = sum(
-            0.5 * self.robot.leg_multiplicity * leg.toe_spring_stiffness * state.q[f.toe_q] ** 2
+            toe_spring_energy(self.robot, state.q, f)
             for f, fc in zip(self.robot.feet, state.contact.feet, strict=True)
             if fc.active
         )

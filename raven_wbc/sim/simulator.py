@@ -374,7 +374,7 @@ class Simulator:
         # tangential impulse outside the friction cone (a sliding toe that touches down must
         # not be dropped for the pull its sticking impact would need), then release elements
         # whose normal impulse still pulls.
-        for _ in range(12):
+        for _ in range(4 * (len(new_state.feet) + len(new_state.limits)) + 4):
             terms = compute_terms(robot, data, q, v)
             cons = contact_constraints(robot, data, q, v, new_state, self.mu, self._row_cache)
             vplus, impulses = impact_map(terms, cons, v)
