@@ -32,6 +32,14 @@ hip stands 5.4 cm above the ground, and the hip-to-toe-joint distance can grow b
 0.19 m when the leg extends. (Reading the ankle as the interior angle between the limbs, a
 nearly straight leg, leaves 16-32 mm of stroke, makes the paper's 2.5 m/s take-off impossible
 and needs an invented toe rest offset to put the toe flat; that reading is not used.)
+
+**What the crouch implies for clearance** (no collision model: documented, not enforced).
+In the crouch the ankle sits 7 cm above and 10 cm behind the hip; the legs are 4 cm off the
+centreline, at the fuselage's side (8 cm wide), so the upper limb passes the wing root's plane
+(the wing at 4.2 cm above the hip spans the whole width): on the real robot the wing root is
+cut out or the limbs fold outside it. The fuselage's rear bottom corner clears the ground by
+5 mm at the 10 deg pitch; steeper starts put the tail on the ground (the standing take-off
+rests on it), and the simulator's body contacts keep it above the ground.
 """
 
 from __future__ import annotations
