@@ -288,8 +288,8 @@ def dof_case(kind: str, passes: int, duration: float, progress: common.Progress)
         "free_variables_y": len(robot.actuated_v),
         "x_dim": ctrl.n,
         "contact_rows_max": max_constraint_rows(robot),
-        "hard_inequality_rows": int(ctrl._A_in_template.shape[0])
-        if hasattr(ctrl, "_A_in_template")
+        "hard_inequality_rows": int(ctrl.hard_row_count)
+        if hasattr(ctrl, "hard_row_count")
         else None,
     }
     return entry

@@ -131,6 +131,19 @@ class DelassusSolution(NamedTuple):
     range_basis: np.ndarray | None = None
 
 
+def regular_cholesky(delassus: np.ndarray) -> eigenpy.LLT | None:
+    """The Cholesky factor of a clearly regular symmetric Delassus matrix, else None.
+
+    Regular means positive definite with pivots above 1e-6 of the largest; anything else
+    (dependent or nearly dependent rows) needs the minimum-norm solve.
+    """
+    chol = eigenpy.LLT(delassus)
+    if chol.info() != eigenpy.ComputationInfo.Success:
+        return None
+    pivots = np.asarray(chol.matrixL()).diagonal() ** 2
+    return chol if pivots.min() > 1e-6 * pivots.max() else None
+
+
 def solve_delassus(delassus: np.ndarray, rhs: np.ndarray, *, symmetric: bool) -> DelassusSolution:
     """Contact forces from the Delassus system D f = rhs (one or several right-hand sides).
 
@@ -141,12 +154,10 @@ def solve_delassus(delassus: np.ndarray, rhs: np.ndarray, *, symmetric: bool) ->
     :attr:`raven_wbc.controllers.hqp.Limits.friction_scale`).
     """
     if symmetric:
-        chol = eigenpy.LLT(delassus)
-        if chol.info() == eigenpy.ComputationInfo.Success:
-            pivots = np.diag(np.asarray(chol.matrixL())) ** 2
-            if pivots.min() > 1e-6 * pivots.max():  # clearly regular: no SVD needed
-                sol = np.asarray(chol.solve(rhs)).reshape(rhs.shape)
-                return DelassusSolution(sol, np.zeros_like(rhs), False)
+        chol = regular_cholesky(delassus)
+        if chol is not None:
+            sol = np.asarray(chol.solve(rhs)).reshape(rhs.shape)
+            return DelassusSolution(sol, np.zeros_like(rhs), False)
     forces, inconsistent, basis = minimum_norm_solve(delassus, rhs)
     dependent = basis.shape[1] < delassus.shape[0]
     return DelassusSolution(forces, inconsistent, dependent, basis if dependent else None)

@@ -309,8 +309,13 @@ def run_legged(
     controller: str | Path | ControllerDefinition | None = None,
     *,
     progress: bool = False,
+    verify: bool | None = None,
 ) -> LeggedRun:
-    """Simulate a legged scenario with a controller (default: the scenario's)."""
+    """Simulate a legged scenario with a controller (default: the scenario's).
+
+    ``verify`` overrides the definition's: an HQP then re-checks every solution against the
+    unreduced problem (see :class:`~raven_wbc.controllers.hqp.HQPController`).
+    """
     sc = scenario if isinstance(scenario, LeggedScenario) else LeggedScenario.load(scenario)
     robot = sc.build_robot()
     q0, v0, contact0 = sc.initial_state(robot)
@@ -319,6 +324,8 @@ def run_legged(
         if isinstance(controller, ControllerDefinition)
         else ControllerDefinition.load(controller or sc.controller)
     )
+    if verify is not None:
+        definition = replace(definition, verify=verify)
     built = build_controller(
         definition,
         robot,

@@ -15,6 +15,7 @@ Both come from the same URDF (:mod:`raven_wbc.urdf`).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from pathlib import Path
@@ -244,7 +245,7 @@ class RobotModel:
         """
         q = self._check_vector(q, self.nq, name)
         if self.free_flyer:
-            norm = float(np.linalg.norm(q[3:7]))
+            norm = math.sqrt(float(q[3:7] @ q[3:7]))
             if abs(norm - 1.0) > 1e-6:
                 raise StateError(name, f"base quaternion q[3:7] has norm {norm:.6g}, must be 1")
         if limits:
@@ -270,6 +271,13 @@ class RobotModel:
 
     @staticmethod
     def _check_vector(x: np.ndarray, size: int, name: str) -> np.ndarray:
+        if (
+            type(x) is np.ndarray
+            and x.dtype == np.float64
+            and x.shape == (size,)
+            and math.isfinite(x.sum())
+        ):
+            return x  # the common case, in four cheap tests
         try:
             arr = np.asarray(x, dtype=float)
         except (TypeError, ValueError) as exc:
@@ -282,7 +290,7 @@ class RobotModel:
             )
         return arr
 
-    @property
+    @functools.cached_property
     def free_flyer(self) -> bool:
         """True if the root joint is a free flyer (q[3:7] is the base quaternion)."""
         return self.model.njoints > 1 and self.model.joints[1].shortname() == "JointModelFreeFlyer"

@@ -33,7 +33,7 @@ was the base frame's y until 2026-12-15: a definition that still pairs it with a
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,7 +41,7 @@ import pinocchio as pin
 
 from raven_wbc.contact import ContactState, FootContact
 from raven_wbc.controllers.base import RobotState
-from raven_wbc.exceptions import ConfigError
+from raven_wbc.exceptions import ConfigError, UnknownNameError
 from raven_wbc.forces import external_forces, toe_spring_energy
 from raven_wbc.model import RavenModel
 from raven_wbc.params import GRAVITY
@@ -142,6 +142,7 @@ class TakeoffReference:
         throttle: the propeller schedule t -> [0, 1] (for the free-flight acceleration the
             release unloads to); default none.
         aero: include the wing and tail forces in that acceleration.
+        tasks: the task names to serve (a subset of :data:`TAKEOFF_TASKS`; default all).
     """
 
     def __init__(
@@ -152,6 +153,7 @@ class TakeoffReference:
         *,
         throttle: Callable[[float], float] | None = None,
         aero: bool = True,
+        tasks: Collection[str] | None = None,
     ) -> None:
         self.robot = robot
         self.spec = spec
@@ -179,6 +181,27 @@ class TakeoffReference:
         self.phase = "PUSH"
         self.phase_times: dict[str, float] = {"PUSH": 0.0}
         self._flight_hold: np.ndarray | None = None
+        names = TAKEOFF_TASKS if tasks is None else tuple(tasks)
+        unknown = [name for name in names if name not in TAKEOFF_TASKS]
+        if unknown:
+            raise UnknownNameError("take-off reference task", unknown[0], TAKEOFF_TASKS)
+        self.tasks = frozenset(names)
+        self._base_id = robot.frame_id("base")
+        self._direction = spec.direction
+        self._normal = spec.normal
+        self._s0 = float(self._direction @ self.com0)
+        self._n0 = float(self._normal @ self.com0)
+        self._posture0 = constant_reference(self.posture0)
+        # References that never change (the 3D ones hold the initial lateral CoM, roll, yaw).
+        self._fixed = {
+            "pitch": constant_reference(self.pitch0),
+            "angular_momentum": constant_reference(0.0),
+            "lateral": constant_reference(self.com0[1]),
+            "roll_yaw": constant_reference(self.roll_yaw0),
+        }
+        for ref in (self._posture0, *self._fixed.values()):
+            for part in ref:
+                part.setflags(write=False)  # shared by every tick's references
 
     def reset(self) -> None:
         """Back to PUSH."""
@@ -265,54 +288,92 @@ class TakeoffReference:
         return self._flight_hold
 
     def __call__(self, t: float, state: RobotState) -> dict[str, TaskReference]:
-        """References for every task of :data:`TAKEOFF_TASKS` at ``t``."""
+        """References at ``t`` for the tasks of :data:`TAKEOFF_TASKS` this reference serves.
+
+        Only the tasks named in ``tasks`` (all of :data:`TAKEOFF_TASKS` by default) get a
+        reference.
+        """
         phase = self.update_phase(t, state)
         spec = self.spec
-        d, n = spec.direction, spec.normal
-        s0, n0 = float(d @ self.com0), float(n @ self.com0)
-        refs = {
-            "pitch": constant_reference(self.pitch0),
-            "angular_momentum": constant_reference(0.0),
-            "lateral": constant_reference(self.com0[1]),  # 3D: hold the CoM lateral position
-            "roll_yaw": constant_reference(self.roll_yaw0),  # 3D: hold the initial roll, yaw
-        }
+        d, n = self._direction, self._normal
+        wanted = self.tasks
+        refs: dict[str, TaskReference] = {}
+        fixed = self._fixed
+        for name in fixed.keys() & wanted:
+            refs[name] = fixed[name]
         if phase == "PUSH" and spec.legs == "push":
             a = spec.acceleration
             t_end = spec.speed / a if a > 0 else 0.0
             tt = min(t, t_end)
-            pos = s0 + 0.5 * a * tt**2 + spec.speed * (t - tt)
+            travel = 0.5 * a * tt**2 + spec.speed * (t - tt)
             vel = a * tt
             acc = a if t < t_end else 0.0
-            refs["along"] = constant_reference(pos, vel, acc)
-            refs["cross"] = constant_reference(n0)
-            com_ref = self.com0 + d * (pos - s0)
-            refs["com_x"] = constant_reference(com_ref[0], d[0] * vel, d[0] * acc)
-            refs["com_z"] = constant_reference(com_ref[2], d[2] * vel, d[2] * acc)
-            hip_ref = self.hip0 + d * (pos - s0)
-            refs["hip_x"] = constant_reference(hip_ref[0], d[0] * vel, d[0] * acc)
-            refs["hip_z"] = constant_reference(hip_ref[2], d[2] * vel, d[2] * acc)
-            refs["posture"] = constant_reference(self.posture0)
+            self._moving(refs, travel, vel, acc)
+            if "posture" in wanted:
+                refs["posture"] = self._posture0
         elif phase == "PUSH":  # legs hold: keep the initial CoM and posture
-            refs["along"] = constant_reference(s0)
-            refs["cross"] = constant_reference(n0)
-            refs["com_x"] = constant_reference(self.com0[0])
-            refs["com_z"] = constant_reference(self.com0[2])
-            refs["hip_x"] = constant_reference(self.hip0[0])
-            refs["hip_z"] = constant_reference(self.hip0[2])
-            refs["posture"] = constant_reference(self.posture0)
+            self._moving(refs, 0.0, 0.0, 0.0)
+            if "posture" in wanted:
+                refs["posture"] = self._posture0
         else:  # RELEASE and FLIGHT: the CoM flies free; legs held, then to flight posture
-            vcom = self._com_velocity(state)
-            com = self.data.com[0].copy()
-            free = self.free_flight_acceleration(t, state) if self._unloading(t) else np.zeros(3)
-            refs["along"] = constant_reference(float(d @ com), float(d @ vcom), float(d @ free))
-            refs["cross"] = constant_reference(float(n @ com), float(n @ vcom), float(n @ free))
-            refs["com_x"] = constant_reference(com[0], vcom[0], free[0])
-            refs["com_z"] = constant_reference(com[2], vcom[2], free[2])
-            pin.framesForwardKinematics(self.robot.model, self.data, state.q)
-            hip = self.data.oMf[self.robot.frame_id("base")].translation
-            refs["hip_x"] = constant_reference(hip[0])
-            refs["hip_z"] = constant_reference(hip[2])
-            refs["posture"] = constant_reference(
-                self._flight_posture(state) if spec.legs == "push" else self.posture0
-            )
+            if wanted & _COM_TASKS:
+                vcom = self._com_velocity(state)
+                com = self.data.com[0].copy()
+                free = (
+                    self.free_flight_acceleration(t, state) if self._unloading(t) else np.zeros(3)
+                )
+                values = {
+                    "along": (d @ com, d @ vcom, d @ free),
+                    "cross": (n @ com, n @ vcom, n @ free),
+                    "com_x": (com[0], vcom[0], free[0]),
+                    "com_z": (com[2], vcom[2], free[2]),
+                }
+                for name in values.keys() & wanted:
+                    refs[name] = _scalar_reference(*values[name])
+            if wanted & _HIP_TASKS:
+                pin.framesForwardKinematics(self.robot.model, self.data, state.q)
+                hip = self.data.oMf[self._base_id].translation
+                if "hip_x" in wanted:
+                    refs["hip_x"] = _scalar_reference(hip[0], 0.0, 0.0)
+                if "hip_z" in wanted:
+                    refs["hip_z"] = _scalar_reference(hip[2], 0.0, 0.0)
+            if "posture" in wanted:
+                refs["posture"] = (
+                    constant_reference(self._flight_posture(state))
+                    if spec.legs == "push"
+                    else self._posture0
+                )
         return refs
+
+    def _moving(
+        self, refs: dict[str, TaskReference], travel: float, vel: float, acc: float
+    ) -> None:
+        """CoM and hip references displaced by ``travel`` (m) along d, with its rates."""
+        d, wanted = self._direction, self.tasks
+        if "along" in wanted:
+            refs["along"] = _scalar_reference(self._s0 + travel, vel, acc)
+        if "cross" in wanted:
+            refs["cross"] = _scalar_reference(self._n0, 0.0, 0.0)
+        for name, start, axis in (
+            ("com_x", self.com0, 0),
+            ("com_z", self.com0, 2),
+            ("hip_x", self.hip0, 0),
+            ("hip_z", self.hip0, 2),
+        ):
+            if name in wanted:
+                refs[name] = _scalar_reference(
+                    start[axis] + d[axis] * travel, d[axis] * vel, d[axis] * acc
+                )
+
+
+_COM_TASKS = frozenset({"along", "cross", "com_x", "com_z"})
+_HIP_TASKS = frozenset({"hip_x", "hip_z"})
+
+
+def _scalar_reference(position: float, velocity: float, acceleration: float) -> TaskReference:
+    """A one-dimensional reference (m, m/s, m/s^2 or rad, rad/s, rad/s^2)."""
+    return TaskReference(
+        np.array([position], dtype=float),
+        np.array([velocity], dtype=float),
+        np.array([acceleration], dtype=float),
+    )

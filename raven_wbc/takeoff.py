@@ -7,7 +7,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +18,7 @@ from raven_wbc.controllers.base import ControlCommand, RobotState
 from raven_wbc.controllers.definition import ControllerDefinition, build_controller
 from raven_wbc.io import write_json_atomic
 from raven_wbc.model import RavenModel
-from raven_wbc.references import TakeoffReference
+from raven_wbc.references import TAKEOFF_TASKS, TakeoffReference
 from raven_wbc.sim.log import SimLog
 from raven_wbc.sim.scenario import Scenario
 from raven_wbc.sim.simulator import Simulator
@@ -95,9 +95,9 @@ class RecordingController:
             out["max_hard_violation"] = float(
                 max(i.get("hard_violation", 0.0) for _, i in self.ticks if "levels" in i)
             )
-            out["max_eom_residual"] = float(
-                max(i["eom_residual"] for _, i in self.ticks if "levels" in i)
-            )
+            eom = [i["eom_residual"] for _, i in self.ticks if "eom_residual" in i]
+            if eom:  # only a verifying controller measures it
+                out["max_eom_residual"] = float(max(eom))
         return out
 
 
@@ -119,19 +119,30 @@ def make_controller(
     controller: str | Path | ControllerDefinition | None,
     q0: np.ndarray,
     contact0: ContactState,
+    *,
+    verify: bool | None = None,
 ):
-    """The scenario's controller and its reference (definition by name, path or object)."""
+    """The scenario's controller and its reference (definition by name, path or object).
+
+    ``verify`` overrides the definition's (HQP: re-check every solution).
+    """
     definition = (
         controller
         if isinstance(controller, ControllerDefinition)
         else ControllerDefinition.load(controller or scenario.controller)
     )
+    if verify is not None:
+        definition = replace(definition, verify=verify)
+    # The reference serves the definition's tasks, and the posture the null-space cascade
+    # flies with in flight.
+    served = {str(task["name"]) for task in definition.tasks} | {"posture"}
     reference = TakeoffReference(
         robot,
         scenario.takeoff,
         q0,
         throttle=scenario.throttle_schedule(),
         aero=scenario.settings.aero,
+        tasks=sorted(served & set(TAKEOFF_TASKS)) if definition.kind != "hold" else (),
     )
     directions = {"takeoff": scenario.takeoff.direction, "takeoff_normal": scenario.takeoff.normal}
     built = build_controller(
@@ -153,21 +164,22 @@ def run_takeoff(
     controller: str | Path | ControllerDefinition | None = None,
     *,
     progress: bool = False,
+    verify: bool | None = None,
 ) -> TakeoffRun:
-    """Simulate a scenario with a controller (default: the scenario's) and summarize it."""
+    """Simulate a scenario with a controller (default: the scenario's) and summarize it.
+
+    ``verify`` overrides the definition's: an HQP then re-checks every solution against the
+    unreduced problem and the summary reports the largest equation-of-motion residual.
+    """
     sc = scenario if isinstance(scenario, Scenario) else Scenario.load(scenario)
     robot = sc.robot()
     q0, v0, contact0 = sc.initial_state(robot)
-    definition, built = make_controller(sc, robot, controller, q0, contact0)
+    definition, built = make_controller(sc, robot, controller, q0, contact0, verify=verify)
     recorder = RecordingController(built)
     settings = sc.settings
     if progress != settings.progress:
-        from dataclasses import replace
-
         settings = replace(settings, progress=progress)
     if sc.friction is not None:
-        from dataclasses import replace
-
         settings = replace(settings, friction=sc.friction)
     sim = Simulator(
         robot, settings, controller=recorder, throttle=sc.throttle_schedule(), pushes=sc.pushes

@@ -130,6 +130,7 @@ def controller(robot, refs, backend="proxqp", config="default", n_tasks=4, **kwa
         limits=limits,
         friction=mu,
         max_iter=MAX_ITER,
+        verify=True,
         **kwargs,
     )
 
@@ -420,8 +421,6 @@ STATUS_BUGS = {
     "torque / friction rows active at the level above) in PRIMAL_INFEASIBLE although "
     "w = 0 is feasible; the controller then keeps the levels above and reports "
     "'... (kept levels above)' instead of solving the level",
-    "qpsolvers:quadprog": "found with the crouched start (2026-12-16): on replayed case 8 the "
-    "quadprog fallback of the com_x level returns 'not found' and the levels above are kept",
 }
 
 
@@ -707,7 +706,13 @@ def infeasible_cases(robot):
 
 def relaxed_controller(robot, limits, refs, backend, policy):
     return HQPController(
-        robot, stack(), lambda t, s: refs, backend=backend, limits=limits, on_infeasible=policy
+        robot,
+        stack(),
+        lambda t, s: refs,
+        backend=backend,
+        limits=limits,
+        on_infeasible=policy,
+        verify=True,
     )
 
 

@@ -70,7 +70,7 @@ class CommandRecorder(RecordingController):
 def simulate(name: str) -> LeggedRun:
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(legged, "RecordingController", CommandRecorder)
-        return run_legged(name)
+        return run_legged(name, verify=True)
 
 
 @pytest.fixture(scope="module")

@@ -454,6 +454,7 @@ def test_hqp_equals_undamped_standard_recursion_on_fully_actuated_arm(
             shortcut=shortcut,
             limits=Limits(joint_position=False, joint_speed=False),
             regularization=Regularization(qddot=1.0, torque=0.0, force=0.0, epsilon=epsilon),
+            verify=True,
         )
         cmd = ctl.compute(RobotState(q, v, ContactState(())), 0.0)
         assert cmd.info["active"] == []

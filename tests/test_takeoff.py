@@ -36,7 +36,7 @@ REQUIRED_KEYS = {
 
 @pytest.fixture(scope="module")
 def hqp_run():
-    return run_takeoff("jumping_takeoff", "hqp")
+    return run_takeoff("jumping_takeoff", "hqp", verify=True)
 
 
 @pytest.fixture(scope="module")

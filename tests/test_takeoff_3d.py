@@ -76,22 +76,22 @@ ASYMMETRIC_BOUNDS = {
 # ----------------------------------------------------------------------------- runs
 @pytest.fixture(scope="module")
 def planar_run():
-    return run_takeoff("jumping_takeoff", "hqp")
+    return run_takeoff("jumping_takeoff", "hqp", verify=True)
 
 
 @pytest.fixture(scope="module")
 def sym_run():
-    return run_takeoff("jumping_takeoff_3d")  # the scenario's default: hqp_3d
+    return run_takeoff("jumping_takeoff_3d", verify=True)  # the scenario's default: hqp_3d
 
 
 @pytest.fixture(scope="module")
 def asym_runs():
-    return {name: run_takeoff(name, "hqp_3d") for name in ASYMMETRIC_BOUNDS}
+    return {name: run_takeoff(name, "hqp_3d", verify=True) for name in ASYMMETRIC_BOUNDS}
 
 
 @pytest.fixture(scope="module")
 def weak_run():
-    return run_takeoff("jumping_takeoff_3d_weak_leg", "hqp_3d")
+    return run_takeoff("jumping_takeoff_3d_weak_leg", "hqp_3d", verify=True)
 
 
 @pytest.fixture(scope="module")

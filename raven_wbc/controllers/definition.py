@@ -97,6 +97,8 @@ class ControllerDefinition:
         kind: ``hqp`` or ``nullspace``.
         tasks: task tables in priority order (validated).
         backend, eps_abs, max_iter, on_infeasible, weights: HQP solver settings.
+        verify: HQP re-checks every solution against the unreduced problem (slower; the
+            tests and the benchmarks' correctness passes turn it on).
         limits, regularization: HQP hard level and last level.
         damping, recursion, flight_hold: null-space settings (flight_hold is the PD of
             the ``hold`` kind too).
@@ -112,6 +114,7 @@ class ControllerDefinition:
     max_iter: int = 200
     on_infeasible: str = "relax"
     weights: tuple[float, ...] | None = None
+    verify: bool = False
     limits: Limits = field(default_factory=Limits)
     regularization: Regularization = field(default_factory=Regularization)
     damping: float = 1e-4
@@ -182,8 +185,18 @@ class ControllerDefinition:
         kwargs: dict[str, Any] = {}
         solver = table.get("solver", {})
         check_keys(
-            solver, {"backend", "eps_abs", "max_iter", "on_infeasible", "weights"}, "solver", source
+            solver,
+            {"backend", "eps_abs", "max_iter", "on_infeasible", "weights", "verify"},
+            "solver",
+            source,
         )
+        if "verify" in solver:
+            if not isinstance(solver["verify"], bool):
+                raise ConfigError(
+                    f"[solver] verify must be true or false, got {solver['verify']!r}",
+                    source=source,
+                )
+            kwargs["verify"] = solver["verify"]
         if "backend" in solver:
             if solver["backend"] not in BACKENDS:
                 raise UnknownNameError("QP back-end", str(solver["backend"]), BACKENDS)
@@ -337,6 +350,7 @@ def build_controller(
             baumgarte=baumgarte,
             aero=aero,
             friction=friction,
+            verify=definition.verify,
         )
     return NullSpaceController(
         robot,

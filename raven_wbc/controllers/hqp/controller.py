@@ -1,0 +1,293 @@
+"""The hierarchical QP controller: one tick = model pass, reduced problem, level solves."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from raven_wbc.actuators import ActuatorModel
+from raven_wbc.contact import contact_constraints
+from raven_wbc.controllers.base import ControlCommand, RobotState
+from raven_wbc.controllers.hqp.limits import HardLimit, Limits, build_limits
+from raven_wbc.controllers.hqp.problem import ProblemWorkspace, WholeBodyProblem, check_problem
+from raven_wbc.controllers.hqp.solve import BACKENDS, POLICIES, HierarchySolver, LevelResult
+from raven_wbc.controllers.hqp.space import DecisionSpace
+from raven_wbc.controllers.hqp.verification import (
+    check_solution,
+    physical_violation,
+    verify_solution,
+)
+from raven_wbc.dynamics import DynamicsTerms, compute_terms
+from raven_wbc.exceptions import ConfigError, QPError, UnknownNameError
+from raven_wbc.forces import external_forces
+from raven_wbc.model import RobotModel
+from raven_wbc.tasks.base import Task, TaskReference, check_references
+
+ReferenceSource = Callable[[float, RobotState], dict[str, TaskReference]]
+
+
+@dataclass(frozen=True)
+class Regularization:
+    """Weights of the last level, min w_q |qddot|^2 + w_tau |tau|^2 + w_f |f|^2.
+
+    ``epsilon`` is a tiny Tikhonov term added to every level's Hessian (numerical only).
+    """
+
+    qddot: float = 1e-4
+    torque: float = 1e-3
+    force: float = 1e-5
+    epsilon: float = 1e-10
+
+
+class HQPController:
+    """Hierarchical QP controller (strict priorities) with every hard limit.
+
+    Args:
+        robot: the robot.
+        tasks: tasks in priority order; or a list of lists (tasks sharing a level).
+        reference: t, state -> {task name: TaskReference}.
+        backend: one of :data:`~raven_wbc.controllers.hqp.solve.BACKENDS`.
+        limits: which limits to enforce (:class:`Limits`).
+        regularization: last-level weights (:class:`Regularization`).
+        weights: per-level weights for ``backend="weighted"`` (default 10^(-3k)).
+        eps_abs: solver tolerance; max_iter: solver iteration cap.
+        on_infeasible: ``"raise"`` or ``"relax"`` (see the package docstring).
+        throttle: the propeller schedule the controller commands (known thrust).
+        baumgarte: contact drift correction (must match the simulator's).
+        aero: include aerodynamics in the controller's model.
+        friction: friction coefficient the controller assumes (default: the robot's).
+        check_tolerance: largest equation-of-motion residual and inequality violation
+            accepted in the final solution; beyond it :class:`QPError` is raised.
+        shortcut: skip the solver for a level whose unconstrained optimum is feasible (exact;
+            the benchmark measures both).
+        verify: re-check every solution against the unreduced problem (equation of motion,
+            contact rows, hard rows in physical units) and report the residuals in ``info``.
+            Off, only the cheap invariants run (finite data, l <= u, solver status, the
+            scaled hard rows at the solution).
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        tasks: Sequence[Task] | Sequence[Sequence[Task]],
+        reference: ReferenceSource,
+        *,
+        backend: str = "proxqp",
+        limits: Limits | None = None,
+        regularization: Regularization | None = None,
+        weights: Sequence[float] | None = None,
+        eps_abs: float = 1e-9,
+        max_iter: int = 200,
+        on_infeasible: str = "relax",
+        throttle: Callable[[float], float] | None = None,
+        baumgarte: tuple[float, float] = (400.0, 40.0),
+        aero: bool = True,
+        friction: float | None = None,
+        check_tolerance: float = 1e-6,
+        shortcut: bool = True,
+        verify: bool = False,
+    ) -> None:
+        if backend not in BACKENDS:
+            raise UnknownNameError("back-end", backend, BACKENDS)
+        if on_infeasible not in POLICIES:
+            raise UnknownNameError("infeasibility policy", on_infeasible, POLICIES)
+        self.robot = robot
+        self.levels: list[list[Task]] = [
+            list(t) if isinstance(t, list | tuple) else [t]  # type: ignore[list-item]
+            for t in tasks
+        ]
+        names = [t.name for level in self.levels for t in level]
+        if len(set(names)) != len(names):
+            raise ConfigError(f"task names must be unique, got {names}")
+        self.reference = reference
+        self.backend = backend
+        self.limits = limits or Limits()
+        self.reg = regularization or Regularization()
+        n_levels = len(self.levels) + 1
+        weights_ = (
+            list(weights) if weights is not None else [10.0 ** (-3 * k) for k in range(n_levels)]
+        )
+        if len(weights_) != n_levels:
+            raise ConfigError(
+                f"weights: need {n_levels} values (tasks + regularization), got {len(weights_)}"
+            )
+        self.throttle = throttle or (lambda t: 0.0)
+        self.baumgarte = baumgarte
+        self.aero = aero
+        # The margin applies to the whole friction model the controller plans with: the
+        # pyramid of sticking feet and the friction force mu f_n of sliding ones. For a sliding
+        # foot the plan therefore under-estimates the friction the simulator applies, by
+        # design: it does not count on the slide's help, and the slide ends sooner than
+        # planned (planning it exactly lost talos_legs to pushes of 40 and 80 N that this
+        # recovers from; benchmarks/push_recovery.py).
+        self.mu = (
+            robot.friction_coefficient if friction is None else friction
+        ) * self.limits.friction_scale
+        self.check_tolerance = check_tolerance
+        self.verify = verify
+        self.actuator = ActuatorModel(robot, torque_scale=self.limits.torque_scale)
+        self.data = robot.model.createData()
+        self.space = DecisionSpace.of(robot)
+        self.nv, self.na, self.m_max = self.space.nv, self.space.na, self.space.m_max
+        self.n = self.space.n
+        self.hard_limits: tuple[HardLimit, ...] = tuple(
+            build_limits(robot, self.limits, self.actuator)
+        )
+        self._level_names = ["+".join(t.name for t in level) for level in self.levels]
+        self._tasks = [task for level in self.levels for task in level]
+        reg_weights = np.concatenate(
+            [
+                np.full(self.nv, np.sqrt(self.reg.qddot)),
+                np.full(self.na, np.sqrt(self.reg.torque)),
+                np.full(self.m_max, np.sqrt(self.reg.force)),
+            ]
+        )
+        self.workspace = ProblemWorkspace(
+            self.space,
+            robot.selection,
+            self.hard_limits,
+            reg_weights,
+            baumgarte,
+            [
+                (name, [t.dim for t in level])
+                for name, level in zip(self._level_names, self.levels, strict=True)
+            ],
+        )
+        self.solver = HierarchySolver(
+            backend,
+            eps_abs=eps_abs,
+            max_iter=max_iter,
+            on_infeasible=on_infeasible,
+            epsilon=self.reg.epsilon,
+            shortcut=shortcut,
+            weights=weights_,
+        )
+        self._row_cache: dict = {}
+
+    # ------------------------------------------------------------------ settings
+    @property
+    def shortcut(self) -> bool:
+        """Skip the solver for levels whose unconstrained optimum is feasible."""
+        return self.solver.shortcut
+
+    @shortcut.setter
+    def shortcut(self, value: bool) -> None:
+        self.solver.shortcut = bool(value)
+
+    @property
+    def on_infeasible(self) -> str:
+        """``"raise"`` or ``"relax"``."""
+        return self.solver.on_infeasible
+
+    @property
+    def weights(self) -> list[float]:
+        """Per-level weights of the ``weighted`` back-end."""
+        return self.solver.weights
+
+    @property
+    def hard_row_count(self) -> int:
+        """Number of hard inequality rows (fixed for the controller's life)."""
+        return self.workspace.n_rows
+
+    # ------------------------------------------------------------------ API
+    def reset(self) -> None:
+        """Drop the persistent QP problems (warm starts) and reset the reference."""
+        self.solver.reset()
+        reset = getattr(self.reference, "reset", None)
+        if reset is not None:
+            reset()
+
+    @property
+    def level_names(self) -> list[str]:
+        """Names of the levels, regularization last."""
+        return [*self._level_names, "regularization"]
+
+    def compute(self, state: RobotState, t: float) -> ControlCommand:
+        """Torques, expected accelerations and contact forces for ``state`` at ``t``."""
+        tic = time.perf_counter()
+        robot = self.robot
+        q = robot.check_configuration(state.q, limits=False)
+        v = robot.check_velocity(state.v)
+        terms = compute_terms(robot, self.data, q, v)
+        ext = external_forces(robot, self.data, q, float(self.throttle(t)), aero=self.aero)
+        t_model = time.perf_counter()
+        refs = check_references(self._tasks, self.reference(t, state))
+        plan = getattr(self.reference, "contact_plan", None)
+        planned = plan(t, state) if plan is not None else None
+        state = RobotState(q, v, planned if planned is not None else state.contact)
+        problem = self._assemble(state, terms, ext.total, refs)
+        t_assembly = time.perf_counter()
+        y, level_results, info = self.solver.solve(problem)
+        t_solve = time.perf_counter()
+        x = problem.x_p + problem.Z0 @ y
+        nv, na = self.nv, self.na
+        relaxed = bool(info.get("relaxed", False))
+        check_solution(problem, y, self.check_tolerance, relaxed=relaxed)
+        if self.verify:
+            info.update(
+                verify_solution(problem, x, self.check_tolerance, relaxed=relaxed)._asdict()
+            )
+        if relaxed:  # physical units, not scaled rows
+            info["hard_violation"] = physical_violation(problem, x)
+        info["levels"] = level_results
+        info["task_errors"] = {eq.name: eq.error for eq in problem.equations}
+        info["timing_us"] = {
+            "model": (t_model - tic) * 1e6,
+            "assembly": (t_assembly - t_model) * 1e6,
+            "solve": (t_solve - t_assembly) * 1e6,
+            "levels": [lr.solve_us for lr in level_results],
+        }
+        info["step_us"] = (time.perf_counter() - tic) * 1e6
+        return ControlCommand(
+            x[nv : nv + na], x[:nv], x[nv + na : nv + na + problem.constraints.size], info
+        )
+
+    # ------------------------------------------------------------------ assembly
+    def assemble(
+        self,
+        state: RobotState,
+        terms: DynamicsTerms,
+        external: np.ndarray,
+        references: dict[str, TaskReference],
+    ) -> WholeBodyProblem:
+        """The reduced QP data of this tick (``data`` holds the state's kinematics).
+
+        Returns an independent copy (the controller's workspace reuses its buffers).
+        """
+        refs = check_references(self._tasks, references)
+        return self._assemble(state, terms, external, refs).copy()
+
+    def _assemble(
+        self,
+        state: RobotState,
+        terms: DynamicsTerms,
+        external: np.ndarray,
+        references: dict[str, TaskReference],
+    ) -> WholeBodyProblem:
+        robot, data = self.robot, self.data
+        q, v = state.q, state.v
+        cons = contact_constraints(robot, data, q, v, state.contact, self.mu, self._row_cache)
+        equations = tuple(
+            task.compute_equation(robot, data, q, v, references[task.name], checked=True)
+            for task in self._tasks
+        )
+        for task, eq in zip(self._tasks, equations, strict=True):
+            if eq.jacobian.shape != (task.dim, self.nv):
+                raise QPError(
+                    f"task {task.name!r} gave a Jacobian of shape {eq.jacobian.shape}, "
+                    f"expected {(task.dim, self.nv)}"
+                )
+        problem = self.workspace.assemble(state, terms, external, cons, equations)
+        check_problem(problem)
+        return problem
+
+    def check_problem(self, problem: WholeBodyProblem) -> None:
+        """Validate a problem's data (finite, l <= u); see :func:`check_problem`."""
+        check_problem(problem)
+
+    def solve(self, problem: WholeBodyProblem) -> tuple[np.ndarray, list[LevelResult], dict]:
+        """Solve the hierarchy of ``problem``; returns (y, level results, info)."""
+        return self.solver.solve(problem)

@@ -1,0 +1,343 @@
+"""The HQP's hard limits: each limit is a small object that owns a fixed block of rows.
+
+A limit bounds linear functions of the decision vector ``x = (qddot, tau, f)``
+(:class:`~raven_wbc.controllers.hqp.space.DecisionSpace`):
+
+.. math:: l \\le A x \\le u .
+
+Its rows ``A`` and the state-independent parts of ``l, u`` depend at most on the layout of the
+contact rows (which feet touch, with which points), so the problem compiles them once per
+layout (:meth:`HardLimit.rows`); the state-dependent bounds are written in place every tick
+(:meth:`HardLimit.update_bounds`). Each limit keeps its row count whatever the contact
+layout, so that every level's QP keeps its size. A new limit is a new class.
+
+``physical`` tells the relaxation what may give way first: the joint position and speed
+bounds are look-ahead heuristics (``physical = False``) and are relaxed before the torque
+envelope, the contact forces or the friction cone.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from raven_wbc.actuators import ActuatorModel
+from raven_wbc.contact import ContactConstraints
+from raven_wbc.controllers.base import RobotState
+from raven_wbc.controllers.hqp.space import DecisionSpace
+from raven_wbc.exceptions import ConfigError
+from raven_wbc.model import RobotModel
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Which physical limits the hard level enforces, and how.
+
+    Attributes:
+        torque: the torque-speed envelope (at the tick's speed and, for motors with a speed
+            droop, on the motor line at the end of the control period).
+        unilateral: normal forces >= ``min_normal_force`` and stop torque >= 0.
+        friction: friction pyramid with the robot's friction coefficient.
+        joint_position: joint position limits as acceleration bounds over ``horizon``.
+        joint_speed: joint speed limits as acceleration bounds over ``speed_horizon``.
+        min_normal_force: floor of each normal force (N).
+        horizon: look-ahead (s) turning position limits into acceleration bounds.
+        speed_horizon: look-ahead (s) for speed limits (typically the control period).
+        torque_scale: fraction of the stall torque the controller may use.
+        friction_scale: fraction of the friction coefficient the controller plans with
+            (< 1 keeps a margin: the torques are held over the control period while the
+            state moves, so a plan exactly on the cone slips in the next integration step).
+            It scales the friction pyramid and the friction of sliding feet alike.
+    """
+
+    torque: bool = True
+    unilateral: bool = True
+    friction: bool = True
+    joint_position: bool = True
+    joint_speed: bool = True
+    min_normal_force: float = 0.0
+    horizon: float = 0.05
+    speed_horizon: float = 1e-3
+    torque_scale: float = 1.0
+    friction_scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("torque_scale", "friction_scale"):
+            value = getattr(self, name)
+            if not 0.0 < value <= 1.0:
+                raise ConfigError(f"limits {name} must be in (0, 1], got {value}")
+        for name in ("horizon", "speed_horizon"):
+            value = getattr(self, name)
+            if not value > 0.0:
+                raise ConfigError(f"limits {name} must be > 0 s, got {value}")
+
+
+class LimitRows(NamedTuple):
+    """A limit's rows for one contact layout.
+
+    Attributes:
+        matrix: A (k, n) on x.
+        lower: state-independent lower bounds (k,), -inf where the tick sets them or none.
+        upper: state-independent upper bounds (k,).
+        names: one name per row (for reports of active and violated rows).
+    """
+
+    matrix: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    names: tuple[str, ...]
+
+
+class HardLimit:
+    """Base class of the hard limits.
+
+    Attributes:
+        name: the limit's name (the prefix of its rows' names).
+        physical: False for look-ahead heuristics, relaxed first when the hard set is
+            infeasible.
+        layout_dependent: the rows change with the contact layout (else built once).
+    """
+
+    name = "limit"
+    physical = True
+    layout_dependent = False
+
+    def row_count(self, space: DecisionSpace) -> int:
+        """Number of rows, the same for every contact layout."""
+        raise NotImplementedError
+
+    def rows(self, space: DecisionSpace, constraints: ContactConstraints) -> LimitRows:
+        """The rows and their state-independent bounds for the layout of ``constraints``."""
+        raise NotImplementedError
+
+    def update_bounds(self, state: RobotState, lower: np.ndarray, upper: np.ndarray) -> None:
+        """Write the tick's bounds into ``lower`` and ``upper`` (views of this limit's rows).
+
+        The arrays hold the layout's state-independent bounds on entry.
+        """
+
+
+def _select(space: DecisionSpace, columns: np.ndarray) -> np.ndarray:
+    """Rows picking the entries ``columns`` of x."""
+    matrix = np.zeros((len(columns), space.n))
+    matrix[np.arange(len(columns)), columns] = 1.0
+    return matrix
+
+
+def _unbounded(k: int) -> tuple[np.ndarray, np.ndarray]:
+    return np.full(k, -np.inf), np.full(k, np.inf)
+
+
+class TorqueEnvelope(HardLimit):
+    """``tau_min(v) <= tau <= tau_max(v)``: the torque-speed envelope at the tick's speed (N m).
+
+    With a speed droop the bounds are ``max(-tau_s, -tau_s (1 + w / w0))`` and
+    ``min(tau_s, tau_s (1 - w / w0))``; otherwise the box ``|tau| <= tau_s``.
+    """
+
+    name = "tau"
+
+    def __init__(self, robot: RobotModel, actuator: ActuatorModel) -> None:
+        self.names = tuple(f"tau_{a}" for a in robot.actuated_names)
+        self.actuator = actuator
+        self._stall = actuator.stall_torque.copy()
+        self._slope = self._stall / actuator.speed_limit
+        self._v_index = np.asarray(robot.actuated_v, dtype=int)
+
+    def row_count(self, space: DecisionSpace) -> int:
+        """Rows of this limit."""
+        return space.na
+
+    def rows(self, space: DecisionSpace, constraints: ContactConstraints) -> LimitRows:
+        """Rows and state-independent bounds for the layout of ``constraints``."""
+        lower, upper = _unbounded(space.na)
+        matrix = _select(space, np.arange(space.nv, space.nv + space.na))
+        return LimitRows(matrix, lower, upper, self.names)
+
+    def update_bounds(self, state: RobotState, lower: np.ndarray, upper: np.ndarray) -> None:
+        """Write the tick's bounds in place."""
+        stall = self._stall
+        if not self.actuator.speed_droop:
+            np.negative(stall, out=lower)
+            upper[:] = stall
+            return
+        drop = self._slope * state.v[self._v_index]
+        np.maximum(-stall, -stall - drop, out=lower)
+        np.minimum(stall, stall - drop, out=upper)
+
+
+class EndOfPeriodEnvelope(HardLimit):
+    """The motor line at the speed reached after one control period T (motors with droop).
+
+    ``-tau_s - tau_s (v + T qddot) / w0 <= tau <= tau_s - tau_s (v + T qddot) / w0``, i.e.
+    ``tau + (tau_s T / w0) qddot`` between ``-tau_s - tau_s v / w0`` and
+    ``tau_s - tau_s v / w0``: the torque held over the period stays inside the envelope while
+    the joint accelerates.
+    """
+
+    name = "tau_end"
+
+    def __init__(self, robot: RobotModel, actuator: ActuatorModel, period: float) -> None:
+        self.names = tuple(f"tau_end_{a}" for a in robot.actuated_names)
+        self._stall = actuator.stall_torque.copy()
+        self._slope = self._stall / actuator.speed_limit
+        self._period = period
+        self._v_index = np.asarray(robot.actuated_v, dtype=int)
+
+    def row_count(self, space: DecisionSpace) -> int:
+        """Rows of this limit."""
+        return space.na
+
+    def rows(self, space: DecisionSpace, constraints: ContactConstraints) -> LimitRows:
+        """Rows and state-independent bounds for the layout of ``constraints``."""
+        matrix = _select(space, np.arange(space.nv, space.nv + space.na))
+        matrix[np.arange(space.na), space.actuated_v] = self._slope * self._period
+        lower, upper = _unbounded(space.na)
+        return LimitRows(matrix, lower, upper, self.names)
+
+    def update_bounds(self, state: RobotState, lower: np.ndarray, upper: np.ndarray) -> None:
+        """Write the tick's bounds in place."""
+        drop = self._slope * state.v[self._v_index]
+        np.subtract(-self._stall, drop, out=lower)
+        np.subtract(self._stall, drop, out=upper)
+
+
+class UnilateralContact(HardLimit):
+    """Normal forces ``f_n >= f_min`` (N) and stop torques ``>= 0`` (N m), on the force slots."""
+
+    name = "f"
+    layout_dependent = True
+
+    def __init__(self, robot: RobotModel, min_normal_force: float) -> None:
+        self.robot = robot
+        self.min_normal_force = float(min_normal_force)
+
+    def row_count(self, space: DecisionSpace) -> int:
+        """Rows of this limit."""
+        return space.m_max
+
+    def rows(self, space: DecisionSpace, constraints: ContactConstraints) -> LimitRows:
+        """Rows and state-independent bounds for the layout of ``constraints``."""
+        f0 = space.force_offset
+        matrix = _select(space, np.arange(f0, f0 + space.m_max))
+        lower, upper = _unbounded(space.m_max)
+        names = [f"f_slot{k}" for k in range(space.m_max)]
+        for k, kind in enumerate(constraints.kinds):
+            names[k] = f"f_{self.robot.feet[kind.foot].name}_{kind.element.value}_{kind.axis}"
+        for k in constraints.normal_rows:
+            lower[k] = self.min_normal_force if constraints.kinds[k].axis == "z" else 0.0
+        return LimitRows(matrix, lower, upper, tuple(names))
+
+
+class FrictionPyramid(HardLimit):
+    """``F f <= 0``: the (inscribed) friction pyramid of the sticking feet's forces.
+
+    ``F`` is built by :func:`~raven_wbc.contact.contact_constraints` with the friction
+    coefficient the controller plans with; unused rows are unbounded.
+    """
+
+    name = "friction"
+    layout_dependent = True
+
+    def row_count(self, space: DecisionSpace) -> int:
+        """Rows of this limit."""
+        return space.n_friction
+
+    def rows(self, space: DecisionSpace, constraints: ContactConstraints) -> LimitRows:
+        """Rows and state-independent bounds for the layout of ``constraints``."""
+        f0, m = space.force_offset, constraints.size
+        k = space.n_friction
+        matrix = np.zeros((k, space.n))
+        lower, upper = _unbounded(k)
+        fric = constraints.friction
+        if m and fric.shape[0]:
+            matrix[: fric.shape[0], f0 : f0 + m] = fric
+            upper[: fric.shape[0]] = 0.0
+        return LimitRows(matrix, lower, upper, tuple(f"friction_{i}" for i in range(k)))
+
+
+class JointPositionLimit(HardLimit):
+    """Position limits of the actuated joints as acceleration bounds over a horizon h.
+
+    Constant acceleration over h must not carry the joint past a limit:
+    ``2 (q_min - q - h v) / h^2 <= qddot <= 2 (q_max - q - h v) / h^2`` (rad/s^2).
+    """
+
+    name = "qddot_position"
+    physical = False
+
+    def __init__(self, robot: RobotModel, horizon: float) -> None:
+        self.names = tuple(f"qddot_{a}_position" for a in robot.actuated_names)
+        q_index = np.asarray(robot.actuated_q, dtype=int)
+        self._q_index = q_index
+        self._v_index = np.asarray(robot.actuated_v, dtype=int)
+        self._q_lower = robot.model.lowerPositionLimit[q_index].copy()
+        self._q_upper = robot.model.upperPositionLimit[q_index].copy()
+        self._gain = 2.0 / horizon**2
+        self._horizon = horizon
+
+    def row_count(self, space: DecisionSpace) -> int:
+        """Rows of this limit."""
+        return space.na
+
+    def rows(self, space: DecisionSpace, constraints: ContactConstraints) -> LimitRows:
+        """Rows and state-independent bounds for the layout of ``constraints``."""
+        lower, upper = _unbounded(space.na)
+        return LimitRows(_select(space, space.actuated_v), lower, upper, self.names)
+
+    def update_bounds(self, state: RobotState, lower: np.ndarray, upper: np.ndarray) -> None:
+        """Write the tick's bounds in place."""
+        ahead = state.q[self._q_index] + self._horizon * state.v[self._v_index]
+        np.multiply(self._gain, self._q_lower - ahead, out=lower)
+        np.multiply(self._gain, self._q_upper - ahead, out=upper)
+
+
+class JointSpeedLimit(HardLimit):
+    """Speed limits of the actuated joints as acceleration bounds over a horizon h.
+
+    ``(-w_max - v) / h <= qddot <= (w_max - v) / h`` (rad/s^2).
+    """
+
+    name = "qddot_speed"
+    physical = False
+
+    def __init__(self, robot: RobotModel, horizon: float) -> None:
+        self.names = tuple(f"qddot_{a}_speed" for a in robot.actuated_names)
+        self._v_index = np.asarray(robot.actuated_v, dtype=int)
+        self._v_max = robot.speed_limit.copy()
+        self._inv_horizon = 1.0 / horizon
+
+    def row_count(self, space: DecisionSpace) -> int:
+        """Rows of this limit."""
+        return space.na
+
+    def rows(self, space: DecisionSpace, constraints: ContactConstraints) -> LimitRows:
+        """Rows and state-independent bounds for the layout of ``constraints``."""
+        lower, upper = _unbounded(space.na)
+        return LimitRows(_select(space, space.actuated_v), lower, upper, self.names)
+
+    def update_bounds(self, state: RobotState, lower: np.ndarray, upper: np.ndarray) -> None:
+        """Write the tick's bounds in place."""
+        va = state.v[self._v_index]
+        np.multiply(self._inv_horizon, -self._v_max - va, out=lower)
+        np.multiply(self._inv_horizon, self._v_max - va, out=upper)
+
+
+def build_limits(robot: RobotModel, limits: Limits, actuator: ActuatorModel) -> list[HardLimit]:
+    """The hard limits a :class:`Limits` selection enforces, physical ones first."""
+    out: list[HardLimit] = []
+    if limits.torque:
+        out.append(TorqueEnvelope(robot, actuator))
+        if actuator.speed_droop:
+            out.append(EndOfPeriodEnvelope(robot, actuator, limits.speed_horizon))
+    if limits.unilateral:
+        out.append(UnilateralContact(robot, limits.min_normal_force))
+    if limits.friction:
+        out.append(FrictionPyramid())
+    if limits.joint_position:
+        out.append(JointPositionLimit(robot, limits.horizon))
+    if limits.joint_speed:
+        out.append(JointSpeedLimit(robot, limits.speed_horizon))
+    return out

@@ -1,0 +1,412 @@
+"""One control tick's QP data, reduced to the null space of the hard equalities.
+
+The hard equalities are the equations of motion and the contact accelerations,
+
+.. math::
+    M \\ddot q - S^T \\tau - G^T f = f_{ext} - h, \\qquad J_c \\ddot q = r_c,
+
+with the unused force slots held at 0. Their solution set is affine in the torques,
+``x = x_p + Z_0 tau``: the constrained forward dynamics as a function of tau (one solve with
+M, one with the Delassus matrix ``D = J_c M^{-1} G^T``). Every level is then a small QP in
+``y = tau`` subject only to inequalities, ``lower <= C y <= upper``.
+
+:class:`ProblemWorkspace` compiles the sizes, the constant blocks and the per-layout limit rows
+when the controller is built, and refills its buffers every tick.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import eigenpy
+import numpy as np
+
+from raven_wbc.contact import ContactConstraints
+from raven_wbc.controllers.base import RobotState
+from raven_wbc.controllers.hqp.limits import HardLimit, LimitRows
+from raven_wbc.controllers.hqp.space import DecisionSpace
+from raven_wbc.dynamics import DynamicsTerms, regular_cholesky, solve_delassus
+from raven_wbc.exceptions import QPError
+from raven_wbc.tasks.base import TaskEquation
+
+TaskBlock = tuple[str, np.ndarray, np.ndarray]
+"""A level: (name, T, t) with the level minimizing || T y - t ||."""
+
+
+def _norm(x: np.ndarray) -> float:
+    return float(np.sqrt(x @ x))
+
+
+class WholeBodyProblem:
+    """The reduced QP of one control tick.
+
+    ``x = x_p + Z0 y``; hard inequalities ``lower <= C y <= upper`` (each row scaled by
+    ``row_scale``, the norm of ``A_in Z0``'s row); task blocks ``(name, T_k, t_k)``; the
+    unreduced rows ``A_in x`` in ``[l_in, u_in]`` and ``A_eq x = b_eq`` for verification.
+
+    Attributes:
+        x_p, Z0: the affine parametrization of the equalities' solution set.
+        C, lower, upper: the scaled hard inequality rows on y.
+        row_names: one name per hard row.
+        physical_rows: True for the rows of physical limits (False: look-ahead heuristics).
+        blocks: the task levels, the regularization last.
+        A_in, l_in, u_in: the hard inequality rows on x (physical units).
+        constraints: the contact rows of the tick.
+        equations: the tasks' equations (errors and rates for reports).
+        row_scale: the scale of each hard row (C = A_in Z0 / row_scale).
+        contact_range: with dependent contact rows, an orthonormal basis of the Delassus
+            range (only those combinations of the rows can be enforced); else None.
+        mass_matrix, eom_rhs: M and f_ext - h of the equation of motion.
+        selection: S (na, nv).
+        contact_target: the contact rows' right-hand side r_c (after dropping the
+            inconsistent part of dependent rows).
+        m_max: number of force slots.
+    """
+
+    __slots__ = (
+        "x_p",
+        "Z0",
+        "C",
+        "lower",
+        "upper",
+        "row_names",
+        "physical_rows",
+        "blocks",
+        "A_in",
+        "l_in",
+        "u_in",
+        "constraints",
+        "equations",
+        "row_scale",
+        "contact_range",
+        "mass_matrix",
+        "eom_rhs",
+        "selection",
+        "contact_target",
+        "m_max",
+    )
+
+    def __init__(
+        self,
+        *,
+        x_p: np.ndarray,
+        Z0: np.ndarray,
+        C: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        row_names: tuple[str, ...],
+        physical_rows: np.ndarray,
+        blocks: tuple[TaskBlock, ...],
+        A_in: np.ndarray,
+        l_in: np.ndarray,
+        u_in: np.ndarray,
+        constraints: ContactConstraints,
+        equations: tuple[TaskEquation, ...],
+        row_scale: np.ndarray,
+        contact_range: np.ndarray | None,
+        mass_matrix: np.ndarray,
+        eom_rhs: np.ndarray,
+        selection: np.ndarray,
+        contact_target: np.ndarray,
+        m_max: int,
+    ) -> None:
+        self.x_p = x_p
+        self.Z0 = Z0
+        self.C = C
+        self.lower = lower
+        self.upper = upper
+        self.row_names = row_names
+        self.physical_rows = physical_rows
+        self.blocks = blocks
+        self.A_in = A_in
+        self.l_in = l_in
+        self.u_in = u_in
+        self.constraints = constraints
+        self.equations = equations
+        self.row_scale = row_scale
+        self.contact_range = contact_range
+        self.mass_matrix = mass_matrix
+        self.eom_rhs = eom_rhs
+        self.selection = selection
+        self.contact_target = contact_target
+        self.m_max = m_max
+
+    @property
+    def A_eq(self) -> np.ndarray:
+        """The hard equality rows on x: equation of motion, contact rows, unused slots."""
+        nv, na = self.mass_matrix.shape[0], self.selection.shape[0]
+        m, f0 = self.constraints.size, nv + na
+        out = np.zeros((nv + self.m_max, f0 + self.m_max))
+        out[:nv, :nv] = self.mass_matrix
+        out[:nv, nv:f0] = -self.selection.T
+        out[:nv, f0 : f0 + m] = -self.constraints.force_map.T
+        out[nv : nv + m, :nv] = self.constraints.jacobian
+        for k in range(m, self.m_max):
+            out[nv + k, f0 + k] = 1.0
+        return out
+
+    @property
+    def b_eq(self) -> np.ndarray:
+        """Right-hand side of :attr:`A_eq`."""
+        nv, m = self.mass_matrix.shape[0], self.constraints.size
+        out = np.zeros(nv + self.m_max)
+        out[:nv] = self.eom_rhs
+        out[nv : nv + m] = self.contact_target
+        return out
+
+    def level_residuals(self, y: np.ndarray) -> list[float]:
+        """|| T_k y - t_k || of every level at ``y``."""
+        return [_norm(T @ y - t) for _, T, t in self.blocks]
+
+    def copy(self) -> WholeBodyProblem:
+        """An independent copy (the workspace reuses its buffers at the next tick)."""
+        values: dict[str, Any] = {}
+        for name in self.__slots__:
+            value = getattr(self, name)
+            values[name] = value.copy() if isinstance(value, np.ndarray) else value
+        values["blocks"] = tuple((n, T.copy(), t.copy()) for n, T, t in self.blocks)
+        return WholeBodyProblem(**values)
+
+
+class _LayoutRows:
+    """The hard rows of one contact layout (compiled once, reused while the layout holds)."""
+
+    __slots__ = ("matrix", "lower", "upper", "names", "physical")
+
+    def __init__(self, parts: Sequence[tuple[HardLimit, LimitRows]]) -> None:
+        self.matrix = np.ascontiguousarray(np.vstack([rows.matrix for _, rows in parts]))
+        self.lower = np.concatenate([rows.lower for _, rows in parts])
+        self.upper = np.concatenate([rows.upper for _, rows in parts])
+        self.names = tuple(name for _, rows in parts for name in rows.names)
+        self.physical = np.concatenate(
+            [np.full(rows.matrix.shape[0], limit.physical) for limit, rows in parts]
+        )
+        self.matrix.setflags(write=False)
+
+
+class ProblemWorkspace:
+    """Compiled sizes, constant blocks and buffers of the reduced problem.
+
+    Args:
+        space: the decision layout.
+        selection: S (na, nv).
+        limits: the hard limits, in row order.
+        regularization_weights: square roots of the last level's weights on x (n,).
+        baumgarte: (kp, kd) of the contact rows' drift correction.
+        levels: per task level, its name and its task dimensions (the regularization level
+            is appended).
+    """
+
+    def __init__(
+        self,
+        space: DecisionSpace,
+        selection: np.ndarray,
+        limits: Sequence[HardLimit],
+        regularization_weights: np.ndarray,
+        baumgarte: tuple[float, float],
+        levels: Sequence[tuple[str, Sequence[int]]] = (),
+    ) -> None:
+        self.space = space
+        self.limits = tuple(limits)
+        self.selection = np.ascontiguousarray(selection, dtype=float)
+        self.baumgarte = baumgarte
+        nv, na, n = space.nv, space.na, space.n
+        counts = [limit.row_count(space) for limit in self.limits]
+        self.row_slices = []
+        start = 0
+        for k in counts:
+            self.row_slices.append(slice(start, start + k))
+            start += k
+        self.n_rows = start
+        self._layouts: dict[tuple, _LayoutRows] = {}
+        # Right-hand sides of the M solve: [f_ext - h, S^T, G^T] (G^T refilled per tick).
+        self._rhs = np.zeros((nv, 1 + na + space.m_max))
+        self._rhs[:, 1 : 1 + na] = self.selection.T
+        self._reg = np.asarray(regularization_weights, dtype=float)
+        self.level_names = tuple(name for name, _ in levels) + ("regularization",)
+        self.level_rows: list[slice] = []
+        start = 0
+        for _, dims in levels:
+            self.level_rows.append(slice(start, start + sum(dims)))
+            start += sum(dims)
+        self.task_rows = start
+        self.level_rows.append(slice(start, start + n))
+
+    def layout_rows(self, constraints: ContactConstraints) -> _LayoutRows:
+        """The compiled hard rows for the contact layout of ``constraints``."""
+        key = constraints.kinds
+        rows = self._layouts.get(key)
+        if rows is None:
+            parts = [(limit, limit.rows(self.space, constraints)) for limit in self.limits]
+            for (limit, part), sl in zip(parts, self.row_slices, strict=True):
+                if part.matrix.shape != (sl.stop - sl.start, self.space.n):
+                    raise QPError(
+                        f"limit {limit.name!r} gave rows of shape {part.matrix.shape}, "
+                        f"expected {(sl.stop - sl.start, self.space.n)}"
+                    )
+            if not parts:
+                empty = LimitRows(np.zeros((0, self.space.n)), np.zeros(0), np.zeros(0), ())
+                parts = [(HardLimit(), empty)]
+            rows = _LayoutRows(parts)
+            self._layouts[key] = rows
+        return rows
+
+    def assemble(
+        self,
+        state: RobotState,
+        terms: DynamicsTerms,
+        external: np.ndarray,
+        constraints: ContactConstraints,
+        equations: tuple[TaskEquation, ...],
+    ) -> WholeBodyProblem:
+        """The reduced problem of this tick.
+
+        Args:
+            state: the state the bounds are computed at (the planned contact).
+            terms: M and h at the state.
+            external: the non-motor generalized forces (nv,).
+            constraints: the contact rows to enforce.
+            equations: the task equations J qddot = b, level by level in priority order
+                (the rows of level k are ``level_rows[k]`` of their stack).
+        """
+        space = self.space
+        nv, na, f0, m_max = space.nv, space.na, space.force_offset, space.m_max
+        m = constraints.size
+        if m > m_max:
+            raise QPError(f"{m} contact rows exceed the {m_max} the problem was sized for")
+        mass = terms.mass_matrix
+        eom_rhs = external - terms.bias
+        rhs = self._rhs
+        rhs[:, 0] = eom_rhs
+        if m:
+            rhs[:, 1 + na : 1 + na + m] = constraints.force_map.T
+        minv = np.asarray(eigenpy.LLT(mass).solve(rhs[:, : 1 + na + m]))
+        a0, a_s, a_g = minv[:, 0], minv[:, 1 : 1 + na], minv[:, 1 + na :]
+        x_p = np.zeros(space.n)
+        Z0 = np.zeros((space.n, na))
+        Z0[nv:f0] = np.eye(na)
+        kp, kd = self.baumgarte
+        target = constraints.desired_acceleration(kp, kd)
+        contact_range = None
+        if m:
+            jac = constraints.jacobian
+            delassus = jac @ a_g
+            drhs = np.empty((m, 1 + na))
+            drhs[:, 0] = target - jac @ a0
+            np.matmul(jac, a_s, out=drhs[:, 1:])
+            np.negative(drhs[:, 1:], out=drhs[:, 1:])
+            # The same decision and forces as the simulator (dynamics.solve_delassus): with
+            # dependent rows (3D feet) the minimum-norm forces; the inconsistent part of the
+            # Baumgarte targets of dependent rows is dropped. A regular system is solved by
+            # pivoted QR, the more accurate on ill-conditioned levels.
+            symmetric = constraints.force_map is jac or np.array_equal(constraints.force_map, jac)
+            if symmetric and regular_cholesky(delassus) is not None:
+                sol = np.asarray(eigenpy.ColPivHouseholderQR(delassus).solve(drhs)).reshape(
+                    m, 1 + na
+                )
+            else:
+                try:
+                    sol, inconsistent, dependent, contact_range = solve_delassus(
+                        delassus, drhs, symmetric=symmetric
+                    )
+                except np.linalg.LinAlgError as exc:
+                    raise QPError(f"contact rows: {exc}", level="hard") from None
+                if dependent:
+                    target = target - inconsistent[:, 0]
+                else:
+                    sol = np.asarray(eigenpy.ColPivHouseholderQR(delassus).solve(drhs)).reshape(
+                        m, 1 + na
+                    )
+            x_p[:nv] = a0 + a_g @ sol[:, 0]
+            Z0[:nv] = a_s + a_g @ sol[:, 1:]
+            x_p[f0 : f0 + m] = sol[:, 0]
+            Z0[f0 : f0 + m] = sol[:, 1:]
+        else:
+            x_p[:nv] = a0
+            Z0[:nv] = a_s
+        layout = self.layout_rows(constraints)
+        l_in = layout.lower.copy()
+        u_in = layout.upper.copy()
+        for limit, sl in zip(self.limits, self.row_slices, strict=False):
+            limit.update_bounds(state, l_in[sl], u_in[sl])
+        A_in = layout.matrix
+        C = A_in @ Z0
+        offset = A_in @ x_p
+        # Scale each row once per tick (the levels inherit it): the solution does not change,
+        # the conditioning of every level's QP does.
+        norms = np.sqrt(np.einsum("ij,ij->i", C, C))
+        norms[norms < 1e-12] = 1.0
+        C /= norms[:, None]
+        lower = (l_in - offset) / norms
+        upper = (u_in - offset) / norms
+        # Every level's (T, t) is a view into one stack: T = [J; W Z0], t = [b - J x_p; -W x_p].
+        r_tasks = self.task_rows
+        T_all = np.empty((r_tasks + space.n, na))
+        t_all = np.empty(r_tasks + space.n)
+        if r_tasks:
+            jac = np.concatenate([eq.jacobian for eq in equations])
+            np.matmul(jac, Z0[:nv], out=T_all[:r_tasks])
+            np.subtract(
+                np.concatenate([eq.target for eq in equations]),
+                jac @ x_p[:nv],
+                out=t_all[:r_tasks],
+            )
+        w = self._reg
+        np.multiply(w[:, None], Z0, out=T_all[r_tasks:])
+        np.multiply(-w, x_p, out=t_all[r_tasks:])
+        blocks = tuple(
+            (name, T_all[rows], t_all[rows])
+            for name, rows in zip(self.level_names, self.level_rows, strict=True)
+        )
+        return WholeBodyProblem(
+            x_p=x_p,
+            Z0=Z0,
+            C=C,
+            lower=lower,
+            upper=upper,
+            row_names=layout.names,
+            physical_rows=layout.physical,
+            blocks=blocks,
+            A_in=A_in,
+            l_in=l_in,
+            u_in=u_in,
+            constraints=constraints,
+            equations=equations,
+            row_scale=norms,
+            contact_range=contact_range,
+            mass_matrix=mass,
+            eom_rhs=eom_rhs,
+            selection=self.selection,
+            contact_target=target,
+            m_max=m_max,
+        )
+
+
+def check_problem(problem: WholeBodyProblem) -> None:
+    """Validate the tick's QP data once (finite, l <= u); every level derives from it.
+
+    The task blocks are products of Z0 and x_p with the task equations (finite Jacobians of a
+    finite state; references validated before), and C = A_in Z0 / scale: checking Z0 and x_p
+    covers every level.
+
+    Raises:
+        QPError: NaN or inf in the data (e.g. from a NaN state or reference), or a row with
+            l > u (the message names the row).
+    """
+    if not np.isfinite(float(problem.Z0.sum()) + float(problem.x_p.sum())):
+        bad = [
+            name
+            for name, T, t in problem.blocks
+            if not (np.isfinite(T).all() and np.isfinite(t).all())
+        ]
+        raise QPError(f"non-finite QP data (levels {bad or 'hard'})", level="hard")
+    ordered = problem.lower <= problem.upper
+    if not ordered.all():
+        i = int(np.flatnonzero(~ordered)[0])
+        raise QPError(
+            f"hard row {problem.row_names[i]!r} has lower bound "
+            f"{problem.lower[i]:.6g} > upper bound {problem.upper[i]:.6g} (or "
+            "NaN); bounds must satisfy l <= u",
+            level="hard",
+        )

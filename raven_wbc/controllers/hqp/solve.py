@@ -1,0 +1,435 @@
+"""The hierarchy's solves on a reduced :class:`~raven_wbc.controllers.hqp.problem.WholeBodyProblem`.
+
+**Lexicographic** (``proxqp`` and ``qpsolvers:<name>``): level k minimizes
+``|| T_k y - t_k ||^2`` over the optimal set of the levels above. Because the objective is
+strictly convex in ``T_k y``, that optimal set is exactly ``{y feasible : T_k y = T_k y_k*}``:
+the next level works in ``y = y_k* + Z_k w`` with ``Z_k`` the null space of ``T_k`` restricted
+to the current parametrization. One persistent solver per level keeps its warm start.
+
+**DAQP hierarchical** (``daqp-native``): DAQP's own hierarchical mode on the identical
+problem. **Weighted** (``weighted``): one QP with the priorities turned into weights
+(TSID-style), for comparison.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any, NamedTuple
+
+import daqp
+import eigenpy
+import numpy as np
+
+from raven_wbc.controllers.hqp.problem import WholeBodyProblem
+from raven_wbc.controllers.hqp.relaxation import relax_hard_rows
+from raven_wbc.controllers.qp import LevelSolution, LevelSolver, make_level_solver
+from raven_wbc.exceptions import InfeasibleStackError, QPError
+
+BACKENDS = (
+    "proxqp",
+    "qpsolvers:daqp",
+    "qpsolvers:quadprog",
+    "qpsolvers:osqp",
+    "qpsolvers:proxqp",
+    "daqp-native",
+    "weighted",
+)
+POLICIES = ("raise", "relax")
+
+UNCONTROLLABLE = 1e-10
+"""A level whose matrix in the remaining freedom is this small relative to its task's is
+skipped: the freedom left cannot move it (the noise would otherwise be amplified)."""
+FEASIBILITY_TOLERANCE = 1e-7
+"""Largest violation of a level's (scaled) inequality rows accepted from a solver."""
+_FULL_V = int(eigenpy.DecompositionOptions.ComputeFullV)
+
+
+class LevelResult(NamedTuple):
+    """Outcome of one level of the hierarchy.
+
+    Attributes:
+        name: level name (task names joined by '+', ``regularization``).
+        residual: || T y - t || at the final solution (task units).
+        optimal_residual: the level's optimum when it was solved (equal to ``residual`` in
+            a strict hierarchy: lower levels never change it).
+        status: solver status (``skipped`` if no freedom was left).
+        iterations: solver iterations.
+        solve_us: solver wall time.
+        dim: number of free variables the level had.
+    """
+
+    name: str
+    residual: float
+    optimal_residual: float
+    status: str
+    iterations: int
+    solve_us: float
+    dim: int
+
+
+def _norm(x: np.ndarray) -> float:
+    return float(np.sqrt(x @ x))
+
+
+def _solve_small(H: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Solve H w = b for a small SPD H (closed form up to 2 x 2)."""
+    d = H.shape[0]
+    if d == 1:
+        return b / H[0, 0]
+    if d == 2:
+        det = H[0, 0] * H[1, 1] - H[0, 1] * H[1, 0]
+        return np.array([H[1, 1] * b[0] - H[0, 1] * b[1], H[0, 0] * b[1] - H[1, 0] * b[0]]) / det
+    return np.linalg.solve(H, b)
+
+
+def nullspace(matrix: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:
+    """Orthonormal basis (columns) of the null space of ``matrix`` (SVD, relative tolerance)."""
+    n = matrix.shape[1]
+    if matrix.shape[0] == 0:
+        return np.eye(n)
+    if matrix.shape[0] == 1 and n <= 2:  # the planar model's common case, in closed form
+        row = matrix[0]
+        norm = float(np.sqrt(row @ row))
+        if norm <= tolerance * max(1.0, norm):
+            return np.eye(n)
+        return np.zeros((1, 0)) if n == 1 else np.array([[-row[1]], [row[0]]]) / norm
+    svd = eigenpy.HhJacobiSVD(np.ascontiguousarray(matrix), _FULL_V)
+    sv = svd.singularValues()
+    rank = int(np.sum(sv > tolerance * max(1.0, float(sv[0])))) if sv.size else 0
+    return np.asarray(svd.matrixV())[:, rank:]
+
+
+class HierarchySolver:
+    """Solves the levels of a reduced problem with one back-end.
+
+    Args:
+        backend: one of :data:`BACKENDS`.
+        eps_abs: solver tolerance; max_iter: solver iteration cap.
+        on_infeasible: ``"raise"`` (:class:`InfeasibleStackError`) or ``"relax"``.
+        epsilon: Tikhonov term added to every level's Hessian (numerical only).
+        shortcut: skip the solver for a level whose unconstrained optimum is feasible.
+        weights: per-level weights of the ``weighted`` back-end.
+    """
+
+    def __init__(
+        self,
+        backend: str,
+        *,
+        eps_abs: float,
+        max_iter: int,
+        on_infeasible: str,
+        epsilon: float,
+        shortcut: bool,
+        weights: Sequence[float],
+    ) -> None:
+        self.backend = backend
+        self.eps_abs = eps_abs
+        self.max_iter = max_iter
+        self.on_infeasible = on_infeasible
+        self.epsilon = epsilon
+        self.shortcut = shortcut
+        self.weights = list(weights)
+        self._solvers: dict[str, LevelSolver] = {}
+        self._quadprog: LevelSolver | None = None
+
+    def reset(self) -> None:
+        """Drop the persistent QP problems (warm starts)."""
+        self._solvers = {}
+
+    def solve(self, problem: WholeBodyProblem) -> tuple[np.ndarray, list[LevelResult], dict]:
+        """Solve the hierarchy of ``problem``; returns (y, level results, info)."""
+        if self.backend == "weighted":
+            return self._solve_weighted(problem)
+        if self.backend == "daqp-native":
+            return self._solve_daqp_native(problem)
+        return self._solve_lexicographic(problem)
+
+    # ------------------------------------------------------------------ one QP
+    def _solver(self, key: str) -> LevelSolver:
+        solver = self._solvers.get(key)
+        if solver is None:
+            backend = "proxqp" if self.backend in ("weighted", "daqp-native") else self.backend
+            solver = make_level_solver(backend, self.eps_abs, self.max_iter)
+            self._solvers[key] = solver
+        return solver
+
+    def _exact(self) -> LevelSolver:
+        if self._quadprog is None:
+            self._quadprog = make_level_solver("qpsolvers:quadprog", self.eps_abs)
+        return self._quadprog
+
+    def _qp(
+        self, key: str, A: np.ndarray, t: np.ndarray, C: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ) -> tuple[np.ndarray, LevelSolution]:
+        """Solve min 1/2 |A w - t|^2 s.t. lo <= C w <= hi, objective scaled to O(1).
+
+        Dividing the objective by its largest Hessian entry does not change the solution, but
+        without it a 1e-9 absolute tolerance is below the floating-point resolution of levels
+        whose Hessian reaches 1e8 (seen with posture tasks) and ProxQP stops at max_iter on an
+        interior optimum. The data were validated once per tick.
+        """
+        H = A.T @ A
+        scale = max(float(np.abs(H).max(initial=0.0)), 1e-12)
+        d = H.shape[0]
+        H /= scale
+        H.flat[:: d + 1] += self.epsilon
+        g = (A.T @ t) / -scale
+        if self.shortcut:
+            # The QP's optimum is the unconstrained one whenever that point is feasible: no
+            # solver call is needed then (exact; most levels have no active inequality).
+            tic = time.perf_counter()
+            w = _solve_small(H, -g)
+            cw = C @ w
+            eps = self.eps_abs
+            if bool((cw >= lo - eps).all()) and bool((cw <= hi + eps).all()):
+                return w, LevelSolution(
+                    w, True, "UNCONSTRAINED", 0, (time.perf_counter() - tic) * 1e6
+                )
+        sol = self._solver(key).solve(H, g, C, lo, hi)
+        return sol.x, sol
+
+    def _fallback(
+        self,
+        key: str,
+        A: np.ndarray,
+        t: np.ndarray,
+        C: np.ndarray,
+        lo: np.ndarray,
+        hi: np.ndarray,
+    ) -> tuple[np.ndarray, LevelSolution]:
+        """Re-solve one level with quadprog (exact active set) after a failed solve."""
+        H = A.T @ A
+        scale = max(float(np.abs(H).max(initial=0.0)), 1e-12)
+        H = H / scale
+        H.flat[:: H.shape[0] + 1] += max(self.epsilon, 1e-12)
+        sol = self._exact().solve(H, -(A.T @ t) / scale, C, lo, hi)
+        return sol.x, sol._replace(status=f"{sol.status} (quadprog fallback)")
+
+    def _relax(
+        self, problem: WholeBodyProblem, lo: np.ndarray, hi: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, float]:
+        return relax_hard_rows(
+            problem.C,
+            lo,
+            hi,
+            problem.physical_rows,
+            exact=self._exact(),
+            proximal=self._solver("relaxation"),
+            epsilon=self.epsilon,
+        )
+
+    # ------------------------------------------------------------------ back-ends
+    def _solve_lexicographic(
+        self, problem: WholeBodyProblem
+    ) -> tuple[np.ndarray, list[LevelResult], dict]:
+        d = problem.C.shape[1]
+        y = np.zeros(d)
+        Z: np.ndarray | None = None  # None: the identity (no level solved yet)
+        lo, hi = problem.lower, problem.upper
+        results: list[LevelResult] = []
+        info: dict[str, Any] = {"relaxed": False, "hard_violation": 0.0}
+        for k, (name, T, t) in enumerate(problem.blocks):
+            dz = d if Z is None else Z.shape[1]
+            if dz == 0:  # no freedom left: its residual is the final one (filled below)
+                results.append(LevelResult(name, 0.0, 0.0, "skipped", 0, 0.0, 0))
+                continue
+            A = T if Z is None else T @ Z
+            target = t - T @ y
+            if k > 0 and _norm(A.ravel()) <= UNCONTROLLABLE * max(1.0, _norm(T.ravel())):
+                # The freedom left cannot move this task (e.g. internal contact forces): any w
+                # is optimal; keep w = 0 and all the freedom for the levels below. Never the
+                # first level: its solve also settles the hard rows' feasibility.
+                r = _norm(T @ y - t)
+                results.append(LevelResult(name, r, r, "uncontrollable", 0, 0.0, dz))
+                continue
+            if Z is None:
+                Cz, lo_w, hi_w = problem.C, lo, hi
+            else:
+                Cz = problem.C @ Z
+                off = problem.C @ y
+                # w = 0 (the levels above) is feasible up to the solver's tolerance; keep it
+                # exactly feasible so that round-off cannot make a lower level infeasible.
+                lo_w = np.minimum(lo - off, 0.0)
+                hi_w = np.maximum(hi - off, 0.0)
+            w, sol = self._qp(name, A, target, Cz, lo_w, hi_w)
+            if not sol.ok:
+                # A proximal solver's failure is not a proof of infeasibility (degenerate
+                # feasible sets defeat it now and then): re-solve with an exact dense
+                # active-set method and count it.
+                w, sol = self._fallback(name, A, target, Cz, lo_w, hi_w)
+                info["fallbacks"] = info.get("fallbacks", 0) + 1
+            if not sol.ok and k == 0:
+                if self.on_infeasible == "raise":
+                    raise InfeasibleStackError(
+                        f"hard constraints are infeasible at this state (solver status "
+                        f"{sol.status}); set on_infeasible='relax' to minimize their violation",
+                        level="hard",
+                        status=sol.status,
+                    )
+                lo, hi, violation = self._relax(problem, lo, hi)
+                info.update(relaxed=True, hard_violation=violation)
+                w, sol = self._qp(name, A, target, Cz, lo, hi)
+                if not sol.ok:
+                    w, sol = self._fallback(name, A, target, Cz, lo, hi)
+            if not sol.ok and k > 0:
+                # Neither solver finished a lower level (numerically degenerate): w = 0, the
+                # optimum of the levels above, is feasible by construction; keep it, report.
+                info.setdefault("failed_levels", []).append(name)
+                w = np.zeros_like(w)
+                sol = sol._replace(ok=True, status=f"{sol.status} (kept levels above)")
+            if not sol.ok:
+                raise QPError(
+                    f"level solve failed with status {sol.status}", level=name, status=sol.status
+                )
+            if k > 0 and sol.status != "UNCONSTRAINED":  # a shortcut point is feasible
+                w = self._keep_feasible(name, w, Cz, lo_w, hi_w, info)
+            y = y + (w if Z is None else Z @ w)
+            r = _norm(T @ y - t)
+            results.append(LevelResult(name, r, r, sol.status, sol.iterations, sol.solve_us, dz))
+            basis = nullspace(A)
+            Z = basis if Z is None else Z @ basis
+        # Final residual of each level at the final y (strictness check); a skipped level's
+        # optimum is that residual too (no freedom was left to change it).
+        final = [_norm(T @ y - t) for _, T, t in problem.blocks]
+        results = [
+            lr._replace(residual=r, optimal_residual=r)
+            if lr.status == "skipped"
+            else lr._replace(residual=r)
+            for lr, r in zip(results, final, strict=True)
+        ]
+        info["status"] = "SOLVED"
+        return y, results, info
+
+    @staticmethod
+    def _keep_feasible(
+        name: str, w: np.ndarray, C: np.ndarray, lo: np.ndarray, hi: np.ndarray, info: dict
+    ) -> np.ndarray:
+        """Shorten a lower level's step w so that it keeps the hard rows (0 is feasible).
+
+        Even an exact active-set solve can leave rows violated by ~1e-5 on nearly dependent
+        rows; the levels above are feasible at w = 0, so the largest feasible alpha w along
+        the step keeps every hard row (reported in ``info["truncated_levels"]``).
+        """
+        cw = C @ w
+        over = cw > hi + FEASIBILITY_TOLERANCE
+        under = cw < lo - FEASIBILITY_TOLERANCE
+        if not (over.any() or under.any()):
+            return w
+        ratios = np.concatenate([hi[over] / cw[over], lo[under] / cw[under]])
+        alpha = float(np.clip(ratios.min(), 0.0, 1.0))
+        info.setdefault("truncated_levels", []).append(name)
+        return alpha * w
+
+    def _solve_weighted(
+        self, problem: WholeBodyProblem
+    ) -> tuple[np.ndarray, list[LevelResult], dict]:
+        A = np.vstack(
+            [np.sqrt(w) * T for w, (_, T, _) in zip(self.weights, problem.blocks, strict=True)]
+        )
+        t = np.concatenate(
+            [np.sqrt(w) * tt for w, (_, _, tt) in zip(self.weights, problem.blocks, strict=True)]
+        )
+        lo, hi = problem.lower, problem.upper
+        y, sol = self._qp("weighted", A, t, problem.C, lo, hi)
+        info: dict[str, Any] = {"relaxed": False, "hard_violation": 0.0}
+        if not sol.ok:  # not a proof of infeasibility: exact re-solve first
+            y, sol = self._fallback("weighted", A, t, problem.C, lo, hi)
+            info["fallbacks"] = 1
+        if not sol.ok:
+            if self.on_infeasible == "raise":
+                raise InfeasibleStackError(
+                    "hard constraints are infeasible", level="hard", status=sol.status
+                )
+            lo, hi, violation = self._relax(problem, lo, hi)
+            info.update(relaxed=True, hard_violation=violation)
+            y, sol = self._qp("weighted", A, t, problem.C, lo, hi)
+            if not sol.ok:
+                y, sol = self._fallback("weighted", A, t, problem.C, lo, hi)
+            if not sol.ok:
+                raise QPError("weighted QP failed", level="weighted", status=sol.status)
+        results = [
+            LevelResult(
+                name,
+                _norm(T @ y - tt),
+                _norm(T @ y - tt),
+                sol.status,
+                sol.iterations,
+                sol.solve_us if k == 0 else 0.0,
+                problem.C.shape[1],
+            )
+            for k, (name, T, tt) in enumerate(problem.blocks)
+        ]
+        info["status"] = sol.status
+        return y, results, info
+
+    def _solve_daqp_native(
+        self, problem: WholeBodyProblem
+    ) -> tuple[np.ndarray, list[LevelResult], dict]:
+        """DAQP's hierarchical mode: level 0 the hard inequalities, then each task block."""
+        d = problem.C.shape[1]
+        # DAQP fails (exit flag -1) on all-zero rows; they constrain nothing, so drop them.
+        nonzero = np.abs(problem.C).max(axis=1) > 1e-12
+        keep = (np.isfinite(problem.lower) | np.isfinite(problem.upper)) & nonzero
+        rows = [problem.C[keep]]
+        up = [np.where(np.isfinite(problem.upper[keep]), problem.upper[keep], 1e30)]
+        low = [np.where(np.isfinite(problem.lower[keep]), problem.lower[keep], -1e30)]
+        breaks = [int(keep.sum())]
+        for _, T, t in problem.blocks:
+            live = np.abs(T).max(axis=1) > 1e-12
+            rows.append(T[live])
+            up.append(t[live])
+            low.append(t[live])
+            breaks.append(breaks[-1] + int(live.sum()))
+        A = np.ascontiguousarray(np.vstack(rows))
+        bu = np.concatenate(up)
+        bl = np.concatenate(low)
+        sense = np.zeros(A.shape[0], dtype=np.int32)
+        H = np.eye(d)  # final tie-break; a near-singular epsilon I costs DAQP accuracy
+        tic = time.perf_counter()
+        y, _, exitflag, dinfo = daqp.solve(
+            H,
+            np.zeros(d),
+            A,
+            bu,
+            bl,
+            sense,
+            np.array(breaks, dtype=np.int32),
+            primal_tol=self.eps_abs,
+        )
+        elapsed = (time.perf_counter() - tic) * 1e6
+        if exitflag not in (1, 2, 3):
+            raise QPError(
+                f"DAQP hierarchical solve failed (exit flag {exitflag})",
+                level="daqp-native",
+                status=str(exitflag),
+            )
+        y = np.asarray(y, dtype=float)
+        cy = problem.C @ y
+        viol = np.maximum(0.0, np.maximum(cy - problem.upper, problem.lower - cy))
+        worst = float(viol.max(initial=0.0))
+        if self.on_infeasible == "raise" and (exitflag == 3 or worst > 1e-7):
+            raise InfeasibleStackError(
+                f"hard constraints are infeasible at this state (DAQP exit flag {exitflag}, "
+                f"violation {worst:.3g} in scaled rows)",
+                level="hard",
+                status=str(exitflag),
+            )
+        results = [
+            LevelResult(
+                name,
+                _norm(T @ y - t),
+                _norm(T @ y - t),
+                f"exitflag {exitflag}",
+                int(dinfo.get("iterations", -1)),
+                elapsed if k == 0 else 0.0,
+                d,
+            )
+            for k, (name, T, t) in enumerate(problem.blocks)
+        ]
+        info = {
+            "relaxed": bool(worst > 1e-9),
+            "hard_violation": worst,
+            "status": f"exitflag {exitflag}",
+        }
+        return y, results, info
