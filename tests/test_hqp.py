@@ -55,11 +55,11 @@ CONFIGS = {
     "torque_scale=0.05+friction=0.05": (Limits(torque_scale=0.05), 0.05),
 }
 OK_STATUS = {
-    "proxqp": {"PROXQP_SOLVED", "UNCONSTRAINED", "skipped"},
-    "qpsolvers:quadprog": {"found", "UNCONSTRAINED", "skipped"},
-    "qpsolvers:daqp": {"found", "UNCONSTRAINED", "skipped"},
-    "qpsolvers:osqp": {"found", "UNCONSTRAINED", "skipped"},
-    "qpsolvers:proxqp": {"found", "UNCONSTRAINED", "skipped"},
+    "proxqp": {"PROXQP_SOLVED", "UNCONSTRAINED", "INTERVAL", "skipped"},
+    "qpsolvers:quadprog": {"found", "UNCONSTRAINED", "INTERVAL", "skipped"},
+    "qpsolvers:daqp": {"found", "UNCONSTRAINED", "INTERVAL", "skipped"},
+    "qpsolvers:osqp": {"found", "UNCONSTRAINED", "INTERVAL", "skipped"},
+    "qpsolvers:proxqp": {"found", "UNCONSTRAINED", "INTERVAL", "skipped"},
     "daqp-native": {"exitflag 1", "exitflag 2"},
     "weighted": {"PROXQP_SOLVED", "UNCONSTRAINED"},
 }
@@ -416,12 +416,9 @@ def test_commands_satisfy_physics_and_limits(robot, cases, backend, config):
     assert checked >= 30
 
 
-STATUS_BUGS = {
-    "proxqp": "BUG: ProxQP ends lower levels whose feasible set is a vertex (one or two "
-    "torque / friction rows active at the level above) in PRIMAL_INFEASIBLE although "
-    "w = 0 is feasible; the controller then keeps the levels above and reports "
-    "'... (kept levels above)' instead of solving the level",
-}
+STATUS_BUGS: dict[str, str] = {}
+"""Back-ends whose levels do not all end solved (none since ProxQP's settings were tuned:
+primal-dual LDLT, mu_in 1e-3, eps_primal_inf 1e-12, equality-constrained cold start)."""
 
 
 @pytest.mark.parametrize(
@@ -449,6 +446,40 @@ def test_level_statuses_and_iterations(robot, cases, backend):
                 check_levels(backend, cmd)
             except AssertionError as exc:
                 bad.append((config, case.index, str(exc)[:80]))
+    assert not bad, bad[:4]
+
+
+@pytest.mark.parametrize(
+    "dim",
+    [
+        2,
+        pytest.param(
+            1,
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="BUG: ProxQP (any mu_in, initial guess or back-end tried) ends about "
+                "one in five one-variable lower levels not SOLVED, needing the quadprog "
+                "fallback (measured 44 of 235 on these states); the default shortcut solves "
+                "one-variable levels in closed form instead",
+            ),
+        ),
+    ],
+)
+def test_proxqp_alone_solves_every_level(robot, cases, dim):
+    """With the shortcut off every level of dimension ``dim`` goes through ProxQP and ends
+    PROXQP_SOLVED (no quadprog fallback, no kept levels)."""
+    bad, solved = [], 0
+    for config in CONFIGS:
+        for case in feasible(cases, config):
+            ctl = controller(robot, case.refs, "proxqp", config, shortcut=False)
+            for lr in ctl.compute(case.state, 0.0).info["levels"]:
+                if lr.dim != dim:
+                    continue
+                if lr.status == "PROXQP_SOLVED":
+                    solved += 1
+                else:
+                    bad.append((config, case.index, lr.name, lr.status))
+    assert solved >= 30
     assert not bad, bad[:4]
 
 

@@ -455,14 +455,12 @@ def test_vertex_level_reference_solutions_agree():
             )
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: ProxQPLevelSolver's cold solve uses "
-    "NO_INITIAL_GUESS with check_duality_gap off; ProxQP then reports SOLVED at "
-    "a stationary point that violates complementarity (objective 2 % above the "
-    "optimum)",
-)
 def test_proxqp_solved_means_optimal_on_vertex_level():
+    """A cold solve of a level whose feasible set is a vertex ends SOLVED at the optimum.
+
+    With ProxQP's default mu_in = 0.1 it ended PRIMAL_INFEASIBLE (and, with the duality-gap
+    test off, SOLVED 2 % above the optimum); the solver's mu_in = 1e-3 fixes both.
+    """
     sol = ProxQPLevelSolver().solve(_VERTEX_H, _VERTEX_g, _VERTEX_C, _VERTEX_l, _VERTEX_u)
     ref = reference_solve(_VERTEX_H, _VERTEX_g, _VERTEX_C, _VERTEX_l, _VERTEX_u)
     assert sol.ok

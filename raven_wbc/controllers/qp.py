@@ -111,9 +111,27 @@ class ProxQPLevelSolver:
     """A persistent ProxQP dense problem: ``init`` once per shape, then ``update`` + ``solve``.
 
     Each solve first warm-starts from the previous result with a short iteration budget
-    (``warm_max_iter``); if that does not converge -- measured along a take-off, about one
-    warm start in eight stalls on these tiny degenerate problems -- the same problem is solved
-    again with no initial guess and the full ``max_iter``. Either way only ``SOLVED`` counts.
+    (``warm_max_iter``); if that does not converge the same problem is solved again with no
+    initial guess and the full ``max_iter``. Either way only ``SOLVED`` counts.
+
+    Settings, chosen on the take-off's levels (2 variables, 14 rows) and on a level whose
+    feasible set is a vertex (``tests/test_qp.py``), each measured against quadprog's exact
+    optimum:
+
+    * the primal-dual LDLT back-end: 6 iterations where the automatic choice (primal LDLT)
+      takes 11, at the same accuracy;
+    * an initial inequality proximal parameter ``mu_in = 1e-3`` (ProxQP's default 0.1), a
+      primal-infeasibility threshold ``eps_primal_inf = 1e-12`` (default 1e-4, loose for
+      rows scaled to unit norm: it declared feasible levels infeasible) and, for cold
+      solves, the equality-constrained initial guess. On the 200 two-variable level QPs of
+      the HQP tests' random states, solved cold: 199 end SOLVED at quadprog's optimum
+      (objective within 1e-8) in a median of 4 iterations; with ProxQP's defaults 187, in
+      8 (with no initial guess, a level with a near-singular Hessian stalled at max_iter).
+      On the take-off's levels 4 iterations instead of 11. The vertex level of
+      ``tests/test_qp.py`` is SOLVED at its optimum where the default ends
+      PRIMAL_INFEASIBLE (mu_in 1e-2 to 1e-4 work there, 1e-5 fails);
+    * the duality-gap test on: without it ProxQP reports SOLVED at points that break
+      complementarity (a bound of 0.4 returned as 0.39998, levels 2-10 % off).
 
     Args:
         eps_abs: absolute tolerance (set explicitly; the default 1e-5 lets bounds be violated
@@ -121,6 +139,8 @@ class ProxQPLevelSolver:
         max_iter: iteration cap of the cold solve; reaching it is a reported failure.
         warm_start: try the previous result first.
         warm_max_iter: iteration budget of the warm attempt.
+        mu_in: ProxQP's initial proximal parameter of the inequalities.
+        eps_primal_inf: ProxQP's primal-infeasibility threshold.
     """
 
     def __init__(
@@ -129,38 +149,59 @@ class ProxQPLevelSolver:
         max_iter: int = 200,
         warm_start: bool = True,
         warm_max_iter: int = 20,
+        mu_in: float = 1e-3,
+        eps_primal_inf: float = 1e-12,
     ):
         self.eps_abs = eps_abs
         self.max_iter = max_iter
         self.warm_start = warm_start
         self.warm_max_iter = warm_max_iter
+        self.mu_in = mu_in
+        self.eps_primal_inf = eps_primal_inf
         self._qp: proxsuite.proxqp.dense.QP | None = None
         self._shape: tuple[int, int] | None = None
+        self._warm = False
         self.cold_retries = 0
         """Warm-started solves that did not converge and were redone cold (a diagnostic)."""
 
-    def _settings(self, warm: bool) -> None:
-        assert self._qp is not None
-        st = self._qp.settings
+    def _create(self, n: int, n_in: int) -> proxsuite.proxqp.dense.QP:
+        qp = proxsuite.proxqp.dense.QP(
+            n,
+            0,
+            n_in,
+            False,
+            proxsuite.proxqp.dense.HessianType.Dense,
+            proxsuite.proxqp.dense.DenseBackend.PrimalDualLDLT,
+        )
+        st = qp.settings
         st.eps_abs = self.eps_abs
         st.eps_rel = 0.0
         st.verbose = False
-        # Without the duality-gap test ProxQP reports SOLVED at points that break
-        # complementarity (a bound of 0.4 returned as 0.39998, levels 2-10 % off).
         st.check_duality_gap = True
         st.eps_duality_gap_abs = self.eps_abs
         st.eps_duality_gap_rel = 0.0
+        st.default_mu_in = self.mu_in
+        st.eps_primal_inf = self.eps_primal_inf
+        # Bound the inner (BCL) iterations too: by default a failing solve runs
+        # max_iter x 1500 of them (seen: 300200 iterations, 1.4 s for a 2-variable level).
+        st.max_iter_in = 50
+        self._warm = True
+        self._set_warm(qp, False)
+        return qp
+
+    def _set_warm(self, qp: proxsuite.proxqp.dense.QP, warm: bool) -> None:
+        if warm == self._warm:
+            return
+        st = qp.settings
         # Never select WARM_START_WITH_PREVIOUS_RESULT before a first solve: proxsuite 0.8
         # segfaults (seen here).
         st.initial_guess = (
             proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
             if warm
-            else proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
+            else proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
         )
         st.max_iter = self.warm_max_iter if warm else self.max_iter
-        # Bound the inner (BCL) iterations too: by default a failing solve runs
-        # max_iter x 1500 of them (seen: 300200 iterations, 1.4 s for a 2-variable level).
-        st.max_iter_in = 50
+        self._warm = warm
 
     def solve(
         self, H: np.ndarray, g: np.ndarray, C: np.ndarray, lower: np.ndarray, upper: np.ndarray
@@ -169,26 +210,26 @@ class ProxQPLevelSolver:
         shape = (g.shape[0], C.shape[0])
         tic = time.perf_counter()
         solved = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
-        if self._qp is None or shape != self._shape:
-            self._qp = proxsuite.proxqp.dense.QP(shape[0], 0, shape[1])
+        qp = self._qp
+        if qp is None or shape != self._shape:
+            qp = self._qp = self._create(*shape)
             self._shape = shape
-            self._settings(warm=False)
-            self._qp.init(H, g, None, None, C, lower, upper)
-            self._qp.solve()
+            qp.init(H, g, None, None, C, lower, upper)
+            qp.solve()
         else:
             # The preconditioner must follow the data: a stale one (e.g. after a contact
             # change) ends in MAX_ITER with x = NaN.
-            self._qp.update(H=H, g=g, C=C, l=lower, u=upper, update_preconditioner=True)
-            self._settings(warm=self.warm_start)
-            self._qp.solve()
-            if self.warm_start and self._qp.results.info.status != solved:
+            qp.update(H=H, g=g, C=C, l=lower, u=upper, update_preconditioner=True)
+            self._set_warm(qp, self.warm_start)
+            qp.solve()
+            if self.warm_start and qp.results.info.status != solved:
                 self.cold_retries += 1
-                self._settings(warm=False)
-                self._qp.solve()
+                self._set_warm(qp, False)
+                qp.solve()
         elapsed = (time.perf_counter() - tic) * 1e6
-        info = self._qp.results.info
+        info = qp.results.info
         return LevelSolution(
-            self._qp.results.x.copy(),
+            qp.results.x.copy(),
             info.status == solved,
             info.status.name,
             int(info.iter),

@@ -62,6 +62,8 @@ class WholeBodyProblem:
         contact_target: the contact rows' right-hand side r_c (after dropping the
             inconsistent part of dependent rows).
         m_max: number of force slots.
+        stacked: (T, t, first row of each level) of all the levels stacked, when the blocks
+            are views into them (the residuals of every level then take one product).
     """
 
     __slots__ = (
@@ -85,6 +87,7 @@ class WholeBodyProblem:
         "selection",
         "contact_target",
         "m_max",
+        "stacked",
     )
 
     def __init__(
@@ -110,6 +113,7 @@ class WholeBodyProblem:
         selection: np.ndarray,
         contact_target: np.ndarray,
         m_max: int,
+        stacked: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     ) -> None:
         self.x_p = x_p
         self.Z0 = Z0
@@ -131,6 +135,7 @@ class WholeBodyProblem:
         self.selection = selection
         self.contact_target = contact_target
         self.m_max = m_max
+        self.stacked = stacked
 
     @property
     def A_eq(self) -> np.ndarray:
@@ -157,7 +162,11 @@ class WholeBodyProblem:
 
     def level_residuals(self, y: np.ndarray) -> list[float]:
         """|| T_k y - t_k || of every level at ``y``."""
-        return [_norm(T @ y - t) for _, T, t in self.blocks]
+        if self.stacked is None:
+            return [_norm(T @ y - t) for _, T, t in self.blocks]
+        T, t, starts = self.stacked
+        r = T @ y - t
+        return np.sqrt(np.add.reduceat(r * r, starts)).tolist()
 
     def copy(self) -> WholeBodyProblem:
         """An independent copy (the workspace reuses its buffers at the next tick)."""
@@ -166,6 +175,7 @@ class WholeBodyProblem:
             value = getattr(self, name)
             values[name] = value.copy() if isinstance(value, np.ndarray) else value
         values["blocks"] = tuple((n, T.copy(), t.copy()) for n, T, t in self.blocks)
+        values["stacked"] = None
         return WholeBodyProblem(**values)
 
 
@@ -232,6 +242,7 @@ class ProblemWorkspace:
             start += sum(dims)
         self.task_rows = start
         self.level_rows.append(slice(start, start + n))
+        self._level_starts = np.array([rows.start for rows in self.level_rows], dtype=np.intp)
 
     def layout_rows(self, constraints: ContactConstraints) -> _LayoutRows:
         """The compiled hard rows for the contact layout of ``constraints``."""
@@ -380,6 +391,7 @@ class ProblemWorkspace:
             selection=self.selection,
             contact_target=target,
             m_max=m_max,
+            stacked=(T_all, t_all, self._level_starts),
         )
 
 

@@ -40,6 +40,10 @@ POLICIES = ("raise", "relax")
 UNCONTROLLABLE = 1e-10
 """A level whose matrix in the remaining freedom is this small relative to its task's is
 skipped: the freedom left cannot move it (the noise would otherwise be amplified)."""
+UNCONSTRAINED_STATUS = "UNCONSTRAINED"
+"""Status of a level whose unconstrained optimum kept every hard row (no solver call)."""
+INTERVAL_STATUS = "INTERVAL"
+"""Status of a one-variable level solved in closed form (no solver call)."""
 FEASIBILITY_TOLERANCE = 1e-7
 """Largest violation of a level's (scaled) inequality rows accepted from a solver."""
 _FULL_V = int(eigenpy.DecompositionOptions.ComputeFullV)
@@ -81,6 +85,29 @@ def _solve_small(H: np.ndarray, b: np.ndarray) -> np.ndarray:
         det = H[0, 0] * H[1, 1] - H[0, 1] * H[1, 0]
         return np.array([H[1, 1] * b[0] - H[0, 1] * b[1], H[0, 0] * b[1] - H[1, 0] * b[0]]) / det
     return np.linalg.solve(H, b)
+
+
+def interval_minimizer(
+    A: np.ndarray, t: np.ndarray, c: np.ndarray, lo: np.ndarray, hi: np.ndarray, epsilon: float
+) -> float | None:
+    """The exact solution of a one-variable level, or None if its rows admit no w.
+
+    ``min |A w - t|^2`` (A one column) subject to ``lo <= c w <= hi``: each row with
+    ``c_i != 0`` bounds w to an interval, the feasible set is their intersection and the
+    optimum is the unconstrained minimizer clipped into it. Rows with ``|c_i| <= 1e-12``
+    (unit-norm rows that cannot move) do not constrain w.
+    """
+    a = float(A[:, 0] @ A[:, 0])
+    w_free = float(A[:, 0] @ t) / (a + epsilon * max(a, 1e-12))
+    moving = np.abs(c) > 1e-12
+    cm = c[moving]
+    low = np.where(cm > 0.0, lo[moving], hi[moving]) / cm
+    high = np.where(cm > 0.0, hi[moving], lo[moving]) / cm
+    w_lo = float(low.max(initial=-np.inf))
+    w_hi = float(high.min(initial=np.inf))
+    if w_lo > w_hi:
+        return None
+    return min(max(w_free, w_lo), w_hi)
 
 
 def nullspace(matrix: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:
@@ -159,33 +186,47 @@ class HierarchySolver:
             self._quadprog = make_level_solver("qpsolvers:quadprog", self.eps_abs)
         return self._quadprog
 
+    def _unconstrained(self, A: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """The minimizer of |A w - t|^2 + epsilon s |w|^2, s the largest entry of A^T A."""
+        H = A.T @ A
+        d = H.shape[0]
+        H.flat[:: d + 1] += self.epsilon * max(float(H.max()), 1e-12)
+        return _solve_small(H, A.T @ t)
+
     def _qp(
-        self, key: str, A: np.ndarray, t: np.ndarray, C: np.ndarray, lo: np.ndarray, hi: np.ndarray
+        self,
+        key: str,
+        A: np.ndarray,
+        t: np.ndarray,
+        C: np.ndarray,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        *,
+        shortcut: bool = False,
     ) -> tuple[np.ndarray, LevelSolution]:
         """Solve min 1/2 |A w - t|^2 s.t. lo <= C w <= hi, objective scaled to O(1).
 
         Dividing the objective by its largest Hessian entry does not change the solution, but
         without it a 1e-9 absolute tolerance is below the floating-point resolution of levels
         whose Hessian reaches 1e8 (seen with posture tasks) and ProxQP stops at max_iter on an
-        interior optimum. The data were validated once per tick.
+        interior optimum. The data were validated once per tick. ``shortcut``: return the
+        unconstrained optimum without a solver call when it is feasible (exact).
         """
-        H = A.T @ A
-        scale = max(float(np.abs(H).max(initial=0.0)), 1e-12)
-        d = H.shape[0]
-        H /= scale
-        H.flat[:: d + 1] += self.epsilon
-        g = (A.T @ t) / -scale
-        if self.shortcut:
-            # The QP's optimum is the unconstrained one whenever that point is feasible: no
-            # solver call is needed then (exact; most levels have no active inequality).
+        if shortcut:
             tic = time.perf_counter()
-            w = _solve_small(H, -g)
+            w = self._unconstrained(A, t)
             cw = C @ w
             eps = self.eps_abs
             if bool((cw >= lo - eps).all()) and bool((cw <= hi + eps).all()):
                 return w, LevelSolution(
-                    w, True, "UNCONSTRAINED", 0, (time.perf_counter() - tic) * 1e6
+                    w, True, UNCONSTRAINED_STATUS, 0, (time.perf_counter() - tic) * 1e6
                 )
+        H = A.T @ A
+        scale = max(float(H.max()), 1e-12)  # the largest entry of a PSD matrix is diagonal
+        d = H.shape[0]
+        H /= scale
+        H.flat[:: d + 1] += self.epsilon
+        g = (A.T @ t) / -scale
         sol = self._solver(key).solve(H, g, C, lo, hi)
         return sol.x, sol
 
@@ -223,10 +264,13 @@ class HierarchySolver:
     def _solve_lexicographic(
         self, problem: WholeBodyProblem
     ) -> tuple[np.ndarray, list[LevelResult], dict]:
-        d = problem.C.shape[1]
+        C = problem.C
+        d = C.shape[1]
         y = np.zeros(d)
         Z: np.ndarray | None = None  # None: the identity (no level solved yet)
         lo, hi = problem.lower, problem.upper
+        eps = self.eps_abs
+        lo_eps, hi_eps = lo - eps, hi + eps
         results: list[LevelResult] = []
         info: dict[str, Any] = {"relaxed": False, "hard_violation": 0.0}
         for k, (name, T, t) in enumerate(problem.blocks):
@@ -234,72 +278,121 @@ class HierarchySolver:
             if dz == 0:  # no freedom left: its residual is the final one (filled below)
                 results.append(LevelResult(name, 0.0, 0.0, "skipped", 0, 0.0, 0))
                 continue
-            A = T if Z is None else T @ Z
-            target = t - T @ y
-            if k > 0 and _norm(A.ravel()) <= UNCONTROLLABLE * max(1.0, _norm(T.ravel())):
-                # The freedom left cannot move this task (e.g. internal contact forces): any w
-                # is optimal; keep w = 0 and all the freedom for the levels below. Never the
-                # first level: its solve also settles the hard rows' feasibility.
-                r = _norm(T @ y - t)
-                results.append(LevelResult(name, r, r, "uncontrollable", 0, 0.0, dz))
-                continue
-            if Z is None:
-                Cz, lo_w, hi_w = problem.C, lo, hi
+            if Z is None:  # y = 0
+                A, target = T, t
             else:
-                Cz = problem.C @ Z
-                off = problem.C @ y
-                # w = 0 (the levels above) is feasible up to the solver's tolerance; keep it
-                # exactly feasible so that round-off cannot make a lower level infeasible.
-                lo_w = np.minimum(lo - off, 0.0)
-                hi_w = np.maximum(hi - off, 0.0)
-            w, sol = self._qp(name, A, target, Cz, lo_w, hi_w)
-            if not sol.ok:
-                # A proximal solver's failure is not a proof of infeasibility (degenerate
-                # feasible sets defeat it now and then): re-solve with an exact dense
-                # active-set method and count it.
-                w, sol = self._fallback(name, A, target, Cz, lo_w, hi_w)
-                info["fallbacks"] = info.get("fallbacks", 0) + 1
-            if not sol.ok and k == 0:
-                if self.on_infeasible == "raise":
-                    raise InfeasibleStackError(
-                        f"hard constraints are infeasible at this state (solver status "
-                        f"{sol.status}); set on_infeasible='relax' to minimize their violation",
-                        level="hard",
-                        status=sol.status,
+                A = T @ Z
+                target = t - T @ y
+                if _norm(A.ravel()) <= UNCONTROLLABLE * max(1.0, _norm(T.ravel())):
+                    # The freedom left cannot move this task (e.g. internal contact forces):
+                    # any w is optimal; keep w = 0 and all the freedom for the levels below.
+                    # Never the first level: its solve also settles the hard rows'
+                    # feasibility.
+                    results.append(LevelResult(name, 0.0, 0.0, "uncontrollable", 0, 0.0, dz))
+                    continue
+            y_next = None
+            if self.shortcut:
+                # The level's optimum is the unconstrained one whenever that point keeps the
+                # hard rows: no solver call is needed then (exact; most levels have no active
+                # inequality).
+                tic = time.perf_counter()
+                w = self._unconstrained(A, target)
+                candidate = y + w if Z is None else y + Z @ w
+                cy = C @ candidate
+                if bool((cy >= lo_eps).all()) and bool((cy <= hi_eps).all()):
+                    y_next = candidate
+                    sol = LevelSolution(
+                        w, True, UNCONSTRAINED_STATUS, 0, (time.perf_counter() - tic) * 1e6
                     )
-                lo, hi, violation = self._relax(problem, lo, hi)
-                info.update(relaxed=True, hard_violation=violation)
-                w, sol = self._qp(name, A, target, Cz, lo, hi)
-                if not sol.ok:
-                    w, sol = self._fallback(name, A, target, Cz, lo, hi)
-            if not sol.ok and k > 0:
-                # Neither solver finished a lower level (numerically degenerate): w = 0, the
-                # optimum of the levels above, is feasible by construction; keep it, report.
-                info.setdefault("failed_levels", []).append(name)
-                w = np.zeros_like(w)
-                sol = sol._replace(ok=True, status=f"{sol.status} (kept levels above)")
-            if not sol.ok:
-                raise QPError(
-                    f"level solve failed with status {sol.status}", level=name, status=sol.status
-                )
-            if k > 0 and sol.status != "UNCONSTRAINED":  # a shortcut point is feasible
-                w = self._keep_feasible(name, w, Cz, lo_w, hi_w, info)
-            y = y + (w if Z is None else Z @ w)
+            if y_next is None:
+                w, sol = self._constrained_level(k, name, problem, A, target, Z, y, info)
+                y_next = y + w if Z is None else y + Z @ w
+                if info["relaxed"]:  # the relaxed rows are the hard set from here on
+                    lo_eps, hi_eps = problem.lower - eps, problem.upper + eps
+            y = y_next
             r = _norm(T @ y - t)
             results.append(LevelResult(name, r, r, sol.status, sol.iterations, sol.solve_us, dz))
             basis = nullspace(A)
             Z = basis if Z is None else Z @ basis
-        # Final residual of each level at the final y (strictness check); a skipped level's
-        # optimum is that residual too (no freedom was left to change it).
-        final = [_norm(T @ y - t) for _, T, t in problem.blocks]
+        # Final residual of each level at the final y (strictness check); a skipped or
+        # uncontrollable level's optimum is that residual too (its freedom could not change
+        # it).
+        final = problem.level_residuals(y)
         results = [
-            lr._replace(residual=r, optimal_residual=r)
-            if lr.status == "skipped"
-            else lr._replace(residual=r)
+            lr._replace(residual=r)
+            if lr.status not in ("skipped", "uncontrollable")
+            else lr._replace(residual=r, optimal_residual=r)
             for lr, r in zip(results, final, strict=True)
         ]
         info["status"] = "SOLVED"
         return y, results, info
+
+    def _constrained_level(
+        self,
+        k: int,
+        name: str,
+        problem: WholeBodyProblem,
+        A: np.ndarray,
+        target: np.ndarray,
+        Z: np.ndarray | None,
+        y: np.ndarray,
+        info: dict[str, Any],
+    ) -> tuple[np.ndarray, LevelSolution]:
+        """Level k through the solver: min |A w - target| over the hard rows at y + Z w."""
+        lo, hi = problem.lower, problem.upper
+        if Z is None:
+            Cz, lo_w, hi_w = problem.C, lo, hi
+        else:
+            Cz = problem.C @ Z
+            off = problem.C @ y
+            # w = 0 (the levels above) is feasible up to the solver's tolerance; keep it
+            # exactly feasible so that round-off cannot make a lower level infeasible.
+            lo_w = np.minimum(lo - off, 0.0)
+            hi_w = np.maximum(hi - off, 0.0)
+        if self.shortcut and A.shape[1] == 1 and k > 0:
+            # One free variable: the level is an interval, solved exactly (w = 0 is in it).
+            tic = time.perf_counter()
+            w1 = interval_minimizer(A, target, Cz[:, 0], lo_w, hi_w, self.epsilon)
+            if w1 is not None:
+                w = np.array([w1])
+                return w, LevelSolution(
+                    w, True, INTERVAL_STATUS, 0, (time.perf_counter() - tic) * 1e6
+                )
+        w, sol = self._qp(name, A, target, Cz, lo_w, hi_w)
+        if not sol.ok:
+            # A proximal solver's failure is not a proof of infeasibility (degenerate feasible
+            # sets defeat it now and then): re-solve with an exact dense active-set method and
+            # count it.
+            w, sol = self._fallback(name, A, target, Cz, lo_w, hi_w)
+            info["fallbacks"] = info.get("fallbacks", 0) + 1
+        if not sol.ok and k == 0:
+            if self.on_infeasible == "raise":
+                raise InfeasibleStackError(
+                    f"hard constraints are infeasible at this state (solver status "
+                    f"{sol.status}); set on_infeasible='relax' to minimize their violation",
+                    level="hard",
+                    status=sol.status,
+                )
+            lo_r, hi_r, violation = self._relax(problem, lo, hi)
+            # The relaxed set is the hard set of every level from here on.
+            problem.lower, problem.upper = lo_r, hi_r
+            info.update(relaxed=True, hard_violation=violation)
+            w, sol = self._qp(name, A, target, Cz, lo_r, hi_r)
+            if not sol.ok:
+                w, sol = self._fallback(name, A, target, Cz, lo_r, hi_r)
+        if not sol.ok and k > 0:
+            # Neither solver finished a lower level (numerically degenerate): w = 0, the
+            # optimum of the levels above, is feasible by construction; keep it, report.
+            info.setdefault("failed_levels", []).append(name)
+            w = np.zeros_like(w)
+            sol = sol._replace(ok=True, status=f"{sol.status} (kept levels above)")
+        if not sol.ok:
+            raise QPError(
+                f"level solve failed with status {sol.status}", level=name, status=sol.status
+            )
+        if k > 0:
+            w = self._keep_feasible(name, w, Cz, lo_w, hi_w, info)
+        return w, sol
 
     @staticmethod
     def _keep_feasible(
@@ -331,7 +424,7 @@ class HierarchySolver:
             [np.sqrt(w) * tt for w, (_, _, tt) in zip(self.weights, problem.blocks, strict=True)]
         )
         lo, hi = problem.lower, problem.upper
-        y, sol = self._qp("weighted", A, t, problem.C, lo, hi)
+        y, sol = self._qp("weighted", A, t, problem.C, lo, hi, shortcut=self.shortcut)
         info: dict[str, Any] = {"relaxed": False, "hard_violation": 0.0}
         if not sol.ok:  # not a proof of infeasibility: exact re-solve first
             y, sol = self._fallback("weighted", A, t, problem.C, lo, hi)
