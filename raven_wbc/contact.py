@@ -309,7 +309,12 @@ def contact_constraints(
             empty,
         )
     jacobian = np.concatenate(blocks)
-    force_map = np.concatenate(gblocks)
+    # Without a sliding foot G = J: the same array, so that callers can test ``is``.
+    force_map = (
+        jacobian
+        if all(g is b for g, b in zip(gblocks, blocks, strict=True))
+        else np.concatenate(gblocks)
+    )
     drift_v = np.concatenate(drift)
     err_v = np.concatenate(err)
     key = (tuple(kinds), mu)

@@ -57,11 +57,9 @@ def spring_torques(robot: RavenModel, q: np.ndarray) -> np.ndarray:
     leg = robot.params.leg
     out = np.zeros(robot.nv)
     n = robot.leg_multiplicity
-    for foot in robot.feet:
-        out[foot.ankle_v] = (
-            -n * leg.ankle_spring_stiffness * (q[foot.ankle_q] - leg.ankle_spring_rest)
-        )
-        out[foot.toe_v] = -n * leg.toe_spring_stiffness * q[foot.toe_q]
+    ankle_q, ankle_v, toe_q, toe_v = robot.spring_indices
+    out[ankle_v] = (-n * leg.ankle_spring_stiffness) * (q[ankle_q] - leg.ankle_spring_rest)
+    out[toe_v] = (-n * leg.toe_spring_stiffness) * q[toe_q]
     return out
 
 
@@ -123,11 +121,10 @@ def thrust_force(
     a = robot.params.aero
     magnitude = thrust_magnitude(robot, throttle)
     fid = robot.frame_id("thrust_point")
-    rotation = data.oMf[fid].rotation
-    direction_body = np.array(
-        [math.cos(a.thrust_angle_offset), 0.0, math.sin(a.thrust_angle_offset)]
+    offset = a.thrust_angle_offset
+    force = data.oMf[fid].rotation @ (
+        magnitude * np.array([math.cos(offset), 0.0, math.sin(offset)])
     )
-    force = magnitude * (rotation @ direction_body)
     return _point_force_to_generalized(robot, data, fid, force), force
 
 
@@ -159,13 +156,14 @@ def _surface_force(
     incidence: float,
     aspect_ratio: float,
     cd0: float,
-    wind_world: np.ndarray,
+    wind_world: np.ndarray | None,
 ) -> np.ndarray:
     """Lift + drag (world, N) of one surface whose centre of pressure is ``frame_id``."""
     a = robot.params.aero
     vel = pin.getFrameVelocity(robot.model, data, frame_id, WORLD).linear
     rotation = data.oMf[frame_id].rotation
-    bx, _, bz = (rotation.T @ (vel - wind_world)).tolist()  # air-relative, body frame
+    air = vel if wind_world is None else vel - wind_world
+    bx, _, bz = (air @ rotation).tolist()  # air-relative velocity in the body frame
     airspeed = math.hypot(bx, bz)
     if airspeed < a.min_airspeed:
         return np.zeros(3)
@@ -189,7 +187,7 @@ def aero_forces(
     Jacobians. Wind is a uniform world-frame air velocity (m/s), default still air.
     """
     a = robot.params.aero
-    wind = np.zeros(3) if wind_world is None else np.asarray(wind_world, dtype=float)
+    wind = None if wind_world is None else np.asarray(wind_world, dtype=float)
     wing_id, tail_id = robot.frame_id("wing_force_point"), robot.frame_id("tail_force_point")
     wing = _surface_force(
         robot,

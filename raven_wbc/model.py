@@ -400,6 +400,17 @@ class RavenModel(RobotModel):
         base = np.array([x, 0.0, z, quat.x, quat.y, quat.z, quat.w])
         return np.concatenate([base, [hip, ankle, toe] * len(self.feet)])
 
+    @functools.cached_property
+    def spring_indices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Index arrays (ankle q, ankle v, toe q, toe v) of the modelled feet's springs."""
+        feet = self.feet
+        return (
+            np.array([f.ankle_q for f in feet], dtype=np.intp),
+            np.array([f.ankle_v for f in feet], dtype=np.intp),
+            np.array([f.toe_q for f in feet], dtype=np.intp),
+            np.array([f.toe_v for f in feet], dtype=np.intp),
+        )
+
     def initial_configuration(self) -> np.ndarray:
         """The paper's initial pose with the toe joint points on the ground (z = 0)."""
         p = self.params.initial

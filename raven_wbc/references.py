@@ -180,7 +180,7 @@ class TakeoffReference:
         self.posture0 = q0[self._act_q].copy()
         self.phase = "PUSH"
         self.phase_times: dict[str, float] = {"PUSH": 0.0}
-        self._flight_hold: np.ndarray | None = None
+        self._flight_hold: TaskReference | None = None
         names = TAKEOFF_TASKS if tasks is None else tuple(tasks)
         unknown = [name for name in names if name not in TAKEOFF_TASKS]
         if unknown:
@@ -280,11 +280,15 @@ class TakeoffReference:
         return np.array([0.0, 0.0, -GRAVITY]) + force / self.robot.total_mass
 
     # ------------------------------------------------------------------ references
-    def _flight_posture(self, state: RobotState) -> np.ndarray:
-        if self.spec.flight_posture == "stretch_back":
-            return np.tile(np.array(self.spec.stretch_back), len(self.robot.feet))
+    def _flight_posture(self, state: RobotState) -> TaskReference:
+        """The posture reference in flight: stretched back, or held where the flight began."""
         if self._flight_hold is None:
-            self._flight_hold = state.q[self._act_q].copy()
+            target = (
+                np.tile(np.array(self.spec.stretch_back), len(self.robot.feet))
+                if self.spec.flight_posture == "stretch_back"
+                else state.q[self._act_q].copy()
+            )
+            self._flight_hold = constant_reference(target)
         return self._flight_hold
 
     def __call__(self, t: float, state: RobotState) -> dict[str, TaskReference]:
@@ -339,9 +343,7 @@ class TakeoffReference:
                     refs["hip_z"] = _scalar_reference(hip[2], 0.0, 0.0)
             if "posture" in wanted:
                 refs["posture"] = (
-                    constant_reference(self._flight_posture(state))
-                    if spec.legs == "push"
-                    else self._posture0
+                    self._flight_posture(state) if spec.legs == "push" else self._posture0
                 )
         return refs
 

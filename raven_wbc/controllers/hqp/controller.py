@@ -63,6 +63,8 @@ class HQPController:
             accepted in the final solution; beyond it :class:`QPError` is raised.
         shortcut: skip the solver for a level whose unconstrained optimum is feasible (exact;
             the benchmark measures both).
+        extra_limits: further hard limits (:class:`~raven_wbc.controllers.hqp.HardLimit`
+            subclasses), after the built-in ones.
         verify: re-check every solution against the unreduced problem (equation of motion,
             contact rows, hard rows in physical units) and report the residuals in ``info``.
             Off, only the cheap invariants run (finite data, l <= u, solver status, the
@@ -89,6 +91,7 @@ class HQPController:
         check_tolerance: float = 1e-6,
         shortcut: bool = True,
         verify: bool = False,
+        extra_limits: Sequence[HardLimit] = (),
     ) -> None:
         if backend not in BACKENDS:
             raise UnknownNameError("back-end", backend, BACKENDS)
@@ -133,8 +136,15 @@ class HQPController:
         self.space = DecisionSpace.of(robot)
         self.nv, self.na, self.m_max = self.space.nv, self.space.na, self.space.m_max
         self.n = self.space.n
-        self.hard_limits: tuple[HardLimit, ...] = tuple(
-            build_limits(robot, self.limits, self.actuator)
+        for limit in extra_limits:
+            if not isinstance(limit, HardLimit):
+                raise ConfigError(
+                    f"extra_limits: {limit!r} is not a HardLimit (subclass "
+                    "raven_wbc.controllers.hqp.HardLimit)"
+                )
+        self.hard_limits: tuple[HardLimit, ...] = (
+            *build_limits(robot, self.limits, self.actuator),
+            *extra_limits,
         )
         self._level_names = ["+".join(t.name for t in level) for level in self.levels]
         self._tasks = [task for level in self.levels for task in level]

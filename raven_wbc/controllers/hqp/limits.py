@@ -90,6 +90,36 @@ class LimitRows(NamedTuple):
     names: tuple[str, ...]
 
 
+class AffineBounds(NamedTuple):
+    """Bounds affine in the actuated joints' positions and speeds, z = (q_a, v_a).
+
+    ``lower = max(L z + l0, floor)`` and ``upper = min(U z + u0, ceil)`` (per row).
+
+    Attributes:
+        L, l0, floor: lower bound rows (k, 2 na), offsets and floors (k,).
+        U, u0, ceil: upper bound rows, offsets and ceilings.
+    """
+
+    L: np.ndarray
+    l0: np.ndarray
+    floor: np.ndarray
+    U: np.ndarray
+    u0: np.ndarray
+    ceil: np.ndarray
+
+    def evaluate(self, z: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
+        """Write the bounds at z into ``lower`` and ``upper``."""
+        np.maximum(self.L @ z + self.l0, self.floor, out=lower)
+        np.minimum(self.U @ z + self.u0, self.ceil, out=upper)
+
+
+def stack_affine(parts: list[AffineBounds]) -> AffineBounds:
+    """One :class:`AffineBounds` for several limits' rows, in order."""
+    return AffineBounds(
+        *(np.concatenate([getattr(p, f) for p in parts]) for f in AffineBounds._fields)
+    )
+
+
 class HardLimit:
     """Base class of the hard limits.
 
@@ -112,10 +142,20 @@ class HardLimit:
         """The rows and their state-independent bounds for the layout of ``constraints``."""
         raise NotImplementedError
 
+    def affine_bounds(self, space: DecisionSpace) -> AffineBounds | None:
+        """The tick's bounds as an affine function of (q_a, v_a), if they are one.
+
+        The problem compiles the affine bounds of all its limits into one evaluation per tick;
+        a limit whose bounds are not affine returns None and implements
+        :meth:`update_bounds`.
+        """
+        return None
+
     def update_bounds(self, state: RobotState, lower: np.ndarray, upper: np.ndarray) -> None:
         """Write the tick's bounds into ``lower`` and ``upper`` (views of this limit's rows).
 
-        The arrays hold the layout's state-independent bounds on entry.
+        The arrays hold the layout's state-independent bounds on entry (the default keeps
+        them). Not called for a limit with :meth:`affine_bounds`.
         """
 
 
@@ -144,7 +184,6 @@ class TorqueEnvelope(HardLimit):
         self.actuator = actuator
         self._stall = actuator.stall_torque.copy()
         self._slope = self._stall / actuator.speed_limit
-        self._v_index = np.asarray(robot.actuated_v, dtype=int)
 
     def row_count(self, space: DecisionSpace) -> int:
         """Rows of this limit."""
@@ -156,16 +195,12 @@ class TorqueEnvelope(HardLimit):
         matrix = _select(space, np.arange(space.nv, space.nv + space.na))
         return LimitRows(matrix, lower, upper, self.names)
 
-    def update_bounds(self, state: RobotState, lower: np.ndarray, upper: np.ndarray) -> None:
-        """Write the tick's bounds in place."""
-        stall = self._stall
-        if not self.actuator.speed_droop:
-            np.negative(stall, out=lower)
-            upper[:] = stall
-            return
-        drop = self._slope * state.v[self._v_index]
-        np.maximum(-stall, -stall - drop, out=lower)
-        np.minimum(stall, stall - drop, out=upper)
+    def affine_bounds(self, space: DecisionSpace) -> AffineBounds:
+        """Rows in z = (q_a, v_a): the droop line through the stall torque, capped by it."""
+        na, stall = space.na, self._stall
+        slope = self._slope if self.actuator.speed_droop else np.zeros(na)
+        line = np.hstack([np.zeros((na, na)), -np.diag(slope)])
+        return AffineBounds(line, -stall, -stall, line, stall.copy(), stall.copy())
 
 
 class EndOfPeriodEnvelope(HardLimit):
@@ -184,7 +219,6 @@ class EndOfPeriodEnvelope(HardLimit):
         self._stall = actuator.stall_torque.copy()
         self._slope = self._stall / actuator.speed_limit
         self._period = period
-        self._v_index = np.asarray(robot.actuated_v, dtype=int)
 
     def row_count(self, space: DecisionSpace) -> int:
         """Rows of this limit."""
@@ -197,11 +231,12 @@ class EndOfPeriodEnvelope(HardLimit):
         lower, upper = _unbounded(space.na)
         return LimitRows(matrix, lower, upper, self.names)
 
-    def update_bounds(self, state: RobotState, lower: np.ndarray, upper: np.ndarray) -> None:
-        """Write the tick's bounds in place."""
-        drop = self._slope * state.v[self._v_index]
-        np.subtract(-self._stall, drop, out=lower)
-        np.subtract(self._stall, drop, out=upper)
+    def affine_bounds(self, space: DecisionSpace) -> AffineBounds:
+        """Rows in z = (q_a, v_a): -tau_s - tau_s v / w0 and tau_s - tau_s v / w0."""
+        na, stall = space.na, self._stall
+        line = np.hstack([np.zeros((na, na)), -np.diag(self._slope)])
+        unbounded = np.full(na, np.inf)
+        return AffineBounds(line, -stall, -unbounded, line, stall.copy(), unbounded)
 
 
 class UnilateralContact(HardLimit):
@@ -271,8 +306,6 @@ class JointPositionLimit(HardLimit):
     def __init__(self, robot: RobotModel, horizon: float) -> None:
         self.names = tuple(f"qddot_{a}_position" for a in robot.actuated_names)
         q_index = np.asarray(robot.actuated_q, dtype=int)
-        self._q_index = q_index
-        self._v_index = np.asarray(robot.actuated_v, dtype=int)
         self._q_lower = robot.model.lowerPositionLimit[q_index].copy()
         self._q_upper = robot.model.upperPositionLimit[q_index].copy()
         self._gain = 2.0 / horizon**2
@@ -287,11 +320,14 @@ class JointPositionLimit(HardLimit):
         lower, upper = _unbounded(space.na)
         return LimitRows(_select(space, space.actuated_v), lower, upper, self.names)
 
-    def update_bounds(self, state: RobotState, lower: np.ndarray, upper: np.ndarray) -> None:
-        """Write the tick's bounds in place."""
-        ahead = state.q[self._q_index] + self._horizon * state.v[self._v_index]
-        np.multiply(self._gain, self._q_lower - ahead, out=lower)
-        np.multiply(self._gain, self._q_upper - ahead, out=upper)
+    def affine_bounds(self, space: DecisionSpace) -> AffineBounds:
+        """Rows in z = (q_a, v_a): gain (q_limit - q - h v) with gain 2 / h^2."""
+        eye, gain = np.eye(space.na), self._gain
+        rows = np.hstack([-gain * eye, -gain * self._horizon * eye])
+        unbounded = np.full(space.na, np.inf)
+        return AffineBounds(
+            rows, gain * self._q_lower, -unbounded, rows.copy(), gain * self._q_upper, unbounded
+        )
 
 
 class JointSpeedLimit(HardLimit):
@@ -305,7 +341,6 @@ class JointSpeedLimit(HardLimit):
 
     def __init__(self, robot: RobotModel, horizon: float) -> None:
         self.names = tuple(f"qddot_{a}_speed" for a in robot.actuated_names)
-        self._v_index = np.asarray(robot.actuated_v, dtype=int)
         self._v_max = robot.speed_limit.copy()
         self._inv_horizon = 1.0 / horizon
 
@@ -318,11 +353,14 @@ class JointSpeedLimit(HardLimit):
         lower, upper = _unbounded(space.na)
         return LimitRows(_select(space, space.actuated_v), lower, upper, self.names)
 
-    def update_bounds(self, state: RobotState, lower: np.ndarray, upper: np.ndarray) -> None:
-        """Write the tick's bounds in place."""
-        va = state.v[self._v_index]
-        np.multiply(self._inv_horizon, -self._v_max - va, out=lower)
-        np.multiply(self._inv_horizon, self._v_max - va, out=upper)
+    def affine_bounds(self, space: DecisionSpace) -> AffineBounds:
+        """Rows in z = (q_a, v_a): (-w_max - v) / h and (w_max - v) / h."""
+        na, inv = space.na, self._inv_horizon
+        rows = np.hstack([np.zeros((na, na)), -inv * np.eye(na)])
+        unbounded = np.full(na, np.inf)
+        return AffineBounds(
+            rows, -inv * self._v_max, -unbounded, rows.copy(), inv * self._v_max, unbounded
+        )
 
 
 def build_limits(robot: RobotModel, limits: Limits, actuator: ActuatorModel) -> list[HardLimit]:

@@ -24,10 +24,10 @@ import numpy as np
 
 from raven_wbc.contact import ContactConstraints
 from raven_wbc.controllers.base import RobotState
-from raven_wbc.controllers.hqp.limits import HardLimit, LimitRows
+from raven_wbc.controllers.hqp.limits import AffineBounds, HardLimit, LimitRows, stack_affine
 from raven_wbc.controllers.hqp.space import DecisionSpace
 from raven_wbc.dynamics import DynamicsTerms, regular_cholesky, solve_delassus
-from raven_wbc.exceptions import QPError
+from raven_wbc.exceptions import ConfigError, QPError
 from raven_wbc.tasks.base import TaskEquation
 
 TaskBlock = tuple[str, np.ndarray, np.ndarray]
@@ -229,6 +229,24 @@ class ProblemWorkspace:
             self.row_slices.append(slice(start, start + k))
             start += k
         self.n_rows = start
+        # Bounds affine in (q_a, v_a) are evaluated for all such limits at once.
+        affine: list[AffineBounds] = []
+        rows: list[np.ndarray] = []
+        self._custom: list[tuple[HardLimit, slice]] = []
+        for limit, sl in zip(self.limits, self.row_slices, strict=True):
+            bounds = limit.affine_bounds(space)
+            if bounds is None:
+                self._custom.append((limit, sl))
+            else:
+                affine.append(bounds)
+                rows.append(np.arange(sl.start, sl.stop))
+        self._affine = stack_affine(affine) if affine else None
+        self._affine_rows = np.concatenate(rows) if rows else np.zeros(0, dtype=np.intp)
+        self._z = np.zeros(2 * na)
+        self._affine_lower = np.zeros(self._affine_rows.size)
+        self._affine_upper = np.zeros(self._affine_rows.size)
+        self._Z0_template = np.zeros((space.n, na))
+        self._Z0_template[nv : space.force_offset] = np.eye(na)
         self._layouts: dict[tuple, _LayoutRows] = {}
         # Right-hand sides of the M solve: [f_ext - h, S^T, G^T] (G^T refilled per tick).
         self._rhs = np.zeros((nv, 1 + na + space.m_max))
@@ -243,6 +261,19 @@ class ProblemWorkspace:
         self.task_rows = start
         self.level_rows.append(slice(start, start + n))
         self._level_starts = np.array([rows.start for rows in self.level_rows], dtype=np.intp)
+        # Compile the flight layout now: a limit with inconsistent rows fails before any run.
+        self.layout_rows(
+            ContactConstraints(
+                np.zeros((0, nv)),
+                np.zeros(0),
+                np.zeros(0),
+                np.zeros(0),
+                (),
+                np.zeros(0, dtype=int),
+                np.zeros((0, 0)),
+                np.zeros((0, nv)),
+            )
+        )
 
     def layout_rows(self, constraints: ContactConstraints) -> _LayoutRows:
         """The compiled hard rows for the contact layout of ``constraints``."""
@@ -251,10 +282,15 @@ class ProblemWorkspace:
         if rows is None:
             parts = [(limit, limit.rows(self.space, constraints)) for limit in self.limits]
             for (limit, part), sl in zip(parts, self.row_slices, strict=True):
-                if part.matrix.shape != (sl.stop - sl.start, self.space.n):
-                    raise QPError(
-                        f"limit {limit.name!r} gave rows of shape {part.matrix.shape}, "
-                        f"expected {(sl.stop - sl.start, self.space.n)}"
+                k = sl.stop - sl.start
+                if part.matrix.shape != (k, self.space.n) or not (
+                    part.lower.shape == part.upper.shape == (k,) and len(part.names) == k
+                ):
+                    raise ConfigError(
+                        f"limit {limit.name!r} gave rows of shape {part.matrix.shape} with "
+                        f"{part.lower.shape[0]} bounds and {len(part.names)} names; its "
+                        f"row_count() says {k}: expected matrix {(k, self.space.n)}, {k} "
+                        f"bounds, {k} names"
                     )
             if not parts:
                 empty = LimitRows(np.zeros((0, self.space.n)), np.zeros(0), np.zeros(0), ())
@@ -295,8 +331,7 @@ class ProblemWorkspace:
         minv = np.asarray(eigenpy.LLT(mass).solve(rhs[:, : 1 + na + m]))
         a0, a_s, a_g = minv[:, 0], minv[:, 1 : 1 + na], minv[:, 1 + na :]
         x_p = np.zeros(space.n)
-        Z0 = np.zeros((space.n, na))
-        Z0[nv:f0] = np.eye(na)
+        Z0 = self._Z0_template.copy()
         kp, kd = self.baumgarte
         target = constraints.desired_acceleration(kp, kd)
         contact_range = None
@@ -339,14 +374,21 @@ class ProblemWorkspace:
         layout = self.layout_rows(constraints)
         l_in = layout.lower.copy()
         u_in = layout.upper.copy()
-        for limit, sl in zip(self.limits, self.row_slices, strict=False):
+        if self._affine is not None:
+            z = self._z
+            z[:na] = state.q[space.actuated_q]
+            z[na:] = state.v[space.actuated_v]
+            self._affine.evaluate(z, self._affine_lower, self._affine_upper)
+            l_in[self._affine_rows] = self._affine_lower
+            u_in[self._affine_rows] = self._affine_upper
+        for limit, sl in self._custom:
             limit.update_bounds(state, l_in[sl], u_in[sl])
         A_in = layout.matrix
         C = A_in @ Z0
         offset = A_in @ x_p
         # Scale each row once per tick (the levels inherit it): the solution does not change,
         # the conditioning of every level's QP does.
-        norms = np.sqrt(np.einsum("ij,ij->i", C, C))
+        norms = np.hypot(C[:, 0], C[:, 1]) if na == 2 else np.sqrt((C * C).sum(axis=1))
         norms[norms < 1e-12] = 1.0
         C /= norms[:, None]
         lower = (l_in - offset) / norms

@@ -110,17 +110,22 @@ def interval_minimizer(
     return min(max(w_free, w_lo), w_hi)
 
 
+_FLIP = np.array([-1.0, 1.0])
+
+
 def nullspace(matrix: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:
     """Orthonormal basis (columns) of the null space of ``matrix`` (SVD, relative tolerance)."""
-    n = matrix.shape[1]
-    if matrix.shape[0] == 0:
+    rows, n = matrix.shape
+    if rows == 0:
         return np.eye(n)
-    if matrix.shape[0] == 1 and n <= 2:  # the planar model's common case, in closed form
+    if rows == 1 and n <= 2:  # the planar model's common cases, in closed form
         row = matrix[0]
         norm = float(np.sqrt(row @ row))
         if norm <= tolerance * max(1.0, norm):
             return np.eye(n)
-        return np.zeros((1, 0)) if n == 1 else np.array([[-row[1]], [row[0]]]) / norm
+        if n == 1:
+            return np.zeros((1, 0))
+        return (row[::-1] * (_FLIP / norm))[:, None]
     svd = eigenpy.HhJacobiSVD(np.ascontiguousarray(matrix), _FULL_V)
     sv = svd.singularValues()
     rank = int(np.sum(sv > tolerance * max(1.0, float(sv[0])))) if sv.size else 0
@@ -187,7 +192,16 @@ class HierarchySolver:
         return self._quadprog
 
     def _unconstrained(self, A: np.ndarray, t: np.ndarray) -> np.ndarray:
-        """The minimizer of |A w - t|^2 + epsilon s |w|^2, s the largest entry of A^T A."""
+        """The minimizer of |A w - t|^2 + epsilon s |w|^2, s the largest entry of A^T A.
+
+        One row a (the common case): by Sherman-Morrison, w = a^T t / (|a|^2 + epsilon s).
+        """
+        if A.shape[0] == 1:
+            row = A[0]
+            sq = row * row
+            return row * (
+                float(t[0]) / (float(sq.sum()) + self.epsilon * max(float(sq.max()), 1e-12))
+            )
         H = A.T @ A
         d = H.shape[0]
         H.flat[:: d + 1] += self.epsilon * max(float(H.max()), 1e-12)
@@ -268,15 +282,15 @@ class HierarchySolver:
         d = C.shape[1]
         y = np.zeros(d)
         Z: np.ndarray | None = None  # None: the identity (no level solved yet)
-        lo, hi = problem.lower, problem.upper
         eps = self.eps_abs
-        lo_eps, hi_eps = lo - eps, hi + eps
-        results: list[LevelResult] = []
+        lo_eps, hi_eps = problem.lower - eps, problem.upper + eps
+        # Per level: (optimal residual or None, status, iterations, solve_us, dim).
+        outcomes: list[tuple[float | None, str, int, float, int]] = []
         info: dict[str, Any] = {"relaxed": False, "hard_violation": 0.0}
         for k, (name, T, t) in enumerate(problem.blocks):
             dz = d if Z is None else Z.shape[1]
-            if dz == 0:  # no freedom left: its residual is the final one (filled below)
-                results.append(LevelResult(name, 0.0, 0.0, "skipped", 0, 0.0, 0))
+            if dz == 0:  # no freedom left: its residual is the final one
+                outcomes.append((None, "skipped", 0, 0.0, 0))
                 continue
             if Z is None:  # y = 0
                 A, target = T, t
@@ -288,7 +302,7 @@ class HierarchySolver:
                     # any w is optimal; keep w = 0 and all the freedom for the levels below.
                     # Never the first level: its solve also settles the hard rows'
                     # feasibility.
-                    results.append(LevelResult(name, 0.0, 0.0, "uncontrollable", 0, 0.0, dz))
+                    outcomes.append((None, "uncontrollable", 0, 0.0, dz))
                     continue
             y_next = None
             if self.shortcut:
@@ -299,19 +313,21 @@ class HierarchySolver:
                 w = self._unconstrained(A, target)
                 candidate = y + w if Z is None else y + Z @ w
                 cy = C @ candidate
-                if bool((cy >= lo_eps).all()) and bool((cy <= hi_eps).all()):
+                if float(np.maximum(lo_eps - cy, cy - hi_eps).max()) <= 0.0:
                     y_next = candidate
-                    sol = LevelSolution(
-                        w, True, UNCONSTRAINED_STATUS, 0, (time.perf_counter() - tic) * 1e6
+                    status, iterations, solve_us = (
+                        UNCONSTRAINED_STATUS,
+                        0,
+                        (time.perf_counter() - tic) * 1e6,
                     )
             if y_next is None:
                 w, sol = self._constrained_level(k, name, problem, A, target, Z, y, info)
                 y_next = y + w if Z is None else y + Z @ w
+                status, iterations, solve_us = sol.status, sol.iterations, sol.solve_us
                 if info["relaxed"]:  # the relaxed rows are the hard set from here on
                     lo_eps, hi_eps = problem.lower - eps, problem.upper + eps
             y = y_next
-            r = _norm(T @ y - t)
-            results.append(LevelResult(name, r, r, sol.status, sol.iterations, sol.solve_us, dz))
+            outcomes.append((_norm(T @ y - t), status, iterations, solve_us, dz))
             basis = nullspace(A)
             Z = basis if Z is None else Z @ basis
         # Final residual of each level at the final y (strictness check); a skipped or
@@ -319,10 +335,10 @@ class HierarchySolver:
         # it).
         final = problem.level_residuals(y)
         results = [
-            lr._replace(residual=r)
-            if lr.status not in ("skipped", "uncontrollable")
-            else lr._replace(residual=r, optimal_residual=r)
-            for lr, r in zip(results, final, strict=True)
+            LevelResult(name, r, r if optimal is None else optimal, status, its, us, dim)
+            for (name, _, _), r, (optimal, status, its, us, dim) in zip(
+                problem.blocks, final, outcomes, strict=True
+            )
         ]
         info["status"] = "SOLVED"
         return y, results, info

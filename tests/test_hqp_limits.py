@@ -1,0 +1,198 @@
+"""The HQP's hard limits as pluggable pieces: each limit's bounds, their compiled evaluation,
+the physical/heuristic split, and a new limit added as a new class."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import raven_wbc
+from raven_wbc.actuators import ActuatorModel
+from raven_wbc.contact import initial_contact
+from raven_wbc.controllers.base import RobotState
+from raven_wbc.controllers.hqp import (
+    DecisionSpace,
+    EndOfPeriodEnvelope,
+    HardLimit,
+    HQPController,
+    JointPositionLimit,
+    JointSpeedLimit,
+    LimitRows,
+    Limits,
+    TorqueEnvelope,
+)
+from raven_wbc.dynamics import compute_terms
+from raven_wbc.exceptions import ConfigError
+from raven_wbc.forces import external_forces
+from raven_wbc.tasks import ComTask, PitchTask, PostureTask, constant_reference
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return raven_wbc.load_raven("planar")
+
+
+def random_state(robot, rng):
+    q = robot.q0.copy()
+    q[3:5] += rng.uniform(-0.3, 0.3, 2)
+    v = rng.normal(scale=3.0, size=robot.nv)
+    return q, v
+
+
+def bounds_of(limit, robot, q, v):
+    space = DecisionSpace.of(robot)
+    affine = limit.affine_bounds(space)
+    z = np.concatenate([q[robot.actuated_q], v[robot.actuated_v]])
+    lower, upper = np.zeros(space.na), np.zeros(space.na)
+    affine.evaluate(z, lower, upper)
+    return lower, upper
+
+
+def test_torque_envelope_is_the_actuator_model(robot):
+    rng = np.random.default_rng(1)
+    actuator = ActuatorModel(robot)
+    for _ in range(20):
+        q, v = random_state(robot, rng)
+        v[robot.actuated_v] = rng.uniform(-1.2, 1.2, 2) * robot.speed_limit  # both sides of w0
+        lower, upper = bounds_of(TorqueEnvelope(robot, actuator), robot, q, v)
+        expected = actuator.bounds(v)
+        np.testing.assert_allclose(lower, expected.lower, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(upper, expected.upper, rtol=0, atol=1e-12)
+
+
+def test_end_of_period_envelope_is_the_motor_line_after_one_period(robot):
+    """tau + (tau_s T / w0) qddot within -tau_s - tau_s v / w0 .. tau_s - tau_s v / w0: the
+    torque stays on the motor line at the speed v + T qddot."""
+    rng = np.random.default_rng(2)
+    actuator = ActuatorModel(robot)
+    period = 1e-3
+    limit = EndOfPeriodEnvelope(robot, actuator, period)
+    space = DecisionSpace.of(robot)
+    rows = limit.rows(space, None)
+    stall, w0 = actuator.stall_torque, actuator.speed_limit
+    for _ in range(10):
+        q, v = random_state(robot, rng)
+        lower, upper = bounds_of(limit, robot, q, v)
+        x = rng.normal(size=space.n)
+        tau, qdd = x[space.tau], x[robot.actuated_v]
+        speed_after = v[robot.actuated_v] + period * qdd
+        np.testing.assert_allclose(
+            rows.matrix @ x - upper, tau - (stall - stall * speed_after / w0)
+        )
+        np.testing.assert_allclose(rows.matrix @ x - lower, tau + stall + stall * speed_after / w0)
+
+
+def test_joint_bounds_stop_a_constant_acceleration_at_the_limit(robot):
+    """Accelerating at the position bound for the horizon lands exactly on the joint limit;
+    at the speed bound for the horizon, exactly on the speed limit."""
+    rng = np.random.default_rng(3)
+    h, hs = 0.05, 1e-3
+    lo_q = robot.model.lowerPositionLimit[robot.actuated_q]
+    hi_q = robot.model.upperPositionLimit[robot.actuated_q]
+    for _ in range(10):
+        q, v = random_state(robot, rng)
+        qa, va = q[robot.actuated_q], v[robot.actuated_v]
+        a_lo, a_hi = bounds_of(JointPositionLimit(robot, h), robot, q, v)
+        np.testing.assert_allclose(qa + h * va + 0.5 * a_hi * h**2, hi_q, atol=1e-12)
+        np.testing.assert_allclose(qa + h * va + 0.5 * a_lo * h**2, lo_q, atol=1e-12)
+        s_lo, s_hi = bounds_of(JointSpeedLimit(robot, hs), robot, q, v)
+        np.testing.assert_allclose(va + hs * s_hi, robot.speed_limit, atol=1e-9)
+        np.testing.assert_allclose(va + hs * s_lo, -robot.speed_limit, atol=1e-9)
+
+
+def stack():
+    return [
+        PitchTask("pitch", 400.0, 40.0),
+        ComTask("com", "xz", 400.0, 40.0),
+        PostureTask("posture", ["hip", "ankle"], 400.0, 40.0),
+    ]
+
+
+def pushing_refs(robot, q):
+    com = pin.centerOfMass(robot.model, robot.model.createData(), q)
+    return {
+        "pitch": constant_reference(q[2]),
+        "com": constant_reference(com[[0, 2]], np.zeros(2), np.array([20.0, 30.0])),
+        "posture": constant_reference(q[3:5]),
+    }
+
+
+def test_compiled_bounds_equal_each_limit_and_only_joint_rows_are_heuristic(robot):
+    """The problem's rows carry each limit's own bounds, by name, and the relaxation's
+    physical flag is False exactly on the joint position and speed rows."""
+    rng = np.random.default_rng(4)
+    q, v = random_state(robot, rng)
+    refs = pushing_refs(robot, q)
+    ctl = HQPController(robot, stack(), lambda t, s: refs, aero=False)
+    contact = initial_contact(robot, q, "FLAT", ground_height=0.0)
+    terms = compute_terms(robot, ctl.data, q, v)
+    ext = external_forces(robot, ctl.data, q, 0.0, aero=False).total
+    problem = ctl.assemble(RobotState(q, v, contact), terms, ext, refs)
+    names = problem.row_names
+    for limit in ctl.hard_limits:
+        affine = limit.affine_bounds(ctl.space)
+        if affine is None:
+            continue
+        lower, upper = bounds_of(limit, robot, q, v)
+        idx = [names.index(n) for n in limit.names]
+        np.testing.assert_array_equal(problem.l_in[idx], lower)
+        np.testing.assert_array_equal(problem.u_in[idx], upper)
+    heuristic = {n for n, p in zip(names, problem.physical_rows, strict=True) if not p}
+    assert heuristic == {n for n in names if n.startswith("qddot_")}
+    assert len(heuristic) == 4  # position and speed rows of the hip and the ankle
+
+
+class TorqueSum(HardLimit):
+    """A limit the package does not ship: the hip and ankle torques' sum at most ``cap``."""
+
+    name = "tau_sum"
+
+    def __init__(self, cap: float) -> None:
+        self.cap = cap
+
+    def row_count(self, space):
+        return 1
+
+    def rows(self, space, constraints):
+        matrix = np.zeros((1, space.n))
+        matrix[0, space.tau] = 1.0
+        return LimitRows(matrix, np.array([-np.inf]), np.array([self.cap]), ("tau_sum",))
+
+
+def test_a_new_limit_is_a_new_class(robot):
+    """A user-defined limit passed as ``extra_limits`` becomes hard rows: the command that
+    violates it without the limit keeps it with the limit, and the EOM still holds."""
+    q = robot.q0.copy()
+    v = np.zeros(robot.nv)
+    refs = pushing_refs(robot, q)
+    contact = initial_contact(robot, q, "FLAT", ground_height=0.0)
+    state = RobotState(q, v, contact)
+    free = HQPController(robot, stack(), lambda t, s: refs, aero=False, verify=True)
+    total = float(free.compute(state, 0.0).tau.sum())
+    cap = total - 0.2 * abs(total)
+    capped = HQPController(
+        robot, stack(), lambda t, s: refs, aero=False, verify=True, extra_limits=[TorqueSum(cap)]
+    )
+    cmd = capped.compute(state, 0.0)
+    assert float(cmd.tau.sum()) <= cap + 1e-7
+    assert cmd.info["eom_residual"] <= 1e-8
+    assert "tau_sum" in cmd.info["active"]
+    assert capped.hard_row_count == free.hard_row_count + 1
+
+
+def test_a_limit_with_the_wrong_row_count_is_refused(robot):
+    class Wrong(TorqueSum):
+        def row_count(self, space):
+            return 2
+
+    refs = pushing_refs(robot, robot.q0)
+    with pytest.raises(ConfigError, match="tau_sum.*row_count"):
+        HQPController(robot, stack(), lambda t, s: refs, extra_limits=[Wrong(1.0)])
+    with pytest.raises(ConfigError, match="HardLimit"):
+        HQPController(robot, stack(), lambda t, s: refs, extra_limits=["tau_sum"])
+
+
+def test_limits_reject_non_positive_horizons():
+    with pytest.raises(raven_wbc.RavenError, match="horizon"):
+        Limits(horizon=0.0)
+    with pytest.raises(raven_wbc.RavenError, match="speed_horizon"):
+        Limits(speed_horizon=-1.0)
