@@ -102,6 +102,8 @@ class ControllerDefinition:
         limits, regularization: HQP hard level and last level.
         damping, recursion, flight_hold: null-space settings (flight_hold is the PD of
             the ``hold`` kind too).
+        diagnostics: null-space: evaluate what each command really does (a constrained
+            forward dynamics per tick, outside the timed step).
         hold_feedforward: ``hold`` kind adds the static torques of the initial state.
         source: the file it came from, if any.
     """
@@ -120,6 +122,7 @@ class ControllerDefinition:
     damping: float = 1e-4
     recursion: str = "standard"
     flight_hold: tuple[float, float] = (5.0, 0.1)
+    diagnostics: bool = False
     hold_feedforward: bool = True
     source: str | None = None
 
@@ -235,7 +238,14 @@ class ControllerDefinition:
             **{k: get_number(reg, k, 0.0, "regularization", source, minimum=0.0) for k in reg}
         )
         ns = table.get("nullspace", {})
-        check_keys(ns, {"damping", "recursion", "flight_hold"}, "nullspace", source)
+        check_keys(ns, {"damping", "recursion", "flight_hold", "diagnostics"}, "nullspace", source)
+        if "diagnostics" in ns:
+            if not isinstance(ns["diagnostics"], bool):
+                raise ConfigError(
+                    f"[nullspace] diagnostics must be true or false, got {ns['diagnostics']!r}",
+                    source=source,
+                )
+            kwargs["diagnostics"] = ns["diagnostics"]
         if "damping" in ns:
             kwargs["damping"] = get_number(ns, "damping", 1e-4, "nullspace", source, minimum=1e-14)
         if "recursion" in ns:
@@ -362,4 +372,5 @@ def build_controller(
         flight_hold=definition.flight_hold,
         baumgarte=baumgarte,
         aero=aero,
+        diagnostics=definition.diagnostics,
     )

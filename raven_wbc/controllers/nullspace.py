@@ -143,7 +143,10 @@ class NullSpaceController:
         baumgarte: (kp, kd) used to evaluate the constrained dynamics of its own command.
         aero: include aerodynamics in the model the controller uses.
         diagnostics: after computing the torques (outside ``info["step_us"]``), evaluate what
-            they really do: constrained forward dynamics, contact forces, friction ratio.
+            they really do: constrained forward dynamics, contact forces, friction ratio. Off
+            by default (it costs a second constrained solve per tick); the shipped
+            definitions ask for it (``[nullspace] diagnostics = true``) so that their runs
+            report what the cascade violates.
     """
 
     def __init__(
@@ -158,7 +161,7 @@ class NullSpaceController:
         flight_hold: tuple[float, float] = (5.0, 0.1),
         baumgarte: tuple[float, float] = (400.0, 40.0),
         aero: bool = True,
-        diagnostics: bool = True,
+        diagnostics: bool = False,
     ) -> None:
         if not damping > 0:
             raise ConfigError(f"damping (lambda) must be > 0, got {damping}")

@@ -107,12 +107,21 @@ class LevelSolver(Protocol):
         """Solve one QP."""
 
 
+COLD_MAX_ITER_IN = 50
+"""Inner (BCL) iteration cap of a cold solve: by default a failing solve runs max_iter x 1500
+of them (seen: 300200 iterations, 1.4 s for a 2-variable level)."""
+
+
 class ProxQPLevelSolver:
     """A persistent ProxQP dense problem: ``init`` once per shape, then ``update`` + ``solve``.
 
-    Each solve first warm-starts from the previous result with a short iteration budget
-    (``warm_max_iter``); if that does not converge the same problem is solved again with no
-    initial guess and the full ``max_iter``. Either way only ``SOLVED`` counts.
+    Each solve first warm-starts from the previous result with a short budget (``warm_max_iter``
+    outer, ``warm_max_iter_in`` inner iterations); if that does not converge the same problem
+    is solved again cold with the full ``max_iter``. Either way only ``SOLVED`` counts. The
+    budget matters: a warm start that fails runs to its cap, and with 20 x 50 iterations the
+    talos_legs push took 10-20 ms on such ticks (p95 10.6-16.9 ms, median 0.95-1.7 ms); with
+    5 x 10 its p95 is 2.4 ms, and the take-offs' medians are unchanged. Cold solves are
+    cheap with these settings (4 iterations on the take-off's levels).
 
     Settings, chosen on the take-off's levels (2 variables, 14 rows) and on a level whose
     feasible set is a vertex (``tests/test_qp.py``), each measured against quadprog's exact
@@ -138,7 +147,8 @@ class ProxQPLevelSolver:
             by ~5e-6).
         max_iter: iteration cap of the cold solve; reaching it is a reported failure.
         warm_start: try the previous result first.
-        warm_max_iter: iteration budget of the warm attempt.
+        warm_max_iter: outer iteration budget of the warm attempt.
+        warm_max_iter_in: inner (BCL) iteration budget of the warm attempt.
         mu_in: ProxQP's initial proximal parameter of the inequalities.
         eps_primal_inf: ProxQP's primal-infeasibility threshold.
     """
@@ -148,7 +158,8 @@ class ProxQPLevelSolver:
         eps_abs: float = 1e-9,
         max_iter: int = 200,
         warm_start: bool = True,
-        warm_max_iter: int = 20,
+        warm_max_iter: int = 5,
+        warm_max_iter_in: int = 10,
         mu_in: float = 1e-3,
         eps_primal_inf: float = 1e-12,
     ):
@@ -156,6 +167,7 @@ class ProxQPLevelSolver:
         self.max_iter = max_iter
         self.warm_start = warm_start
         self.warm_max_iter = warm_max_iter
+        self.warm_max_iter_in = warm_max_iter_in
         self.mu_in = mu_in
         self.eps_primal_inf = eps_primal_inf
         self._qp: proxsuite.proxqp.dense.QP | None = None
@@ -182,9 +194,6 @@ class ProxQPLevelSolver:
         st.eps_duality_gap_rel = 0.0
         st.default_mu_in = self.mu_in
         st.eps_primal_inf = self.eps_primal_inf
-        # Bound the inner (BCL) iterations too: by default a failing solve runs
-        # max_iter x 1500 of them (seen: 300200 iterations, 1.4 s for a 2-variable level).
-        st.max_iter_in = 50
         self._warm = True
         self._set_warm(qp, False)
         return qp
@@ -201,6 +210,7 @@ class ProxQPLevelSolver:
             else proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
         )
         st.max_iter = self.warm_max_iter if warm else self.max_iter
+        st.max_iter_in = self.warm_max_iter_in if warm else COLD_MAX_ITER_IN
         self._warm = warm
 
     def solve(
