@@ -8,7 +8,10 @@ period, aerodynamics on):
 * ``open_loop_push``: standing at the paper's pose (FLAT), a JointHold (kp 5 N m/rad,
   kd 0.1 N m s/rad, static feed-forward) pulls the ankle towards its initial flexion
   - 0.6 rad (extension); no thrust. The robot pushes off, takes off at about 1 m/s, flies
-  and lands again, so the second exercises stance, release, flight and touchdown.
+  and lands again, so the second exercises stance, release, flight and touchdown;
+* ``hqp_takeoff``: the shipped jumping take-off in closed loop with its HQP (``hqp``), built
+  as :func:`raven_wbc.takeoff.run_takeoff` builds it, run for the whole duration (push,
+  release, flight), its controller's cost included.
 
 Only ``Simulator.run`` is timed (the controller's own cost is inside it; building the
 scenario, the controller and the summary is not). Each case runs ``--repeats`` times (>= 5);
@@ -98,6 +101,30 @@ def open_loop_push_case(duration: float) -> Case:
     return build
 
 
+def hqp_takeoff_case(duration: float) -> Case:
+    """The shipped jumping take-off with its HQP, closed loop, for ``duration`` s."""
+
+    def build() -> tuple[Simulator, tuple[Any, Any, Any]]:
+        sc = Scenario.load("jumping_takeoff")
+        settings = dataclasses.replace(sc.settings, duration=duration, stop_after_takeoff=None)
+        if sc.friction is not None:
+            settings = dataclasses.replace(settings, friction=sc.friction)
+        sc = dataclasses.replace(sc, settings=settings)
+        robot = sc.robot()
+        q0, v0, contact0 = sc.initial_state(robot)
+        _, controller = make_controller(sc, robot, None, q0, contact0)
+        sim = Simulator(
+            robot,
+            settings,
+            controller=controller,
+            throttle=sc.throttle_schedule(),
+            pushes=sc.pushes,
+        )
+        return sim, (q0, v0, contact0)
+
+    return build
+
+
 def time_case(build: Case, repeats: int) -> dict[str, Any]:
     """Wall time of ``repeats`` runs (GC paused inside each run) and one profiled run."""
     walls: list[float] = []
@@ -172,6 +199,7 @@ def main(argv: list[str] | None = None) -> int:
     cases = {
         "passive_drop": passive_drop_case(duration),
         "open_loop_push": open_loop_push_case(duration),
+        "hqp_takeoff": hqp_takeoff_case(duration),
     }
     results = {}
     for name, build in cases.items():

@@ -1,41 +1,95 @@
-"""raven_wbc: whole-body control research on RAVEN, a bird-inspired jumping drone."""
+"""raven_wbc: whole-body control research on RAVEN, a bird-inspired jumping drone.
 
-from raven_wbc.actuators import ActuatorModel, TorqueBounds
-from raven_wbc.contact import (
-    ContactConstraints,
-    ContactState,
-    Element,
-    FootContact,
-    Phase,
-    contact_constraints,
-    initial_contact,
-)
-from raven_wbc.dynamics import (
-    ConstrainedDynamics,
-    DynamicsTerms,
-    compute_terms,
-    constrained_dynamics,
-    impact_map,
-    unilateral_dynamics,
-)
+The names below are imported on first use (PEP 562): ``import raven_wbc`` and the
+``raven-wbc`` command start without loading Pinocchio, so that Ctrl-C or a bad argument is
+answered at once; the exceptions are always loaded.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from raven_wbc.exceptions import (
     ConfigError,
     DynamicsError,
     FrameNotFoundError,
     InfeasibleStackError,
     ModelError,
+    OutputError,
     QPError,
     RavenError,
     SimulationError,
     StateError,
     UnknownNameError,
 )
-from raven_wbc.feet import Foot, JointStop, RavenFoot
-from raven_wbc.forces import ExternalForces, external_forces, spring_torques
-from raven_wbc.model import RavenModel, RobotModel, load_raven
-from raven_wbc.params import RavenParams, parameter_table
+
+if TYPE_CHECKING:
+    from raven_wbc.actuators import ActuatorModel, TorqueBounds
+    from raven_wbc.contact import (
+        ContactConstraints,
+        ContactState,
+        Element,
+        FootContact,
+        Phase,
+        contact_constraints,
+        initial_contact,
+    )
+    from raven_wbc.dynamics import (
+        ConstrainedDynamics,
+        DynamicsTerms,
+        compute_terms,
+        constrained_dynamics,
+        impact_map,
+        unilateral_dynamics,
+    )
+    from raven_wbc.feet import Foot, JointStop, RavenFoot
+    from raven_wbc.forces import ExternalForces, external_forces, spring_torques
+    from raven_wbc.model import RavenModel, RobotModel, load_raven
+    from raven_wbc.params import RavenParams, parameter_table
 
 __version__ = "0.1.0"
+
+_LAZY = {
+    "ActuatorModel": "raven_wbc.actuators",
+    "ConstrainedDynamics": "raven_wbc.dynamics",
+    "ContactConstraints": "raven_wbc.contact",
+    "ContactState": "raven_wbc.contact",
+    "DynamicsTerms": "raven_wbc.dynamics",
+    "Element": "raven_wbc.contact",
+    "ExternalForces": "raven_wbc.forces",
+    "Foot": "raven_wbc.feet",
+    "FootContact": "raven_wbc.contact",
+    "JointStop": "raven_wbc.feet",
+    "Phase": "raven_wbc.contact",
+    "RavenFoot": "raven_wbc.feet",
+    "RavenModel": "raven_wbc.model",
+    "RavenParams": "raven_wbc.params",
+    "RobotModel": "raven_wbc.model",
+    "TorqueBounds": "raven_wbc.actuators",
+    "compute_terms": "raven_wbc.dynamics",
+    "constrained_dynamics": "raven_wbc.dynamics",
+    "contact_constraints": "raven_wbc.contact",
+    "external_forces": "raven_wbc.forces",
+    "impact_map": "raven_wbc.dynamics",
+    "initial_contact": "raven_wbc.contact",
+    "load_raven": "raven_wbc.model",
+    "parameter_table": "raven_wbc.params",
+    "spring_torques": "raven_wbc.forces",
+    "unilateral_dynamics": "raven_wbc.dynamics",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'raven_wbc' has no attribute {name!r}")
+    return getattr(importlib.import_module(module), name)
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
+
 
 __all__ = [
     "ActuatorModel",
@@ -53,6 +107,7 @@ __all__ = [
     "InfeasibleStackError",
     "JointStop",
     "ModelError",
+    "OutputError",
     "Phase",
     "QPError",
     "RavenError",

@@ -1,8 +1,15 @@
 """The ``raven-wbc`` command: a thin layer over :mod:`raven_wbc.takeoff`.
 
 Subcommands: ``takeoff``, ``poses``, ``compare``, ``demo``, ``info`` (RAVEN) and ``legged``
-(example-robot-data robots, :mod:`raven_wbc.legged`). Bad input exits with
-status 2 and a one-line reason on stderr; every output file is written atomically.
+(example-robot-data robots, :mod:`raven_wbc.legged`).
+
+Errors: every argument is checked before any simulation (the output folder is a writable
+folder and is locked against a concurrent run, ``--at`` instants are known names or finite
+times, ``compare`` lists are non-empty and every name loads). A foreseen error (any
+:class:`~raven_wbc.exceptions.RavenError`) prints one line on stderr and exits 2; an
+unforeseen one prints one line and exits 1 (``--debug`` shows the traceback); Ctrl-C exits
+130 with one line. A run's outputs are written as one set (a temporary folder renamed into
+place), so an output folder holds one complete run.
 """
 
 from __future__ import annotations
@@ -13,9 +20,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
-
-from raven_wbc.exceptions import RavenError
+from raven_wbc.exceptions import ConfigError, RavenError
 
 SUMMARY_ROWS = (
     ("took_off", "took off", "{}"),
@@ -91,12 +96,37 @@ def _run(scenario: str, controller: str | None, quiet: bool):  # noqa: ANN202
     return run_takeoff(scenario, controller, progress=not quiet)
 
 
+def _out_folder(args: argparse.Namespace, default: str) -> Path:
+    """The output folder, checked and locked before any work (released at exit)."""
+    from raven_wbc.io import OutputLock
+
+    out = Path(args.out) if args.out else Path(default)
+    lock = OutputLock(out).acquire()
+    args._locks.append(lock)
+    return out
+
+
+def _load_scenario(name: str):  # noqa: ANN202
+    from raven_wbc.sim.scenario import Scenario
+
+    return Scenario.load(name)
+
+
+def _check_controller(name: str | None) -> None:
+    if name is not None:
+        from raven_wbc.controllers.definition import ControllerDefinition
+
+        ControllerDefinition.load(name)
+
+
 def cmd_takeoff(args: argparse.Namespace) -> int:
     """Simulate, print the summary, write the outputs."""
     from raven_wbc.takeoff import write_outputs
 
+    sc = _load_scenario(args.scenario)
+    _check_controller(args.controller)
+    out = _out_folder(args, f"out/{sc.name}")
     run = _run(args.scenario, args.controller, args.quiet)
-    out = Path(args.out) if args.out else Path("out") / run.scenario.name
     paths = write_outputs(run, out, html=not args.no_html, plots=not args.no_plots)
     print_summary(run.summary.to_dict())
     for kind, path in paths.items():
@@ -104,41 +134,94 @@ def cmd_takeoff(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_poses(args: argparse.Namespace) -> int:
-    """Meshcat pages of chosen instants and an animation of the run."""
-    from raven_wbc.takeoff import key_instants
-    from raven_wbc.viz import animation_html, pose_html
+INSTANTS = ("initial", "takeoff", "apex", "final")
 
-    run = _run(args.scenario, args.controller, args.quiet)
-    instants = key_instants(run)
-    wanted = [w.strip() for w in args.at.split(",") if w.strip()]
-    chosen: dict[str, np.ndarray] = {}
-    for w in wanted:
-        if w in instants:
-            chosen[w] = run.log.q[instants[w]]
+
+def _parse_instants(text: str, duration: float) -> list[str | float]:
+    """``--at``: named instants and finite times in [0, duration] s, checked before the run."""
+    wanted: list[str | float] = []
+    for w in (w.strip() for w in text.split(",")):
+        if not w:
+            continue
+        if w in INSTANTS:
+            wanted.append(w)
             continue
         try:
             t = float(w)
         except ValueError:
-            raise RavenError(
-                f"--at: unknown instant {w!r}; valid: {', '.join(instants)} or a time in seconds"
+            raise ConfigError(
+                f"--at: unknown instant {w!r}; valid: {', '.join(INSTANTS)} or a time in seconds"
             ) from None
-        chosen[f"t={t:g}s"] = run.log.q[min(int(np.searchsorted(run.log.t, t)), len(run.log) - 1)]
-    out = Path(args.out) if args.out else Path("out") / run.scenario.name
+        if not (math.isfinite(t) and 0.0 <= t <= duration):
+            raise ConfigError(
+                f"--at: time {w!r} is outside the run, which lasts at most {duration:g} s; "
+                f"give a time in [0, {duration:g}] s"
+            )
+        wanted.append(t)
+    if not wanted:
+        raise ConfigError(f"--at: no instant given; valid: {', '.join(INSTANTS)} or times (s)")
+    return wanted
+
+
+def cmd_poses(args: argparse.Namespace) -> int:
+    """Meshcat pages of chosen instants and an animation of the run."""
+    import numpy as np
+
+    from raven_wbc.io import output_folder
+    from raven_wbc.takeoff import key_instants
+    from raven_wbc.viz import animation_html, pose_html
+
+    sc = _load_scenario(args.scenario)
+    _check_controller(args.controller)
+    wanted = _parse_instants(args.at, sc.settings.duration)
+    out = _out_folder(args, f"out/{sc.name}-poses")
+    run = _run(args.scenario, args.controller, args.quiet)
+    instants = key_instants(run)
+    chosen: dict[str, np.ndarray] = {}
+    for w in wanted:
+        if isinstance(w, str):
+            if w not in instants:
+                raise RavenError(
+                    f"--at: the run has no {w!r} instant (it did not take off); it has "
+                    f"{', '.join(instants)}"
+                )
+            chosen[w] = run.log.q[instants[w]]
+            continue
+        if w > run.log.t[-1]:
+            raise RavenError(
+                f"--at: the run ended at {run.log.t[-1]:g} s (it stops after the take-off), "
+                f"before t = {w:g} s"
+            )
+        i = min(int(np.searchsorted(run.log.t, w)), len(run.log) - 1)
+        chosen[f"t={run.log.t[i]:g}s"] = run.log.q[i]
     title = f"{run.scenario.name} / {run.controller_name}"
-    page = pose_html(run.robot, chosen, out / "poses.html", title=title)
-    anim = animation_html(run.robot, run.log.t, run.log.q, out / "animation.html", title=title)
-    print(f"wrote {page}\nwrote {anim}")
+    with output_folder(out) as tmp:
+        page = pose_html(run.robot, chosen, tmp / "poses.html", title=title).name
+        anim = animation_html(run.robot, run.log.t, run.log.q, tmp / "animation.html", title=title)
+    print(f"wrote {out / page}\nwrote {out / anim.name}")
     return 0
+
+
+def _names(text: str, what: str) -> list[str]:
+    names = [s.strip() for s in text.split(",") if s.strip()]
+    if not names:
+        raise ConfigError(f"--{what}: give at least one name (comma-separated)")
+    return names
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
     """Run scenarios x controllers and tabulate them."""
-    from raven_wbc.io import write_json_atomic
+    from raven_wbc.io import output_folder, write_json_atomic
     from raven_wbc.plots import plot_compare
 
-    scenarios = [s.strip() for s in args.scenarios.split(",") if s.strip()]
-    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    scenarios = _names(args.scenarios, "scenarios")
+    controllers = _names(args.controllers, "controllers")
+    for sc in scenarios:  # every name before the first run
+        _load_scenario(sc)
+    for ctrl in controllers:
+        if ctrl != "scenario":
+            _check_controller(ctrl)
+    out = _out_folder(args, "out/compare")
     rows = []
     for sc in scenarios:
         for ctrl in controllers:
@@ -159,10 +242,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
             f"{_fmt('{:7.3f}', r['energy_out_J'])} {_fmt('{:8.3f}', r['energy_in_J'])} "
             f"{_fmt('{:7.4f}', r['efficiency'])}"
         )
-    out = Path(args.out) if args.out else Path("out") / "compare"
-    json_path = write_json_atomic(out / "compare.json", rows)
-    plot = plot_compare(rows, out / "compare.png")
-    print(f"wrote {json_path}\nwrote {plot}")
+    with output_folder(out) as tmp:
+        write_json_atomic(tmp / "compare.json", rows)
+        plot_compare(rows, tmp / "compare.png")
+    print(f"wrote {out / 'compare.json'}\nwrote {out / 'compare.png'}")
     return 0
 
 
@@ -170,10 +253,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
     """The jumping take-off with the HQP and with the paper's null-space cascade."""
     from raven_wbc.takeoff import write_outputs
 
-    out = Path(args.out)
+    base = Path(args.out)
+    outs = {}
+    for controller in ("hqp", "nullspace"):
+        args.out = str(base / "jumping_takeoff" / controller)
+        outs[controller] = _out_folder(args, args.out)
     for controller in ("hqp", "nullspace"):
         run = _run("jumping_takeoff", controller, args.quiet)
-        paths = write_outputs(run, out / "jumping_takeoff" / controller)
+        paths = write_outputs(run, outs[controller])
         print_summary(run.summary.to_dict())
         print(
             f"  outputs in {paths['summary'].parent}/ (summary.json, log.npz, takeoff.png, "
@@ -184,6 +271,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def cmd_info(args: argparse.Namespace) -> int:
     """Model summary: masses, frames, initial contact heights, M at q0; parameters."""
+    import numpy as np
     import pinocchio as pin
 
     from raven_wbc import load_raven
@@ -228,10 +316,12 @@ LEGGED_ROWS = (
 
 def cmd_legged(args: argparse.Namespace) -> int:
     """Simulate a legged-robot scenario, print its summary, write its outputs."""
-    from raven_wbc.legged import run_legged, write_legged_outputs
+    from raven_wbc.legged import LeggedScenario, run_legged, write_legged_outputs
 
+    sc = LeggedScenario.load(args.scenario)
+    _check_controller(args.controller)
+    out = _out_folder(args, f"out/{sc.name}")
     run = run_legged(args.scenario, args.controller, progress=not args.quiet)
-    out = Path(args.out) if args.out else Path("out") / run.scenario.name
     paths = write_legged_outputs(run, out, html=not args.no_html)
     summary = run.summary.to_dict()
     print(f"{summary['scenario']} / {summary['controller']} ({summary['robot']})")
@@ -261,6 +351,7 @@ def build_parser() -> argparse.ArgumentParser:
             "the paper's null-space cascade, summarize, plot and visualize."
         ),
     )
+    parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
     sub = parser.add_subparsers(dest="command", required=True)
 
     def common(p: argparse.ArgumentParser, scenario: bool = True) -> None:
@@ -327,11 +418,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``raven-wbc``; returns the exit status."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    debug = False
+    args = None
     try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        debug = args.debug
+        args._locks = []
         return int(args.func(args))
     except RavenError as exc:
+        if debug:
+            raise
         print(f"raven-wbc: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
@@ -340,6 +437,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:  # output piped into e.g. `head`
         sys.stderr.close()
         return 0
+    except OSError as exc:
+        if debug:
+            raise
+        print(f"raven-wbc: error: {exc}", file=sys.stderr)
+        return 1
+    except Exception as exc:  # noqa: BLE001 - the CLI never shows a traceback by default
+        if debug:
+            raise
+        print(
+            f"raven-wbc: internal error: {type(exc).__name__}: {exc} (run with --debug for "
+            "the traceback)",
+            file=sys.stderr,
+        )
+        return 1
+    finally:
+        for lock in getattr(args, "_locks", ()):
+            lock.release()
 
 
 if __name__ == "__main__":

@@ -78,3 +78,11 @@ class InfeasibleStackError(QPError):
 
 class SimulationError(RavenError):
     """The simulator was given bad settings or reached a state it cannot integrate."""
+
+
+class OutputError(RavenError):
+    """An output folder cannot be written (not a folder, not writable, in use by another run)."""
+
+    def __init__(self, path: str, message: str) -> None:
+        self.path = path
+        super().__init__(f"output folder {path}: {message}")

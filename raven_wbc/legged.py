@@ -45,7 +45,7 @@ from raven_wbc.config import check_keys, get_number, read_toml
 from raven_wbc.contact import ContactState, initial_contact
 from raven_wbc.controllers.definition import ControllerDefinition, build_controller
 from raven_wbc.exceptions import ConfigError, RavenError, UnknownNameError
-from raven_wbc.io import json_ready, write_json_atomic
+from raven_wbc.io import OutputLock, json_ready, output_folder, write_json_atomic
 from raven_wbc.model import RobotModel
 from raven_wbc.resources import resolve
 from raven_wbc.robots import ROBOTS, load_robot
@@ -348,31 +348,38 @@ def run_legged(
 
 
 def write_legged_outputs(run: LeggedRun, out_dir: str | Path, *, html: bool = True) -> dict:
-    """Write summary.json, log.npz and meshcat pages (poses, animation) atomically."""
+    """Write summary.json, log.npz and meshcat pages (poses, animation) as one set.
+
+    Like :func:`raven_wbc.takeoff.write_outputs`: written into a temporary folder that
+    replaces ``out_dir``, under its lock.
+    """
     from raven_wbc.viz import animation_html, pose_html
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths: dict[str, Path] = {"log": run.log.save(out / "log.npz")}
-    if html:
-        log = run.log
-        instants = {"initial": 0}
-        if run.summary.takeoff_time_s is not None:
-            instants["takeoff"] = min(
-                int(np.searchsorted(log.t, run.summary.takeoff_time_s)), len(log) - 1
-            )
-            instants["apex"] = int(np.argmax(log.com[:, 2]))
-        else:
-            instants["largest deviation"] = int(
-                np.argmax(np.linalg.norm(log.com[:, :2] - log.com[0, :2], axis=1))
-            )
-        instants["final"] = len(log) - 1
-        title = f"{run.scenario.name} / {run.controller_name}"
-        paths["poses"] = pose_html(
-            run.robot, {k: log.q[i] for k, i in instants.items()}, out / "poses.html", title=title
-        )
-        paths["animation"] = animation_html(
-            run.robot, log.t, log.q, out / "animation.html", title=title
-        )
-    paths["summary"] = write_json_atomic(out / "summary.json", run.summary.to_dict())
-    return paths
+    with OutputLock(out), output_folder(out) as tmp:
+        names: dict[str, str] = {"log": run.log.save(tmp / "log.npz").name}
+        if html:
+            log = run.log
+            instants = {"initial": 0}
+            if run.summary.takeoff_time_s is not None:
+                instants["takeoff"] = min(
+                    int(np.searchsorted(log.t, run.summary.takeoff_time_s)), len(log) - 1
+                )
+                instants["apex"] = int(np.argmax(log.com[:, 2]))
+            else:
+                instants["largest deviation"] = int(
+                    np.argmax(np.linalg.norm(log.com[:, :2] - log.com[0, :2], axis=1))
+                )
+            instants["final"] = len(log) - 1
+            title = f"{run.scenario.name} / {run.controller_name}"
+            names["poses"] = pose_html(
+                run.robot,
+                {k: log.q[i] for k, i in instants.items()},
+                tmp / "poses.html",
+                title=title,
+            ).name
+            names["animation"] = animation_html(
+                run.robot, log.t, log.q, tmp / "animation.html", title=title
+            ).name
+        names["summary"] = write_json_atomic(tmp / "summary.json", run.summary.to_dict()).name
+    return {kind: out / name for kind, name in names.items()}

@@ -16,7 +16,7 @@ import numpy as np
 from raven_wbc.contact import ContactState
 from raven_wbc.controllers.base import ControlCommand, RobotState
 from raven_wbc.controllers.definition import ControllerDefinition, build_controller
-from raven_wbc.io import write_json_atomic
+from raven_wbc.io import OutputLock, output_folder, write_json_atomic
 from raven_wbc.model import RavenModel
 from raven_wbc.references import TAKEOFF_TASKS, TakeoffReference
 from raven_wbc.sim.log import SimLog
@@ -201,37 +201,43 @@ def run_takeoff(
 def write_outputs(
     run: TakeoffRun, out_dir: str | Path, *, html: bool = True, plots: bool = True
 ) -> dict[str, Path]:
-    """Write summary.json, log.npz, plots (PNG) and a meshcat page into ``out_dir``.
+    """Write summary.json, log.npz, plots (PNG) and meshcat pages into ``out_dir``.
 
-    Every file is written atomically: an interrupted run leaves no partial file.
+    The outputs are a set: they are written into a temporary folder beside ``out_dir`` that
+    then replaces it (:func:`raven_wbc.io.output_folder`), under the folder's lock
+    (:class:`raven_wbc.io.OutputLock`: another process writing the same folder is refused).
+    ``out_dir`` holds one complete run, the previous one or this one, never a mix.
+
+    Returns:
+        {kind: final path} of every file written.
+
+    Raises:
+        OutputError: ``out_dir`` is not a folder, not writable, or in use by another run.
     """
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths: dict[str, Path] = {}
-    paths["log"] = run.log.save(out / "log.npz")
-    if plots:
-        from raven_wbc.plots import plot_takeoff
+    with OutputLock(out), output_folder(out) as tmp:
+        names: dict[str, str] = {}
+        names["log"] = run.log.save(tmp / "log.npz").name
+        if plots:
+            from raven_wbc.plots import plot_takeoff
 
-        paths["plot"] = plot_takeoff(run, out / "takeoff.png")
-    if html:
-        from raven_wbc.viz import animation_html, pose_html
+            names["plot"] = plot_takeoff(run, tmp / "takeoff.png").name
+        if html:
+            from raven_wbc.viz import animation_html, pose_html
 
-        instants = key_instants(run)
-        paths["poses"] = pose_html(
-            run.robot,
-            {k: run.log.q[i] for k, i in instants.items()},
-            out / "poses.html",
-            title=f"{run.scenario.name} / {run.controller_name}",
-        )
-        paths["animation"] = animation_html(
-            run.robot,
-            run.log.t,
-            run.log.q,
-            out / "animation.html",
-            title=f"{run.scenario.name} / {run.controller_name}",
-        )
-    paths["summary"] = write_json_atomic(out / "summary.json", run.summary.to_dict())
-    return paths
+            instants = key_instants(run)
+            title = f"{run.scenario.name} / {run.controller_name}"
+            names["poses"] = pose_html(
+                run.robot,
+                {k: run.log.q[i] for k, i in instants.items()},
+                tmp / "poses.html",
+                title=title,
+            ).name
+            names["animation"] = animation_html(
+                run.robot, run.log.t, run.log.q, tmp / "animation.html", title=title
+            ).name
+        names["summary"] = write_json_atomic(tmp / "summary.json", run.summary.to_dict()).name
+    return {kind: out / name for kind, name in names.items()}
 
 
 def key_instants(run: TakeoffRun) -> dict[str, int]:

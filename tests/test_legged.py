@@ -447,22 +447,28 @@ def test_write_legged_outputs_without_html(talos: LeggedRun, tmp_path: Path) -> 
     assert summary["min_normal_force_N"] >= 10.0
 
 
-def test_write_legged_outputs_failure_leaves_no_partial_files(
+def test_write_legged_outputs_failure_leaves_the_previous_run(
     stand: LeggedRun, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    """A failure while writing leaves the folder exactly as the previous run left it: no
+    new file beside the old ones, no temporary folder, no lock."""
     import raven_wbc.viz
 
     def broken(*args, **kwargs):
         raise RuntimeError("viewer down")
 
     monkeypatch.setattr(raven_wbc.viz, "pose_html", broken)
-    (tmp_path / "summary.json").write_text('{"old": true}')
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "summary.json").write_text('{"old": true}')
     with pytest.raises(RuntimeError, match="viewer down"):
-        write_legged_outputs(stand, tmp_path)
-    names = sorted(p.name for p in tmp_path.iterdir())
-    assert names == ["log.npz", "summary.json"]  # no .part files
-    assert json.loads((tmp_path / "summary.json").read_text()) == {"old": True}
-    SimLog.load(tmp_path / "log.npz")  # the log that was written is complete
+        write_legged_outputs(stand, out)
+    assert sorted(p.name for p in out.iterdir()) == ["summary.json"]
+    assert json.loads((out / "summary.json").read_text()) == {"old": True}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no .part folder, no lock
+    paths = write_legged_outputs(stand, out, html=False)  # and the next write succeeds
+    assert sorted(p.name for p in out.iterdir()) == ["log.npz", "summary.json"]
+    SimLog.load(paths["log"])
 
 
 # ---------------------------------------------------------------------- scenario files
