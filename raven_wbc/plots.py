@@ -110,11 +110,12 @@ def plot_takeoff(run: TakeoffRun, path: str | Path) -> Path:
     for a in axes.flat[1:]:
         if t_off is not None:
             a.axvline(t_off, color="r", lw=0.8)
-    fig.suptitle(
-        f"{run.scenario.name} / {run.controller_name}: take-off "
-        f"{summary.takeoff_speed_mps:.2f} m/s at "
-        f"{'-' if t_off is None else f'{t_off:.3f} s'}"
+    outcome = (
+        f"take-off {summary.takeoff_speed_mps:.2f} m/s at {t_off:.3f} s"
+        if summary.took_off and summary.takeoff_speed_mps is not None and t_off is not None
+        else f"no take-off ({summary.no_takeoff_reason})"
     )
+    fig.suptitle(f"{run.scenario.name} / {run.controller_name}: {outcome}")
     fig.tight_layout()
     return _save(fig, path)
 

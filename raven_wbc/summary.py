@@ -33,25 +33,31 @@ class TakeoffSummary:
     to the take-off; ``joint_limit_excess_run_deg`` over the whole run, flight included (the
     simulator's joint stops keep both at the level of their drift correction).
     ``joint_stop_events`` counts the joints hitting one of their stops.
+
+    A run that does not take off (it never leaves the ground, or it starts in the air: the
+    bounces of a drop are landings) reports ``took_off = false``, every take-off quantity
+    (velocity, speed, direction, pitch and rates, height, energy out, efficiency, average
+    acceleration) as null and the reason in ``no_takeoff_reason``; the extremes and the
+    energy in then cover the whole run.
     """
 
     scenario: str
     controller: str
     took_off: bool
     takeoff_time_s: float | None
-    takeoff_velocity_mps: list[float]
-    takeoff_speed_mps: float
-    takeoff_direction_deg: float
+    takeoff_velocity_mps: list[float] | None
+    takeoff_speed_mps: float | None
+    takeoff_direction_deg: float | None
     commanded_direction_deg: float | None
-    push_com_travel_m: float
-    takeoff_pitch_deg: float
-    takeoff_pitch_rate_radps: float
-    takeoff_roll_rate_radps: float
-    takeoff_yaw_rate_radps: float
-    takeoff_roll_deg: float
+    push_com_travel_m: float | None
+    takeoff_pitch_deg: float | None
+    takeoff_pitch_rate_radps: float | None
+    takeoff_roll_rate_radps: float | None
+    takeoff_yaw_rate_radps: float | None
+    takeoff_roll_deg: float | None
     feet_liftoff_s: dict[str, float | None]
     first_foot_off: str | None
-    takeoff_height_m: float
+    takeoff_height_m: float | None
     max_joint_speed_degps: dict[str, float]
     max_abs_torque_Nm: dict[str, float]
     torque_limit_excess_Nm: float
@@ -62,13 +68,14 @@ class TakeoffSummary:
     friction_coefficient: float
     slip_events: int
     joint_stop_events: int
-    energy_out_J: float
+    energy_out_J: float | None
     energy_in_J: float
-    efficiency: float
-    average_acceleration_mps2: float
+    efficiency: float | None
+    average_acceleration_mps2: float | None
     events: list[dict[str, Any]]
     control_step_us: dict[str, float]
     controller_diagnostics: dict[str, float] = field(default_factory=dict)
+    no_takeoff_reason: str | None = None
     task_residuals: dict[str, dict[str, float]] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
@@ -97,12 +104,21 @@ def step_time_stats(samples: list[float] | np.ndarray) -> dict[str, float]:
     }
 
 
+def started_on_the_ground(log: SimLog) -> bool:
+    """True if a foot touched the ground at the first logged instant."""
+    flight = [log.phase_names.index(p) for p in ("FLIGHT", "FLIGHT_STOP")]
+    return bool(len(log) and not np.isin(log.phase_codes[0], flight).all())
+
+
 def takeoff_instant(log: SimLog, min_flight: float = 0.02) -> float | None:
     """The take-off instant, or None.
 
     The first lift-off of all feet that is not followed by a touchdown within ``min_flight``
-    seconds (a shorter flight is a bounce of the light toe, not the take-off).
+    seconds (a shorter flight is a bounce of the light toe, not the take-off). A run that
+    starts in the air has no take-off: its bounces are landings.
     """
+    if not started_on_the_ground(log):
+        return None
     touchdowns = [e.time_s for e in log.events_of("touchdown")]
     for event in log.events_of("takeoff"):
         later = [td for td in touchdowns if td > event.time_s]
@@ -230,24 +246,35 @@ def summarize(
     e_out = 0.5 * mass * speed**2 + mass * GRAVITY * height
     accel = speed / t_off if took_off and t_off > 0 else float("nan")
     mu = float(log.meta.get("friction", robot.friction_coefficient))
+    reason = None
+    if not took_off:
+        reason = (
+            "started in the air (its bounces are landings)"
+            if not started_on_the_ground(log)
+            else f"never left the ground for more than {1000 * min_flight:g} ms"
+        )
+
+    def at_takeoff(value: Any) -> Any:
+        return value if took_off else None
+
     return TakeoffSummary(
         scenario=scenario,
         controller=controller,
         took_off=took_off,
         takeoff_time_s=float(t_off) if took_off else None,
-        takeoff_velocity_mps=[float(vcom[0]), float(vcom[2])],
-        takeoff_speed_mps=speed,
-        takeoff_direction_deg=math.degrees(math.atan2(vcom[2], vcom[0])),
+        takeoff_velocity_mps=at_takeoff([float(vcom[0]), float(vcom[2])]),
+        takeoff_speed_mps=at_takeoff(speed),
+        takeoff_direction_deg=at_takeoff(math.degrees(math.atan2(vcom[2], vcom[0]))),
         commanded_direction_deg=commanded_direction_deg,
-        push_com_travel_m=float(np.linalg.norm(com - log.com[0])),
-        takeoff_pitch_deg=math.degrees(pitch),
-        takeoff_pitch_rate_radps=pitch_rate,
-        takeoff_roll_rate_radps=roll_rate,
-        takeoff_yaw_rate_radps=yaw_rate,
-        takeoff_roll_deg=math.degrees(roll),
+        push_com_travel_m=at_takeoff(float(np.linalg.norm(com - log.com[0]))),
+        takeoff_pitch_deg=at_takeoff(math.degrees(pitch)),
+        takeoff_pitch_rate_radps=at_takeoff(pitch_rate),
+        takeoff_roll_rate_radps=at_takeoff(roll_rate),
+        takeoff_yaw_rate_radps=at_takeoff(yaw_rate),
+        takeoff_roll_deg=at_takeoff(math.degrees(roll)),
         feet_liftoff_s=liftoffs,
         first_foot_off=first_foot_off(liftoffs),
-        takeoff_height_m=height,
+        takeoff_height_m=at_takeoff(height),
         max_joint_speed_degps={
             k: float(np.degrees(s)) for k, s in zip(joint_keys, speeds, strict=True)
         },
@@ -260,10 +287,10 @@ def summarize(
         friction_coefficient=mu,
         slip_events=len(log.events_of("slip")),
         joint_stop_events=len(log.events_of("limit_engaged")),
-        energy_out_J=float(e_out),
+        energy_out_J=at_takeoff(float(e_out)),
         energy_in_J=e_in,
-        efficiency=float(e_out / e_in) if e_in > 0 else float("nan"),
-        average_acceleration_mps2=accel,
+        efficiency=at_takeoff(float(e_out / e_in) if e_in > 0 else float("nan")),
+        average_acceleration_mps2=at_takeoff(accel),
         events=[
             {
                 "time_s": e.time_s,
@@ -277,4 +304,5 @@ def summarize(
         control_step_us=step_time_stats(log.meta.get("control_step_us", [])),
         controller_diagnostics=dict(diagnostics or {}),
         task_residuals=dict(task_residuals or {}),
+        no_takeoff_reason=reason,
     )

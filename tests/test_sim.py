@@ -519,7 +519,13 @@ def test_bad_initial_states_raise_state_errors(robot):
         ({"dt": 1e-3, "control_period": 5e-4}, "whole multiple of dt"),
         ({"baumgarte": (-1.0, 40.0)}, "baumgarte gains must be finite and >= 0"),
         ({"friction": -0.1}, "friction must be >= 0"),
-        ({"log_every": 0}, "log_every must be >= 1"),
+        ({"log_every": 0}, "log_every must be an integer >= 1"),
+        ({"log_every": 2.5}, "log_every must be an integer >= 1"),
+        ({"log_every": True}, "log_every must be an integer >= 1"),
+        ({"dt": 1e-9, "control_period": 1e-9, "duration": 0.3}, "at most"),
+        ({"dt": 1.0, "control_period": 1.0, "duration": 0.3}, "shorter than one step"),
+        ({"dt": 0.05, "control_period": 0.05}, "too coarse for the contact drift"),
+        ({"dt": 5e-3, "control_period": 5e-3}, r"<= 0.1 / kd"),
     ],
 )
 def test_bad_settings_raise_simulation_errors(kwargs, pattern):

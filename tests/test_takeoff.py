@@ -120,8 +120,14 @@ def test_nullspace_runs_and_reports_what_it_violates(nullspace_run):
 
 def test_takeoff_instant_ignores_bounces():
     class FakeLog:
-        def __init__(self, events):
+        phase_names = ("FLAT", "PIVOT", "TIP", "FLIGHT", "FLIGHT_STOP")
+
+        def __init__(self, events, start="FLAT"):
             self._events = events
+            self.phase_codes = np.array([[self.phase_names.index(start)]])
+
+        def __len__(self):
+            return 1
 
         def events_of(self, kind):
             return [e for e in self._events if e.kind == kind]
@@ -134,6 +140,31 @@ def test_takeoff_instant_ignores_bounces():
     assert takeoff_instant(log, 0.02) == 0.2
     assert takeoff_instant(log, 0.001) == 0.10
     assert takeoff_instant(FakeLog([E(0.1, "touchdown")]), 0.02) is None
+    # starting in the air, a bounce after the landing is no take-off
+    bounced = [E(0.1, "touchdown"), E(0.12, "takeoff"), E(0.2, "touchdown")]
+    assert takeoff_instant(FakeLog(bounced, start="FLIGHT"), 0.02) is None
+    assert takeoff_instant(FakeLog(bounced, start="FLAT"), 0.02) == 0.12
+
+
+def test_a_run_that_does_not_take_off_reports_no_takeoff_quantities():
+    """The shipped passive drop starts in the air and lands: no take-off, no speed, no
+    efficiency, and the summary says why (it used to report a take-off at the last
+    bounce and an efficiency of -0.18)."""
+    s = run_takeoff("passive_drop", "hold").summary.to_dict()
+    assert s["took_off"] is False
+    assert "started in the air" in s["no_takeoff_reason"]
+    for key in (
+        "takeoff_time_s",
+        "takeoff_speed_mps",
+        "takeoff_velocity_mps",
+        "takeoff_pitch_rate_radps",
+        "takeoff_height_m",
+        "energy_out_J",
+        "efficiency",
+        "average_acceleration_mps2",
+    ):
+        assert s[key] is None, key
+    assert s["energy_in_J"] >= 0.0 and s["min_normal_force_N"] > 0.0  # whole-run figures
 
 
 def test_write_outputs_writes_every_file(hqp_run, tmp_path):
@@ -180,3 +211,23 @@ def test_summary_says_which_tasks_gave_way(hqp_run):
     assert residuals["pitch"]["gave_way_share"] == 0.0
     assert residuals["along"]["gave_way_share"] < 0.5
     assert residuals["cross"]["gave_way_share"] > 0.9
+
+
+def test_log_every_thins_the_file_not_the_summary(hqp_run, tmp_path):
+    """[sim] log_every = 10 gives the summary of every step (it used to report the min
+    normal force and the friction ratio of the thinned log) and saves one row in ten."""
+    from dataclasses import replace
+
+    from raven_wbc.sim.log import SimLog
+    from raven_wbc.sim.scenario import Scenario
+
+    sc = Scenario.load("jumping_takeoff")
+    thinned = replace(sc, settings=replace(sc.settings, log_every=10))
+    run = run_takeoff(thinned, "hqp")
+    a, b = hqp_run.summary, run.summary
+    for key in ("min_normal_force_N", "max_friction_ratio", "takeoff_speed_mps", "energy_in_J"):
+        assert getattr(b, key) == pytest.approx(getattr(a, key), rel=1e-9, abs=1e-12), key
+    path = write_outputs(run, tmp_path / "thin", html=False, plots=False)["log"]
+    saved = SimLog.load(path)
+    assert len(saved) == pytest.approx(len(run.log) / 10, abs=2)
+    assert saved.t[-1] == run.log.t[-1]

@@ -161,10 +161,26 @@ class SimLog:
         return [self.phase_names[c] for c in self.phase_codes[:, foot]]
 
     # ------------------------------------------------------------------ files
+    def thinned(self, every: int) -> SimLog:
+        """Every ``every``-th row (and the last), events and meta unchanged."""
+        if every <= 1 or len(self) <= 1:
+            return self
+        rows = np.unique(np.r_[np.arange(0, len(self), every), len(self) - 1])
+        arrays = {name: getattr(self, name)[rows] for name in SERIES}
+        return SimLog(
+            **arrays, events=list(self.events), phase_names=self.phase_names, meta=dict(self.meta)
+        )
+
     def save(self, path: str | Path) -> Path:
-        """Save to ``path`` (.npz) atomically."""
+        """Save to ``path`` (.npz) atomically, one row in ``meta["log_every"]`` (default 1).
+
+        The in-memory log (what the summaries are computed from) has every integration step;
+        ``[sim] log_every`` thins only the file.
+        """
         path = Path(path)
-        arrays = {name: getattr(self, name) for name in SERIES}
+        every = int(self.meta.get("log_every", 1))
+        source = self.thinned(every)
+        arrays = {name: getattr(source, name) for name in SERIES}
         arrays["events_json"] = np.array(json.dumps([e.as_dict() for e in self.events]))
         arrays["meta_json"] = np.array(json.dumps(self.meta))
         arrays["phase_names"] = np.array(self.phase_names)

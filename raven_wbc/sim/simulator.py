@@ -51,6 +51,8 @@ from raven_wbc.sim.log import Event, SimLog
 
 WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 PHASE_NAMES = tuple(p.value for p in Phase)
+MAX_STEPS = 10_000_000
+"""Most integration steps a run may take (about an hour at this simulator's speed)."""
 _PHASE_CODE = {p: i for i, p in enumerate(Phase)}
 STICK_SPEED = 1e-4
 """Tangential speed (m/s) below which a sliding foot sticks again."""
@@ -79,7 +81,9 @@ class SimSettings:
         friction: friction coefficient; None uses the robot's parameters.
         stop_after_takeoff: end the run once the robot has been in flight this long (s) since
             its latest lift-off; None runs the whole duration.
-        log_every: log one integration step in this many.
+        log_every: save one integration step in this many in the log file (the in-memory
+            log, and every summary computed from it, keep every step: thinning never hides
+            an extreme).
         progress: print a progress bar on stderr.
         joint_stops: the joints' position limits are physical stops (unilateral constraints
             with a plastic impact, :attr:`RobotModel.joint_stops`); False lets joints pass
@@ -118,8 +122,32 @@ class SimSettings:
             raise SimulationError(
                 f"stop_after_takeoff must be >= 0 or None, got {self.stop_after_takeoff}"
             )
-        if self.log_every < 1:
-            raise SimulationError(f"log_every must be >= 1, got {self.log_every}")
+        if (
+            not isinstance(self.log_every, int)
+            or isinstance(self.log_every, bool)
+            or self.log_every < 1
+        ):
+            raise SimulationError(f"log_every must be an integer >= 1, got {self.log_every!r}")
+        if self.duration < self.dt:
+            raise SimulationError(
+                f"duration ({self.duration} s) is shorter than one step dt ({self.dt} s)"
+            )
+        steps = self.duration / self.dt
+        if steps > MAX_STEPS:
+            raise SimulationError(
+                f"duration / dt = {steps:.3g} steps; at most {MAX_STEPS:.0e} are allowed "
+                f"(dt = {self.dt} s is far below the default 5e-4 s)"
+            )
+        # The contact drift correction e'' + kd e' + kp e = 0 is integrated explicitly with
+        # the dynamics: the step must resolve its time scales 1/kd and 1/sqrt(kp).
+        limits = [0.1 / kd] if kd > 0 else []
+        limits += [0.1 / math.sqrt(kp)] if kp > 0 else []
+        if limits and self.dt > min(limits):
+            raise SimulationError(
+                f"dt = {self.dt} s is too coarse for the contact drift correction "
+                f"(kp {kp:g}, kd {kd:g}): dt must be <= 0.1 / kd and <= 0.1 / sqrt(kp), "
+                f"here {min(limits):.3g} s (the default is 5e-4 s)"
+            )
 
     @property
     def steps_per_tick(self) -> int:
@@ -572,56 +600,54 @@ class Simulator:
                             fc.phase.value,
                         )
                     )
-            if k % s.log_every == 0:
-                forces = np.zeros(7 * n_feet)
-                limit_forces = np.zeros(len(robot.joint_stops))
-                body_forces = np.zeros(3 * len(robot.body_contacts))
-                for j, kd in enumerate(cons.kinds):
-                    if kd.element is Element.LIMIT:
-                        limit_forces[kd.foot] = result.forces[j]
-                        continue
-                    if kd.foot >= n_feet:  # a body contact: world x, y, z
-                        axis = "xyz".index(kd.axis)
-                        body_forces[3 * (kd.foot - n_feet) + axis] = result.forces[j]
-                        direction = state.feet[kd.foot].friction_direction
-                        if kd.axis == "z" and direction is not None:
-                            for a in (0, 1):
-                                body_forces[3 * (kd.foot - n_feet) + a] = (
-                                    self.mu * result.forces[j] * direction[a]
-                                )
-                        continue
-                    forces[7 * kd.foot + _FORCE_SLOTS[(kd.element, kd.axis)]] = result.forces[j]
+            # Every step is logged: log_every thins only the saved file (SimLog.save).
+            forces = np.zeros(7 * n_feet)
+            limit_forces = np.zeros(len(robot.joint_stops))
+            body_forces = np.zeros(3 * len(robot.body_contacts))
+            for j, kd in enumerate(cons.kinds):
+                if kd.element is Element.LIMIT:
+                    limit_forces[kd.foot] = result.forces[j]
+                    continue
+                if kd.foot >= n_feet:  # a body contact: world x, y, z
+                    axis = "xyz".index(kd.axis)
+                    body_forces[3 * (kd.foot - n_feet) + axis] = result.forces[j]
                     direction = state.feet[kd.foot].friction_direction
-                    if kd.axis == "z" and direction is not None:  # a sliding point's friction
-                        for axis in (0, 1):
-                            slot = _FORCE_SLOTS[(kd.element, "xy"[axis])]
-                            forces[7 * kd.foot + slot] = (
-                                self.mu * result.forces[j] * direction[axis]
+                    if kd.axis == "z" and direction is not None:
+                        for a in (0, 1):
+                            body_forces[3 * (kd.foot - n_feet) + a] = (
+                                self.mu * result.forces[j] * direction[a]
                             )
-                buf.add(
-                    t=t,
-                    q=q.copy(),
-                    v=v.copy(),
-                    a=result.acceleration,
-                    tau_command=tau_cmd.copy(),
-                    tau_applied=tau,
-                    contact_forces=forces,
-                    limit_forces=limit_forces,
-                    body_forces=body_forces,
-                    phase_codes=np.array([_PHASE_CODE[f.phase] for f in state.feet[:n_feet]]),
-                    kinetic_energy=float(self.data.kinetic_energy),
-                    potential_energy=float(self.data.potential_energy),
-                    com=self.data.com[0].copy(),
-                    com_velocity=self.data.vcom[0].copy(),
-                    thrust_world=ext.thrust_world,
-                    wing_world=ext.wing_world,
-                    tail_world=ext.tail_world,
-                    throttle=throttle,
-                    generalized_external=ext.total,
-                    push_world=push_world,
-                    torque_lower=bounds.lower,
-                    torque_upper=bounds.upper,
-                )
+                    continue
+                forces[7 * kd.foot + _FORCE_SLOTS[(kd.element, kd.axis)]] = result.forces[j]
+                direction = state.feet[kd.foot].friction_direction
+                if kd.axis == "z" and direction is not None:  # a sliding point's friction
+                    for axis in (0, 1):
+                        slot = _FORCE_SLOTS[(kd.element, "xy"[axis])]
+                        forces[7 * kd.foot + slot] = self.mu * result.forces[j] * direction[axis]
+            buf.add(
+                t=t,
+                q=q.copy(),
+                v=v.copy(),
+                a=result.acceleration,
+                tau_command=tau_cmd.copy(),
+                tau_applied=tau,
+                contact_forces=forces,
+                limit_forces=limit_forces,
+                body_forces=body_forces,
+                phase_codes=np.array([_PHASE_CODE[f.phase] for f in state.feet[:n_feet]]),
+                kinetic_energy=float(self.data.kinetic_energy),
+                potential_energy=float(self.data.potential_energy),
+                com=self.data.com[0].copy(),
+                com_velocity=self.data.vcom[0].copy(),
+                thrust_world=ext.thrust_world,
+                wing_world=ext.wing_world,
+                tail_world=ext.tail_world,
+                throttle=throttle,
+                generalized_external=ext.total,
+                push_world=push_world,
+                torque_lower=bounds.lower,
+                torque_upper=bounds.upper,
+            )
             if k == n_steps:
                 break
             if (
@@ -674,6 +700,7 @@ class Simulator:
                 "feet": [f.name for f in robot.feet],
                 "actuated": robot.actuated_names,
                 "control_step_us": control_us,
+                "log_every": s.log_every,
                 "takeoff_time_s": takeoff_time,
             },
         )
