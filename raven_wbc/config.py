@@ -29,9 +29,16 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     if not path.is_file():
         raise ConfigError(f"file not found: {path}")
     try:
-        return tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"malformed TOML: {exc}", source=str(path)) from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"not a UTF-8 text file (byte {exc.start}: {exc.reason}); TOML files are UTF-8",
+            source=str(path),
+        ) from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read the file: {exc.strerror}", source=str(path)) from None
 
 
 def check_keys(
@@ -63,14 +70,46 @@ def get_number(
     source: str | None = None,
     *,
     minimum: float | None = None,
+    maximum: float | None = None,
 ) -> float:
-    """A float from ``table`` (default if absent), checked to be a finite number >= minimum."""
-    value = table.get(key, default)
+    """A float from ``table`` (default if absent): a finite number in [minimum, maximum]."""
+    return _number(table.get(key, default), f"[{where}] {key}", source, minimum, maximum)
+
+
+def _number(
+    value: Any, label: str, source: str | None, minimum: float | None, maximum: float | None
+) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ConfigError(f"[{where}] {key} must be a number, got {value!r}", source=source)
+        raise ConfigError(f"{label} must be a number, got {value!r}", source=source)
     value = float(value)
     if value != value or value in (float("inf"), float("-inf")):
-        raise ConfigError(f"[{where}] {key} must be finite, got {value}", source=source)
+        raise ConfigError(f"{label} must be finite, got {value}", source=source)
     if minimum is not None and value < minimum:
-        raise ConfigError(f"[{where}] {key} must be >= {minimum}, got {value}", source=source)
+        raise ConfigError(f"{label} must be >= {minimum}, got {value}", source=source)
+    if maximum is not None and value > maximum:
+        raise ConfigError(f"{label} must be <= {maximum}, got {value}", source=source)
     return value
+
+
+def get_numbers(
+    table: Mapping[str, Any],
+    key: str,
+    default: Iterable[float],
+    where: str,
+    source: str | None = None,
+    *,
+    length: int | None = None,
+    minimum: float | None = None,
+    maximum: float | None = None,
+) -> tuple[float, ...]:
+    """A list of numbers from ``table`` (default if absent).
+
+    Each item is checked like :func:`get_number`; the list has ``length`` items if given.
+    """
+    values = table.get(key, list(default))
+    shape = f"a list of {length} numbers" if length is not None else "a list of numbers"
+    if not isinstance(values, list) or (length is not None and len(values) != length):
+        raise ConfigError(f"[{where}] {key} must be {shape}, got {values!r}", source=source)
+    return tuple(
+        _number(v, f"[{where}] {key}[{i}]", source, minimum, maximum) for i, v in enumerate(values)
+    )

@@ -302,3 +302,38 @@ def test_from_dict_round_trip_of_every_shipped_file():
         table = raw(name)
         definition = ControllerDefinition.from_dict(table)
         assert [t["name"] for t in definition.tasks] == [t["name"] for t in table.get("tasks", [])]
+
+
+@pytest.mark.parametrize(
+    "base, edit, fragments",
+    [
+        ("hqp", lambda t: t["tasks"][0].update(name=7), ["name must be a non-empty string", "7"]),
+        ("hqp", lambda t: t["tasks"][0].update(name=""), ["name must be a non-empty string"]),
+        ("hqp", lambda t: t["tasks"][2].update(axes=5), ["axes must be a non-empty string", "5"]),
+        ("hqp", lambda t: t["tasks"][1].update(direction=[1, 2]), ["direction", "[x, y, z]"]),
+        ("hqp", lambda t: t["tasks"][1].update(direction=[1, True, 0]), ["direction"]),
+        ("hqp", lambda t: t["tasks"][3].update(joints=5), ["joints", "actuated"]),
+        ("hqp", lambda t: t["tasks"][3].update(joints=["hip", 3]), ["joints"]),
+        ("hqp_weighted", lambda t: t["solver"].update(weights="abc"), ["weights", "'abc'"]),
+        ("hqp_weighted", lambda t: t["solver"].update(weights=[1, "a"]), ["weights[1]", "'a'"]),
+        ("hqp", lambda t: t["solver"].update(max_iter=2.7), ["max_iter must be an integer"]),
+        ("hqp", lambda t: t["solver"].update(max_iter=True), ["max_iter must be an integer"]),
+        ("hqp", lambda t: t["solver"].update(verify=1), ["verify must be true or false"]),
+        ("hqp", lambda t: t["limits"].update(horizon=0.0), ["horizon must be > 0"]),
+        (
+            "nullspace",
+            lambda t: t["nullspace"].update(flight_hold=["a", 1.0]),
+            ["flight_hold[0] must be a number"],
+        ),
+        (
+            "nullspace",
+            lambda t: t["nullspace"].update(diagnostics="yes"),
+            ["diagnostics must be true or false"],
+        ),
+    ],
+)
+def test_values_of_the_wrong_type_name_the_key(base, edit, fragments):
+    """A value of the wrong type anywhere is a ConfigError naming the file, the key, what was
+    expected and what was found (not a raw TypeError or a silent truncation)."""
+    error = expect(mutated(base, edit), ConfigError, *fragments)
+    assert error.source == "test.toml"

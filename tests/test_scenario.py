@@ -151,7 +151,7 @@ BAD_SCENARIOS = {
     ),
     "baumgarte of one gain": (
         {"baumgarte = [400.0, 40.0]": "baumgarte = [400.0]"},
-        r"baumgarte must be \[kp, kd\]",
+        r"\[sim\] baumgarte must be a list of 2 numbers",
     ),
     "missing name": ({'name = "case"\n': ""}, r"missing key\(s\) \['name'\]"),
     "pose not paper": ({'pose = "paper"': 'pose = "crouch"'}, r"pose must be 'paper'"),
@@ -183,7 +183,43 @@ MORE_BAD_SCENARIOS = {
         "sim",
     ),
     "log_every is not an integer": ({"[sim]": "[sim]\nlog_every = 2.5"}, "log_every"),
+    "baumgarte of booleans": (
+        {"baumgarte = [400.0, 40.0]": "baumgarte = [true, false]"},
+        r"\[sim\] baumgarte\[0\] must be a number, got True",
+    ),
+    "baumgarte of strings": (
+        {"baumgarte = [400.0, 40.0]": 'baumgarte = ["a", 40.0]'},
+        r"baumgarte\[0\] must be a number",
+    ),
+    "stretch-back angle not a number": (
+        {"[sim]": '[takeoff]\nstretch_back_deg = ["a", 5]\n\n[sim]'},
+        r"\[takeoff\] stretch_back_deg\[0\] must be a number, got 'a'",
+    ),
+    "stretch-back a scalar": (
+        {"[sim]": "[takeoff]\nstretch_back_deg = 5\n\n[sim]"},
+        r"stretch_back_deg must be a list of 2 numbers, got 5",
+    ),
+    "absurd take-off speed": (
+        {"[sim]": "[takeoff]\nspeed_mps = 1e300\n\n[sim]"},
+        r"\[takeoff\] speed_mps must be <= 100",
+    ),
+    "dt too coarse for the contact correction": (
+        {"dt = 2.5e-4": "dt = 0.05", "control_period = 1e-3": "control_period = 0.05"},
+        r"too coarse for the contact drift correction",
+    ),
+    "a billion steps": (
+        {"dt = 2.5e-4": "dt = 1e-9", "control_period = 1e-3": "control_period = 1e-9"},
+        r"at most",
+    ),
 }
+
+
+def test_a_non_utf8_scenario_is_a_config_error(tmp_path):
+    path = tmp_path / "case.toml"
+    path.write_bytes(b"\xff\xfe name = 1")
+    with pytest.raises(ConfigError, match="not a UTF-8 text file") as info:
+        Scenario.load(path)
+    assert info.value.source == str(path)
 
 
 @pytest.mark.parametrize("case", list(MORE_BAD_SCENARIOS))

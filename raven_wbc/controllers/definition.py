@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from raven_wbc.config import check_keys, get_number, read_toml
+from raven_wbc.config import check_keys, get_number, get_numbers, read_toml
 from raven_wbc.contact import ContactState
 from raven_wbc.controllers.hold import JointHold
 from raven_wbc.controllers.hqp import BACKENDS, POLICIES, HQPController, Limits, Regularization
@@ -86,6 +86,38 @@ _LIMIT_KEYS = {
     "torque_scale",
     "friction_scale",
 }
+
+
+def _check_task_types(task: Mapping[str, Any], where: str, source: str | None) -> None:
+    """The types of a task table's values (the keys were checked already)."""
+
+    def fail(key: str, expected: str) -> None:
+        raise ConfigError(f"[{where}] {key} must be {expected}, got {task[key]!r}", source=source)
+
+    if not (isinstance(task["name"], str) and task["name"]):
+        fail("name", "a non-empty string")
+    for key in ("axes", "frame"):
+        if key in task and not (isinstance(task[key], str) and task[key]):
+            fail(key, 'a non-empty string (e.g. axes = "xz")')
+    if "direction" in task:
+        d = task["direction"]
+        ok = isinstance(d, str) or (
+            isinstance(d, list)
+            and len(d) == 3
+            and all(isinstance(x, int | float) and not isinstance(x, bool) for x in d)
+        )
+        if not ok:
+            fail("direction", 'a named direction ("takeoff", "takeoff_normal") or [x, y, z]')
+    for key in ("joints", "angles"):
+        if key in task:
+            value = task[key]
+            if not (
+                (key == "joints" and value == "actuated")
+                or (isinstance(value, list) and value and all(isinstance(x, str) for x in value))
+            ):
+                fail(
+                    key, "a non-empty list of names" + (' or "actuated"' if key == "joints" else "")
+                )
 
 
 @dataclass(frozen=True)
@@ -179,6 +211,7 @@ class ControllerDefinition:
             if task["type"] not in TASK_TYPES:
                 raise UnknownNameError("task type", str(task["type"]), TASK_TYPES)
             check_keys(task, _TASK_KEYS[task["type"]], where, source)
+            _check_task_types(task, where, source)
             if task["name"] in names:
                 raise ConfigError(f"duplicate task name {task['name']!r}", source=source)
             names.add(task["name"])
@@ -207,9 +240,12 @@ class ControllerDefinition:
         if "eps_abs" in solver:
             kwargs["eps_abs"] = get_number(solver, "eps_abs", 1e-9, "solver", source, minimum=1e-14)
         if "max_iter" in solver:
-            kwargs["max_iter"] = int(
-                get_number(solver, "max_iter", 200, "solver", source, minimum=1)
-            )
+            max_iter = solver["max_iter"]
+            if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
+                raise ConfigError(
+                    f"[solver] max_iter must be an integer >= 1, got {max_iter!r}", source=source
+                )
+            kwargs["max_iter"] = max_iter
         if "on_infeasible" in solver:
             if solver["on_infeasible"] not in POLICIES:
                 raise UnknownNameError(
@@ -217,7 +253,7 @@ class ControllerDefinition:
                 )
             kwargs["on_infeasible"] = solver["on_infeasible"]
         if "weights" in solver:
-            kwargs["weights"] = tuple(float(w) for w in solver["weights"])
+            kwargs["weights"] = get_numbers(solver, "weights", (), "solver", source, minimum=0.0)
         limits = table.get("limits", {})
         check_keys(limits, _LIMIT_KEYS, "limits", source)
         lim_kwargs: dict[str, Any] = {}
@@ -253,10 +289,8 @@ class ControllerDefinition:
                 raise UnknownNameError("recursion", str(ns["recursion"]), RECURSIONS)
             kwargs["recursion"] = ns["recursion"]
         if "flight_hold" in ns:
-            hold = ns["flight_hold"]
-            if not (isinstance(hold, list) and len(hold) == 2):
-                raise ConfigError("[nullspace] flight_hold must be [kp, kd]", source=source)
-            kwargs["flight_hold"] = (float(hold[0]), float(hold[1]))
+            kp, kd = get_numbers(ns, "flight_hold", (), "nullspace", source, length=2, minimum=0.0)
+            kwargs["flight_hold"] = (kp, kd)
         return cls(
             name=str(table["name"]),
             kind=kind,

@@ -56,7 +56,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from raven_wbc.config import check_keys, get_number, read_toml
+from raven_wbc.config import check_keys, get_number, get_numbers, read_toml
 from raven_wbc.contact import ContactState, Phase, initial_contact
 from raven_wbc.exceptions import ConfigError, RavenError, SimulationError, UnknownNameError
 from raven_wbc.model import KINDS, RavenModel, load_raven
@@ -78,6 +78,8 @@ _TOP = {
     "robot",
     "push",
 }
+MAX_TAKEOFF_SPEED = 100.0
+"""Largest commanded take-off speed accepted (m/s; RAVEN's is 2.5): beyond, a typo."""
 _ROBOT = {"body_com_offset_m", "torque_scale"}
 _PUSH = {"frame", "force_n", "start_s", "duration_s"}
 _INITIAL = {"pose", "height", "phase", "pitch_deg", "hip_deg", "ankle_deg", "toe_deg"}
@@ -201,7 +203,9 @@ class Scenario:
         check_keys(tk, _TAKEOFF, "takeoff", source)
         tk_kwargs: dict[str, Any] = {}
         if "speed_mps" in tk:
-            tk_kwargs["speed"] = get_number(tk, "speed_mps", 2.5, "takeoff", source, minimum=0)
+            tk_kwargs["speed"] = get_number(
+                tk, "speed_mps", 2.5, "takeoff", source, minimum=0, maximum=MAX_TAKEOFF_SPEED
+            )
         if "angle_deg" in tk:
             tk_kwargs["angle_deg"] = get_number(tk, "angle_deg", 15.0, "takeoff", source)
         if "push_distance_m" in tk:
@@ -212,9 +216,7 @@ class Scenario:
             if key in tk:
                 tk_kwargs[key] = str(tk[key])
         if "stretch_back_deg" in tk:
-            sb = tk["stretch_back_deg"]
-            if not (isinstance(sb, list) and len(sb) == 2):
-                raise ConfigError("[takeoff] stretch_back_deg must be [hip, ankle]", source=source)
+            sb = get_numbers(tk, "stretch_back_deg", (), "takeoff", source, length=2)
             tk_kwargs["stretch_back"] = (math.radians(sb[0]), math.radians(sb[1]))
         try:
             takeoff = TakeoffSpec(**tk_kwargs)
@@ -344,9 +346,9 @@ def parse_settings(sim: Mapping[str, Any], source: str | None = None) -> SimSett
     """The ``[sim]`` table of a scenario as :class:`SimSettings` (validated)."""
     check_keys(sim, _SIM, "sim", source)
     defaults = SimSettings()
-    baumgarte = sim.get("baumgarte", list(defaults.baumgarte))
-    if not (isinstance(baumgarte, list) and len(baumgarte) == 2):
-        raise ConfigError("[sim] baumgarte must be [kp, kd]", source=source)
+    baumgarte = get_numbers(
+        sim, "baumgarte", defaults.baumgarte, "sim", source, length=2, minimum=0.0
+    )
     stop = sim.get("stop_after_takeoff_s")
     try:
         settings = SimSettings(
