@@ -25,6 +25,7 @@ from collections import Counter, defaultdict
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 try:
     from benchmarks import common
@@ -93,7 +94,9 @@ def replay(
 
 
 def hqp_breakdown(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """Where the HQP time goes: model, assembly, solve (per level), the rest (checks)."""
+    """Where the HQP time goes: model (state checks, M, h, Jacobians, external forces),
+    reference (the reference source and its checks), assembly (contact rows, task equations,
+    equality elimination and hard rows), solve (per level), the rest (checks, info)."""
     out: dict[str, Any] = {}
     timed = [r for r in rows if r["timing_us"] is not None]
     if not timed:
@@ -103,11 +106,10 @@ def hqp_breakdown(rows: list[dict[str, Any]]) -> dict[str, Any]:
     status: dict[str, Counter] = defaultdict(Counter)
     for r in timed:
         tu = r["timing_us"]
-        for key in ("model", "assembly", "solve"):
+        keys = [k for k in ("model", "reference", "assembly", "solve") if k in tu]
+        for key in keys:
             parts[key].append(tu[key])
-        parts["check_and_info"].append(
-            r["info_step_us"] - tu["model"] - tu["assembly"] - tu["solve"]
-        )
+        parts["check_and_info"].append(r["info_step_us"] - sum(tu[k] for k in keys))
         for (name, st), us in zip(r["levels"], tu["levels"], strict=False):
             level_us[name].append(us)
             status[name][st] += 1
@@ -219,6 +221,24 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             results["hqp_proxqp_noshortcut"]["step_us_push_off"],
             results["hqp_proxqp"]["step_us_push_off"],
         ),
+    }
+
+    # ---------------------------------------------------------------- the parts' cost
+    # One pin.computeAllTerms on the same model and states, in the same run: the yardstick
+    # of "a step at the cost of its parts".
+    data = robot.model.createData()
+    terms_us = []
+    with common.gc_paused():
+        for _ in range(max(passes, 3)):
+            for _, st in states:
+                tic = time.perf_counter()
+                pin.computeAllTerms(robot.model, data, st.q, st.v)
+                terms_us.append((time.perf_counter() - tic) * 1e6)
+    all_terms = common.stats(terms_us)
+    results["pin_computeAllTerms"] = {"step_us": all_terms}
+    ratios["hqp_proxqp/pin_computeAllTerms"] = {
+        "all_ticks": common.ratio_stats(results["hqp_proxqp"]["step_us"], all_terms),
+        "push_off": common.ratio_stats(results["hqp_proxqp"]["step_us_push_off"], all_terms),
     }
 
     # ---------------------------------------------------------------- tables

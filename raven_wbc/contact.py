@@ -528,6 +528,7 @@ def initial_contact(
     ground_height: float | tuple[float, ...] = 0.0,
 ) -> ContactState:
     """Contact state with every foot in ``phase``, anchored where the points are at ``q``."""
+    q = robot.check_configuration(q, limits=False)
     phase = Phase.from_name(phase)
     data = robot.model.createData()
     pin.framesForwardKinematics(robot.model, data, q)

@@ -27,8 +27,8 @@ from raven_wbc.contact import (
     contact_constraints,
     foot_tangential_force,
 )
-from raven_wbc.exceptions import DynamicsError
-from raven_wbc.model import RobotModel
+from raven_wbc.exceptions import DynamicsError, StateError
+from raven_wbc.model import RobotModel, check_vector
 
 KKT_TOLERANCE = 1e-9
 """Relative KKT residual above which a constrained solve raises :class:`DynamicsError`."""
@@ -52,6 +52,14 @@ def compute_terms(robot: RobotModel, data: pin.Data, q: np.ndarray, v: np.ndarra
     After this call ``data`` serves :func:`contact_constraints`, the task Jacobians and the
     force models for the same (q, v).
     """
+    q = robot.check_configuration(q, limits=False)
+    v = robot.check_velocity(v)
+    if data.nle.shape[0] != robot.nv:
+        raise StateError(
+            "data",
+            f"was created for another model (nv {data.nle.shape[0]}, this robot's nv "
+            f"{robot.nv}); use robot.model.createData()",
+        )
     model = robot.model
     pin.computeAllTerms(model, data, q, v)
     pin.updateFramePlacements(model, data)
@@ -236,7 +244,11 @@ def constrained_dynamics(
         constraints: rows from :func:`raven_wbc.contact.contact_constraints`.
         generalized_force: S^T tau + f_ext (nv,).
         baumgarte: (kp, kd) drift-correction gains (1/s^2, 1/s).
+
+    Raises:
+        StateError: ``generalized_force`` is not a finite vector of size nv.
     """
+    generalized_force = robot.check_velocity(generalized_force, name="generalized_force")
     kp, kd = baumgarte
     target = constraints.desired_acceleration(kp, kd)
     acc, forces, res = solve_kkt(
@@ -343,7 +355,16 @@ def impact_map(
 
     Returns:
         (v_plus, impulses Lambda (N s, one per row)).
+
+    Raises:
+        StateError: ``v`` is not a finite vector of the model's size.
     """
+    nv = terms.mass_matrix.shape[0]
+    v = check_vector(v, nv, "v")
+    if constraints.jacobian.shape[1] != nv:
+        raise StateError(
+            "constraints", f"have {constraints.jacobian.shape[1]} columns, expected nv = {nv}"
+        )
     vplus, impulses, _ = solve_kkt(
         terms.mass_matrix,
         terms.mass_matrix @ v,

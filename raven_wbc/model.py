@@ -46,6 +46,28 @@ BODY_CONTACTS = ("tail_tip", "nose", "nose_top", "fin_tip")
 LEG_FRAMES = ("hip_point", "hip", "ankle", "toe", "toe_joint_point", "toe_tip", "back_claw")
 
 
+def check_vector(x: np.ndarray, size: int, name: str) -> np.ndarray:
+    """``x`` as a float vector of ``size`` finite entries, or :class:`StateError` naming it."""
+    if (
+        type(x) is np.ndarray
+        and x.dtype == np.float64
+        and x.shape == (size,)
+        and math.isfinite(x.sum())
+    ):
+        return x  # the common case, in four cheap tests
+    try:
+        arr = np.asarray(x, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise StateError(name, f"is not a numeric vector ({exc})") from None
+    if arr.shape != (size,):
+        raise StateError(name, f"has shape {arr.shape}, expected ({size},)")
+    if not np.all(np.isfinite(arr)):
+        raise StateError(
+            name, f"contains NaN or inf at indices {np.flatnonzero(~np.isfinite(arr)).tolist()}"
+        )
+    return arr
+
+
 class RobotModel:
     """A legged robot in Pinocchio: model, feet, actuated joints, limits and a nominal pose.
 
@@ -271,24 +293,7 @@ class RobotModel:
 
     @staticmethod
     def _check_vector(x: np.ndarray, size: int, name: str) -> np.ndarray:
-        if (
-            type(x) is np.ndarray
-            and x.dtype == np.float64
-            and x.shape == (size,)
-            and math.isfinite(x.sum())
-        ):
-            return x  # the common case, in four cheap tests
-        try:
-            arr = np.asarray(x, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise StateError(name, f"is not a numeric vector ({exc})") from None
-        if arr.shape != (size,):
-            raise StateError(name, f"has shape {arr.shape}, expected ({size},)")
-        if not np.all(np.isfinite(arr)):
-            raise StateError(
-                name, f"contains NaN or inf at indices {np.flatnonzero(~np.isfinite(arr)).tolist()}"
-            )
-        return arr
+        return check_vector(x, size, name)
 
     @functools.cached_property
     def free_flyer(self) -> bool:

@@ -49,6 +49,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
+from raven_wbc.exceptions import ConfigError
+
 GRAVITY = 9.81
 """Standard gravity (m/s^2)."""
 
@@ -310,6 +312,9 @@ class RavenParams:
     contact: ContactParams = field(default_factory=ContactParams)
     initial: InitialPose = field(default_factory=InitialPose)
 
+    def __post_init__(self) -> None:
+        check_parameters(self)
+
     @property
     def leg_mass(self) -> float:
         """Mass of one leg (kg)."""
@@ -324,6 +329,59 @@ class RavenParams:
     def replace(self, **groups: Any) -> RavenParams:
         """A copy with whole groups replaced: ``replace(contact=ContactParams(...))``."""
         return dataclasses.replace(self, **groups)
+
+
+_POSITIVE = (
+    "mass",
+    "length",
+    "area",
+    "density",
+    "radius",
+    "diameter",
+    "ratio",
+    "speed",
+    "power",
+    "voltage",
+    "kv",
+    "width",
+    "height",
+    "wingspan",
+)
+_FRACTION = ("efficiency", "figure_of_merit", "oswald")
+_NON_NEGATIVE = ("stiffness", "friction", "thrust")
+
+
+def check_parameters(params: RavenParams) -> None:
+    """Every parameter finite, physical quantities in their range, limits ordered.
+
+    Masses, lengths, areas, densities, speeds, powers, ratios > 0; efficiencies in (0, 1];
+    stiffnesses, friction and thrust >= 0; every ``*_limits`` pair with lower < upper.
+
+    Raises:
+        ConfigError: naming the parameter (``group.name``), its value and the valid range.
+    """
+    for group in dataclasses.fields(params):
+        values = getattr(params, group.name)
+        for f in dataclasses.fields(values):
+            name, value = f"{group.name}.{f.name}", getattr(values, f.name)
+            items = value if isinstance(value, tuple) else (value,)
+            if isinstance(value, str):  # a documentation field (e.g. a frame's description)
+                continue
+            if not all(
+                isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+                for x in items
+            ):
+                raise ConfigError(f"parameter {name} must be finite numbers, got {value!r}")
+            if any(key in f.name for key in _POSITIVE) and min(items) <= 0.0:
+                raise ConfigError(f"parameter {name} must be > 0, got {value!r}")
+            if any(key in f.name for key in _FRACTION) and not all(0.0 < x <= 1.0 for x in items):
+                raise ConfigError(f"parameter {name} must be in (0, 1], got {value!r}")
+            if any(key in f.name for key in _NON_NEGATIVE) and min(items) < 0.0:
+                raise ConfigError(f"parameter {name} must be >= 0, got {value!r}")
+            if f.name.endswith("_limits") and not items[0] < items[1]:
+                raise ConfigError(
+                    f"parameter {name} must be (lower, upper) with lower < upper, got {value!r}"
+                )
 
 
 class ParameterRow(NamedTuple):

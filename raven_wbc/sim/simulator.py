@@ -250,6 +250,14 @@ class Simulator:
     ) -> None:
         self.robot = robot
         self.settings = settings or SimSettings()
+        if controller is not None and not (
+            callable(getattr(controller, "compute", None))
+            and callable(getattr(controller, "reset", None))
+        ):
+            raise SimulationError(
+                f"controller {controller!r} is not a controller: it needs compute(state, t) "
+                "and reset() (raven_wbc.controllers.Controller)"
+            )
         self.controller = controller
         self.throttle = throttle or (lambda t: 0.0)
         self.actuator = actuator or ActuatorModel(robot)

@@ -228,6 +228,7 @@ class HQPController:
         plan = getattr(self.reference, "contact_plan", None)
         planned = plan(t, state) if plan is not None else None
         state = RobotState(q, v, planned if planned is not None else state.contact)
+        t_reference = time.perf_counter()
         problem = self._assemble(state, terms, ext.total, refs)
         t_assembly = time.perf_counter()
         y, level_results, info = self.solver.solve(problem)
@@ -246,7 +247,8 @@ class HQPController:
         info["task_errors"] = {eq.name: eq.error for eq in problem.equations}
         info["timing_us"] = {
             "model": (t_model - tic) * 1e6,
-            "assembly": (t_assembly - t_model) * 1e6,
+            "reference": (t_reference - t_model) * 1e6,
+            "assembly": (t_assembly - t_reference) * 1e6,
             "solve": (t_solve - t_assembly) * 1e6,
             "levels": [lr.solve_us for lr in level_results],
         }
