@@ -337,3 +337,16 @@ def test_values_of_the_wrong_type_name_the_key(base, edit, fragments):
     expected and what was found (not a raw TypeError or a silent truncation)."""
     error = expect(mutated(base, edit), ConfigError, *fragments)
     assert error.source == "test.toml"
+
+
+def test_a_posture_joint_that_does_not_exist_is_named_when_building(robot):
+    definition = ControllerDefinition.from_dict(
+        mutated("hqp", lambda t: t["tasks"][3].update(joints=["hip", "knee"]))
+    )
+    with pytest.raises(UnknownNameError, match="unknown posture joint 'knee'.*ankle, hip"):
+        build(definition, robot)
+
+
+def test_a_hold_controller_with_a_task_stack_is_refused():
+    table = mutated("hold", lambda t: t.update(tasks=[{"name": "pitch", "type": "pitch"}]))
+    expect(table, ConfigError, "no task stack", "[[tasks]]")

@@ -399,3 +399,9 @@ def test_two_runs_of_a_scenario_are_bit_identical():
     strip = {k: v for k, v in a.meta.items() if k not in WALL_CLOCK_META}
     assert strip == {k: v for k, v in b.meta.items() if k not in WALL_CLOCK_META}
     assert np.abs(a.wing_world).max() > 0.0  # aero was on: a non-trivial run
+
+
+def test_a_lateral_com_offset_on_the_planar_model_is_refused(tmp_path):
+    text = scenario_text() + "\n[robot]\nbody_com_offset_m = [0.0, 0.005, 0.0]\n"
+    with pytest.raises(ConfigError, match="lateral .y. component.*planar"):
+        load_text(tmp_path, text)

@@ -182,6 +182,12 @@ class ControllerDefinition:
         if kind not in KINDS:
             raise UnknownNameError("controller kind", str(kind), KINDS)
         if kind == "hold":
+            if "tasks" in table:
+                raise ConfigError(
+                    "a 'hold' controller (joint PD) has no task stack: remove [[tasks]] or "
+                    'use kind = "hqp" or "nullspace"',
+                    source=source,
+                )
             hold = table.get("hold", {})
             check_keys(hold, {"kp", "kd", "feedforward"}, "hold", source)
             feedforward = hold.get("feedforward", "static")
@@ -343,6 +349,12 @@ def build_task(
         joints = spec.get("joints", "actuated")
         if joints == "actuated":
             joints = robot.actuated_names
+        valid = [
+            n for n in robot.model.names[1:] if robot.model.nvs[robot.model.getJointId(n)] == 1
+        ]
+        for joint in joints:
+            if joint not in valid:
+                raise UnknownNameError("posture joint", str(joint), valid)
         return PostureTask(name, joints, kp, kd)
     return AngularMomentumTask(name, spec.get("axes", "y"), kd=kd)
 

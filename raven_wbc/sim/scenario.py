@@ -242,6 +242,12 @@ class Scenario:
             "[robot] body_com_offset_m (m)",
             source,
         )
+        if model == "planar" and offset[1] != 0.0:
+            raise ConfigError(
+                f"[robot] body_com_offset_m has a lateral (y) component {offset[1]} m, which "
+                'the planar model cannot represent; use model = "3d" or set it to 0',
+                source=source,
+            )
         scale = rob.get("torque_scale", {})
         if not isinstance(scale, dict) or any(
             isinstance(x, bool) or not isinstance(x, int | float) for x in scale.values()
