@@ -293,23 +293,11 @@ class FrictionPyramid(HardLimit):
         return LimitRows(matrix, lower, upper, tuple(f"friction_{i}" for i in range(k)))
 
 
-class JointPositionLimit(HardLimit):
-    """Position limits of the actuated joints as acceleration bounds over a horizon h.
+class _JointAccelerationLimit(HardLimit):
+    """Bounds on the actuated joints' accelerations (one row per actuated joint)."""
 
-    Constant acceleration over h must not carry the joint past a limit:
-    ``2 (q_min - q - h v) / h^2 <= qddot <= 2 (q_max - q - h v) / h^2`` (rad/s^2).
-    """
-
-    name = "qddot_position"
     physical = False
-
-    def __init__(self, robot: RobotModel, horizon: float) -> None:
-        self.names = tuple(f"qddot_{a}_position" for a in robot.actuated_names)
-        q_index = np.asarray(robot.actuated_q, dtype=int)
-        self._q_lower = robot.model.lowerPositionLimit[q_index].copy()
-        self._q_upper = robot.model.upperPositionLimit[q_index].copy()
-        self._gain = 2.0 / horizon**2
-        self._horizon = horizon
+    names: tuple[str, ...] = ()
 
     def row_count(self, space: DecisionSpace) -> int:
         """Rows of this limit."""
@@ -319,6 +307,24 @@ class JointPositionLimit(HardLimit):
         """Rows and state-independent bounds for the layout of ``constraints``."""
         lower, upper = _unbounded(space.na)
         return LimitRows(_select(space, space.actuated_v), lower, upper, self.names)
+
+
+class JointPositionLimit(_JointAccelerationLimit):
+    """Position limits of the actuated joints as acceleration bounds over a horizon h.
+
+    Constant acceleration over h must not carry the joint past a limit:
+    ``2 (q_min - q - h v) / h^2 <= qddot <= 2 (q_max - q - h v) / h^2`` (rad/s^2).
+    """
+
+    name = "qddot_position"
+
+    def __init__(self, robot: RobotModel, horizon: float) -> None:
+        self.names = tuple(f"qddot_{a}_position" for a in robot.actuated_names)
+        q_index = np.asarray(robot.actuated_q, dtype=int)
+        self._q_lower = robot.model.lowerPositionLimit[q_index].copy()
+        self._q_upper = robot.model.upperPositionLimit[q_index].copy()
+        self._gain = 2.0 / horizon**2
+        self._horizon = horizon
 
     def affine_bounds(self, space: DecisionSpace) -> AffineBounds:
         """Rows in z = (q_a, v_a): gain (q_limit - q - h v) with gain 2 / h^2."""
@@ -330,28 +336,18 @@ class JointPositionLimit(HardLimit):
         )
 
 
-class JointSpeedLimit(HardLimit):
+class JointSpeedLimit(_JointAccelerationLimit):
     """Speed limits of the actuated joints as acceleration bounds over a horizon h.
 
     ``(-w_max - v) / h <= qddot <= (w_max - v) / h`` (rad/s^2).
     """
 
     name = "qddot_speed"
-    physical = False
 
     def __init__(self, robot: RobotModel, horizon: float) -> None:
         self.names = tuple(f"qddot_{a}_speed" for a in robot.actuated_names)
         self._v_max = robot.speed_limit.copy()
         self._inv_horizon = 1.0 / horizon
-
-    def row_count(self, space: DecisionSpace) -> int:
-        """Rows of this limit."""
-        return space.na
-
-    def rows(self, space: DecisionSpace, constraints: ContactConstraints) -> LimitRows:
-        """Rows and state-independent bounds for the layout of ``constraints``."""
-        lower, upper = _unbounded(space.na)
-        return LimitRows(_select(space, space.actuated_v), lower, upper, self.names)
 
     def affine_bounds(self, space: DecisionSpace) -> AffineBounds:
         """Rows in z = (q_a, v_a): (-w_max - v) / h and (w_max - v) / h."""
