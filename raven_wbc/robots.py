@@ -85,8 +85,15 @@ def legged_robot(
         ModelError: not a free flyer, a foot with no or more than two points, bad limits.
         FrameNotFoundError: a contact frame the model does not have (the message lists them).
     """
+    if not isinstance(model, pin.Model):
+        raise ModelError(f"{name}: model must be a pinocchio.Model, got {type(model).__name__}")
     if model.njoints < 2 or model.joints[1].shortname() != "JointModelFreeFlyer":
         raise ModelError(f"{name}: the model's root joint must be a free flyer")
+    if not isinstance(feet, Mapping):
+        raise ModelError(
+            f"{name}: feet must map foot names to their points, e.g. {{'left': ['l_sole']}}, "
+            f"got {type(feet).__name__}"
+        )
     if not feet:
         raise ModelError(f"{name}: a legged robot needs at least one foot")
     if q0 is not None:

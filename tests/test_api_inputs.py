@@ -117,3 +117,14 @@ def test_raven_params_refuse_impossible_values(params, name, message):
 
 def test_the_default_parameters_pass_their_own_checks():
     RavenParams()  # every paper value and assumption is in range
+
+
+def test_legged_robot_refuses_what_is_not_a_model_or_a_feet_mapping():
+    from raven_wbc.exceptions import ModelError
+    from raven_wbc.robots import legged_robot
+
+    model = rw.load_raven("3d").model
+    with pytest.raises(ModelError, match="pinocchio.Model, got str"):
+        legged_robot("solo", {"fl": ["toe_tip_left"]}, name="x")
+    with pytest.raises(ModelError, match="feet must map foot names"):
+        legged_robot(model, 5, name="x")

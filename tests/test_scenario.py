@@ -405,3 +405,9 @@ def test_a_lateral_com_offset_on_the_planar_model_is_refused(tmp_path):
     text = scenario_text() + "\n[robot]\nbody_com_offset_m = [0.0, 0.005, 0.0]\n"
     with pytest.raises(ConfigError, match="lateral .y. component.*planar"):
         load_text(tmp_path, text)
+
+
+def test_a_push_that_is_not_an_array_of_tables_is_refused(tmp_path):
+    text = scenario_text(**{'controller = "hold"\n': 'controller = "hold"\npush = 5\n'})
+    with pytest.raises(ConfigError, match=r"push must be an array of tables.*got 5"):
+        load_text(tmp_path, text)

@@ -390,6 +390,12 @@ def parse_pushes(
     default_frame: str = "body_com",
 ) -> tuple[ExternalPush, ...]:
     """The ``[[push]]`` tables of a scenario (validated); frames default to ``default_frame``."""
+    if not isinstance(pushes, list):
+        raise ConfigError(
+            f"push must be an array of tables ([[push]] with frame, force_n, start_s, "
+            f"duration_s), got {pushes!r}",
+            source=source,
+        )
     out = []
     for i, push in enumerate(pushes):
         where = f"push {i}"
