@@ -494,8 +494,8 @@ class BenchRecorder:
         command = self.controller.compute(seen, t)
         wall = (time.perf_counter() - tic) * 1e6
         info = command.info
-        reference = getattr(self.controller, "reference", None)
-        phase = getattr(reference, "phase", None)
+        reference = getattr(self.controller, "reference", None)  # a hold has none
+        phase = None if reference is None else reference.phase
         tick = Tick(
             t,
             wall,

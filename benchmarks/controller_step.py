@@ -81,8 +81,7 @@ def replay(
                             "wall_us": wall,
                             "info_step_us": info.get("step_us"),
                             "push_off": bool(
-                                state.contact.in_contact
-                                and getattr(ctrl.reference, "phase", None) == "PUSH"
+                                state.contact.in_contact and ctrl.reference.phase == "PUSH"
                             ),
                             "timing_us": info.get("timing_us"),
                             "levels": [(lr.name, lr.status) for lr in info.get("levels", [])],

@@ -42,7 +42,7 @@ import numpy as np
 import pinocchio as pin
 
 from raven_wbc.contact import ContactState, FootContact
-from raven_wbc.controllers.base import RobotState
+from raven_wbc.controllers.base import Reference, RobotState
 from raven_wbc.exceptions import ConfigError
 from raven_wbc.model import RobotModel
 from raven_wbc.tasks.base import TaskReference, constant_reference
@@ -52,13 +52,15 @@ LEGGED_TASKS = ("com", "com_xy", "com_z", "base_orientation", "posture")
 JUMP_PHASES = ("STAND", "PUSH", "RELEASE", "FLIGHT", "LANDING")
 
 
-class BalanceReference:
+class BalanceReference(Reference):
     """Hold the initial CoM, base orientation and posture (``reference(t, state)``).
 
     Args:
         robot: the robot.
         q0: the configuration to hold.
     """
+
+    phase: str = "STAND"
 
     def __init__(self, robot: RobotModel, q0: np.ndarray) -> None:
         self.robot = robot

@@ -40,7 +40,7 @@ import numpy as np
 import pinocchio as pin
 
 from raven_wbc.contact import ContactState, FootContact
-from raven_wbc.controllers.base import RobotState
+from raven_wbc.controllers.base import Reference, RobotState
 from raven_wbc.exceptions import ConfigError, UnknownNameError
 from raven_wbc.forces import external_forces, toe_spring_energy
 from raven_wbc.model import RavenModel
@@ -132,7 +132,7 @@ class TakeoffSpec:
         return self.speed**2 / (2.0 * self.push_distance)
 
 
-class TakeoffReference:
+class TakeoffReference(Reference):
     """The take-off state machine as a reference source, ``reference(t, state)``.
 
     Args:
@@ -144,6 +144,8 @@ class TakeoffReference:
         aero: include the wing and tail forces in that acceleration.
         tasks: the task names to serve (a subset of :data:`TAKEOFF_TASKS`; default all).
     """
+
+    phase: str = "PUSH"
 
     def __init__(
         self,

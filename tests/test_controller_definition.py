@@ -350,3 +350,19 @@ def test_a_posture_joint_that_does_not_exist_is_named_when_building(robot):
 def test_a_hold_controller_with_a_task_stack_is_refused():
     table = mutated("hold", lambda t: t.update(tasks=[{"name": "pitch", "type": "pitch"}]))
     expect(table, ConfigError, "no task stack", "[[tasks]]")
+
+
+def test_references_share_one_interface(robot):
+    """Every shipped reference is a Reference (reset, contact_plan, phase); a plain function
+    is wrapped; anything else is refused when the controller is built."""
+    from raven_wbc.behaviours import BalanceReference
+    from raven_wbc.controllers.base import FunctionReference, Reference, as_reference
+    from raven_wbc.references import TakeoffReference, TakeoffSpec
+
+    assert isinstance(TakeoffReference(robot, TakeoffSpec(), robot.q0), Reference)
+    assert isinstance(BalanceReference(robot, robot.q0), Reference)
+    wrapped = as_reference(lambda t, s: {"x": 1})
+    assert isinstance(wrapped, FunctionReference) and wrapped(0.0, None) == {"x": 1}
+    assert wrapped.contact_plan(0.0, None) is None and wrapped.phase is None
+    with pytest.raises(ConfigError, match="not a Reference nor a function"):
+        HQPController(robot, [], 5)

@@ -1,5 +1,6 @@
 """The shipped definitions work from a non-editable install (a built wheel)."""
 
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -14,8 +15,20 @@ ROOT = Path(__file__).resolve().parents[1]
 def installed(tmp_path_factory):
     wheels = tmp_path_factory.mktemp("wheel")
     target = tmp_path_factory.mktemp("site")
+    # Build from the files git tracks (a fresh clone), not from the working tree: its
+    # egg-info and build/ leftovers would hide a module missing from pyproject's packages.
+    source = tmp_path_factory.mktemp("source")
+    tracked = (
+        subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True)
+        .stdout.decode()
+        .split("\0")
+    )
+    for name in filter(None, tracked):
+        if (ROOT / name).is_file():
+            (source / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / name, source / name)
     build = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(wheels), str(ROOT)],
+        [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(wheels), str(source)],
         capture_output=True,
         text=True,
         check=False,
@@ -73,3 +86,16 @@ def test_installed_package_finds_its_files_outside_the_checkout(installed, tmp_p
     )
     assert run.returncode == 0, run.stderr
     assert run.stdout.split() == ["jumping_takeoff", "hqp", "raven.urdf"]
+
+
+def test_every_module_of_the_source_tree_is_in_the_wheel(installed):
+    """A subpackage missing from pyproject's package list works in the editable checkout and
+    is absent from the wheel (seen: raven_wbc.controllers.hqp)."""
+    wheel, _ = installed
+    names = set(zipfile.ZipFile(wheel).namelist())
+    source = {
+        str(p.relative_to(ROOT))
+        for p in (ROOT / "raven_wbc").rglob("*.py")
+        if "data" not in p.parts
+    }
+    assert source and source <= names, sorted(source - names)

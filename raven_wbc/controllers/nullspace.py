@@ -39,14 +39,14 @@ import numpy as np
 
 from raven_wbc.actuators import ActuatorModel
 from raven_wbc.contact import contact_constraints, foot_force_summary
-from raven_wbc.controllers.base import ControlCommand, RobotState
+from raven_wbc.controllers.base import ControlCommand, Reference, RobotState, as_reference
 from raven_wbc.dynamics import DynamicsError, compute_terms, constrained_dynamics
 from raven_wbc.exceptions import ConfigError, StateError
 from raven_wbc.forces import external_forces
 from raven_wbc.model import RobotModel
 from raven_wbc.tasks.base import Task, TaskEquation, TaskReference, check_references
 
-ReferenceSource = Callable[[float, RobotState], dict[str, TaskReference]]
+ReferenceSource = Reference | Callable[[float, RobotState], dict[str, TaskReference]]
 RECURSIONS = ("printed", "standard")
 
 
@@ -169,7 +169,7 @@ class NullSpaceController:
             raise ConfigError(f"recursion must be one of {RECURSIONS}, got {recursion!r}")
         self.robot = robot
         self.tasks = list(tasks)
-        self.reference = reference
+        self.reference = as_reference(reference)
         self.damping = damping
         self.recursion = recursion
         self.throttle = throttle or (lambda t: 0.0)
@@ -186,9 +186,7 @@ class NullSpaceController:
     def reset(self) -> None:
         """Forget the flight hold target and reset the reference."""
         self._hold_target = None
-        reset = getattr(self.reference, "reset", None)
-        if reset is not None:
-            reset()
+        self.reference.reset()
 
     def compute(self, state: RobotState, t: float) -> ControlCommand:
         """Torques for ``state`` at ``t``; ``info`` reports consistency gap and violations."""
@@ -200,8 +198,7 @@ class NullSpaceController:
         ext = external_forces(robot, data, q, float(self.throttle(t)), aero=self.aero)
         raw_refs = self.reference(t, state)
         refs = check_references(self.tasks, raw_refs)
-        plan = getattr(self.reference, "contact_plan", None)
-        planned = plan(t, state) if plan is not None else None
+        planned = self.reference.contact_plan(t, state)
         if planned is not None:
             state = RobotState(q, v, planned)
         if not state.contact.in_contact:

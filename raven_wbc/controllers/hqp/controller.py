@@ -10,7 +10,7 @@ import numpy as np
 
 from raven_wbc.actuators import ActuatorModel
 from raven_wbc.contact import contact_constraints
-from raven_wbc.controllers.base import ControlCommand, RobotState
+from raven_wbc.controllers.base import ControlCommand, Reference, RobotState, as_reference
 from raven_wbc.controllers.hqp.limits import HardLimit, Limits, build_limits
 from raven_wbc.controllers.hqp.problem import ProblemWorkspace, WholeBodyProblem, check_problem
 from raven_wbc.controllers.hqp.solve import BACKENDS, POLICIES, HierarchySolver, LevelResult
@@ -26,7 +26,7 @@ from raven_wbc.forces import external_forces
 from raven_wbc.model import RobotModel
 from raven_wbc.tasks.base import Task, TaskReference, check_references
 
-ReferenceSource = Callable[[float, RobotState], dict[str, TaskReference]]
+ReferenceSource = Reference | Callable[[float, RobotState], dict[str, TaskReference]]
 
 
 @dataclass(frozen=True)
@@ -105,7 +105,7 @@ class HQPController:
         names = [t.name for level in self.levels for t in level]
         if len(set(names)) != len(names):
             raise ConfigError(f"task names must be unique, got {names}")
-        self.reference = reference
+        self.reference = as_reference(reference)
         self.backend = backend
         self.limits = limits or Limits()
         self.reg = regularization or Regularization()
@@ -206,9 +206,7 @@ class HQPController:
     def reset(self) -> None:
         """Drop the persistent QP problems (warm starts) and reset the reference."""
         self.solver.reset()
-        reset = getattr(self.reference, "reset", None)
-        if reset is not None:
-            reset()
+        self.reference.reset()
 
     @property
     def level_names(self) -> list[str]:
@@ -225,8 +223,7 @@ class HQPController:
         ext = external_forces(robot, self.data, q, float(self.throttle(t)), aero=self.aero)
         t_model = time.perf_counter()
         refs = check_references(self._tasks, self.reference(t, state))
-        plan = getattr(self.reference, "contact_plan", None)
-        planned = plan(t, state) if plan is not None else None
+        planned = self.reference.contact_plan(t, state)
         state = RobotState(q, v, planned if planned is not None else state.contact)
         t_reference = time.perf_counter()
         problem = self._assemble(state, terms, ext.total, refs)
