@@ -18,11 +18,10 @@ def installed(tmp_path_factory):
     # Build from the files git tracks (a fresh clone), not from the working tree: its
     # egg-info and build/ leftovers would hide a module missing from pyproject's packages.
     source = tmp_path_factory.mktemp("source")
-    tracked = (
-        subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True)
-        .stdout.decode()
-        .split("\0")
-    )
+    listing = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=False)
+    tracked = listing.stdout.decode().split("\0") if listing.returncode == 0 else []
+    if not tracked:  # not a git checkout (e.g. an unpacked sdist): build the tree as it is
+        source = ROOT
     for name in filter(None, tracked):
         if (ROOT / name).is_file():
             (source / name).parent.mkdir(parents=True, exist_ok=True)
