@@ -255,7 +255,7 @@ class ControllerDefinition:
         if "on_infeasible" in solver:
             if solver["on_infeasible"] not in POLICIES:
                 raise UnknownNameError(
-                    "infeasibility policy", str(solver["on_infeasible"]), POLICIES
+                    "[solver] on_infeasible policy", str(solver["on_infeasible"]), POLICIES
                 )
             kwargs["on_infeasible"] = solver["on_infeasible"]
         if "weights" in solver:
