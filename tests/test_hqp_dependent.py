@@ -70,7 +70,7 @@ def test_level_the_freedom_left_cannot_move_is_skipped():
     statuses = {lr.name: lr.status for lr in cmd.info["levels"]}
     assert statuses["posture"] == "uncontrollable"
     assert statuses["regularization"] != "uncontrollable"
-    assert "fallbacks" not in cmd.info
+    assert cmd.info.fallbacks == 0  # no level needed the exact re-solve
     # it stands: zero acceleration, every foot carries a quarter of the weight
     np.testing.assert_allclose(cmd.qddot, 0.0, atol=1e-7)
     normals = cmd.forces[2 : 3 * len(solo.feet) : 3]

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple, Protocol
 import numpy as np
 
 from raven_wbc.contact import ContactState
+from raven_wbc.controllers.diagnostics import StepDiagnostics
 from raven_wbc.exceptions import ConfigError
 
 if TYPE_CHECKING:
@@ -36,14 +37,14 @@ class ControlCommand(NamedTuple):
         tau: actuated joint torques (hips, ankles), N m.
         qddot: the joint accelerations the controller expects (nv,), or None.
         forces: the contact forces it expects (one per contact row), or None.
-        info: controller-specific diagnostics (residuals per level, status, timing...); a
-            read-only empty mapping for controllers that report none.
+        info: the step's :class:`StepDiagnostics` (the same fields for every controller of
+            the package); a read-only empty mapping for a controller that reports none.
     """
 
     tau: np.ndarray
     qddot: np.ndarray | None = None
     forces: np.ndarray | None = None
-    info: Mapping[str, Any] = MappingProxyType({})
+    info: StepDiagnostics | Mapping[str, Any] = MappingProxyType({})
 
 
 class Controller(Protocol):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from raven_wbc.controllers.base import ControlCommand, RobotState
+from raven_wbc.controllers.diagnostics import StepDiagnostics
 from raven_wbc.model import RobotModel
 
 
@@ -55,7 +56,7 @@ class JointHold:
             + self.kp * (self.target - q_act)
             - self.kd * state.v[self.robot.actuated_v]
         )
-        return ControlCommand(tau)
+        return ControlCommand(tau, info=StepDiagnostics())
 
 
 class ZeroTorque:
@@ -69,4 +70,4 @@ class ZeroTorque:
 
     def compute(self, state: RobotState, t: float) -> ControlCommand:
         """Zero torques."""
-        return ControlCommand(np.zeros(self.n))
+        return ControlCommand(np.zeros(self.n), info=StepDiagnostics())

@@ -40,6 +40,7 @@ import numpy as np
 from raven_wbc.actuators import ActuatorModel
 from raven_wbc.contact import contact_constraints, foot_force_summary
 from raven_wbc.controllers.base import ControlCommand, Reference, RobotState, as_reference
+from raven_wbc.controllers.diagnostics import StepDiagnostics
 from raven_wbc.dynamics import DynamicsError, compute_terms, constrained_dynamics
 from raven_wbc.exceptions import ConfigError, StateError
 from raven_wbc.forces import external_forces
@@ -220,13 +221,13 @@ class NullSpaceController:
             self.damping,
         )
         elapsed = (time.perf_counter() - tic) * 1e6
-        info = {
-            "consistency_gap": gap,
-            "step_us": elapsed,
-            "qddot_desired": qddot_d,
-            "task_errors": {eq.name: eq.error.copy() for eq in equations},
-        }
-        info["torque_excess"] = float(self.actuator.excess(tau, v).max(initial=0.0))
+        info = StepDiagnostics(
+            step_us=elapsed,
+            consistency_gap=gap,
+            qddot_desired=qddot_d,
+            task_errors={eq.name: eq.error.copy() for eq in equations},
+            torque_excess=float(self.actuator.excess(tau, v).max(initial=0.0)),
+        )
         if not self.diagnostics:
             return ControlCommand(tau, qddot_d, None, info)
         # What the command really does (diagnostics, outside the timed part).
@@ -234,15 +235,15 @@ class NullSpaceController:
             real = constrained_dynamics(
                 robot, terms, cons, robot.selection.T @ tau + ext.total, baumgarte=self.baumgarte
             )
-            info["qddot_realized"] = real.acceleration
-            info["acceleration_gap"] = float(np.linalg.norm(real.acceleration - qddot_d))
+            info.qddot_realized = real.acceleration
+            info.acceleration_gap = float(np.linalg.norm(real.acceleration - qddot_d))
             normals = [foot_force_summary(cons, real.forces, i) for i in range(len(robot.feet))]
-            info["normal_forces"] = [n for n, _ in normals]
-            info["friction_ratio"] = max(
+            info.normal_forces = [n for n, _ in normals]
+            info.friction_ratio = max(
                 (ft / fn if fn > 1e-9 else (np.inf if ft > 1e-9 else 0.0)) for fn, ft in normals
             )
         except DynamicsError as exc:
-            info["dynamics_error"] = str(exc)
+            info.dynamics_error = str(exc)
         return ControlCommand(tau, qddot_d, None, info)
 
     def _flight(
@@ -261,5 +262,8 @@ class NullSpaceController:
         kp, kd = self.flight_hold
         tau = kp * (self._hold_target - q_act) - kd * state.v[self.robot.actuated_v]
         return ControlCommand(
-            tau, None, None, {"step_us": (time.perf_counter() - tic) * 1e6, "phase": "flight"}
+            tau,
+            None,
+            None,
+            StepDiagnostics(step_us=(time.perf_counter() - tic) * 1e6, phase="flight"),
         )

@@ -11,6 +11,7 @@ import numpy as np
 from raven_wbc.actuators import ActuatorModel
 from raven_wbc.contact import contact_constraints
 from raven_wbc.controllers.base import ControlCommand, Reference, RobotState, as_reference
+from raven_wbc.controllers.diagnostics import StepDiagnostics
 from raven_wbc.controllers.hqp.limits import HardLimit, Limits, build_limits
 from raven_wbc.controllers.hqp.problem import ProblemWorkspace, WholeBodyProblem, check_problem
 from raven_wbc.controllers.hqp.solve import BACKENDS, POLICIES, HierarchySolver, LevelResult
@@ -234,24 +235,25 @@ class HQPController:
         nv, na = self.nv, self.na
         relaxed = bool(info.get("relaxed", False))
         check_solution(problem, y, self.check_tolerance, relaxed=relaxed)
+        diagnostics = StepDiagnostics(levels=level_results, fallbacks=0)
+        diagnostics.update(info)
         if self.verify:
-            info.update(
+            diagnostics.update(
                 verify_solution(problem, x, self.check_tolerance, relaxed=relaxed)._asdict()
             )
         if relaxed:  # physical units, not scaled rows
-            info["hard_violation"] = physical_violation(problem, x)
-        info["levels"] = level_results
-        info["task_errors"] = {eq.name: eq.error for eq in problem.equations}
-        info["timing_us"] = {
+            diagnostics.hard_violation = physical_violation(problem, x)
+        diagnostics.task_errors = {eq.name: eq.error for eq in problem.equations}
+        diagnostics.timing_us = {
             "model": (t_model - tic) * 1e6,
             "reference": (t_reference - t_model) * 1e6,
             "assembly": (t_assembly - t_reference) * 1e6,
             "solve": (t_solve - t_assembly) * 1e6,
             "levels": [lr.solve_us for lr in level_results],
         }
-        info["step_us"] = (time.perf_counter() - tic) * 1e6
+        diagnostics.step_us = (time.perf_counter() - tic) * 1e6
         return ControlCommand(
-            x[nv : nv + na], x[:nv], x[nv + na : nv + na + problem.constraints.size], info
+            x[nv : nv + na], x[:nv], x[nv + na : nv + na + problem.constraints.size], diagnostics
         )
 
     # ------------------------------------------------------------------ assembly
