@@ -82,9 +82,14 @@ _LAZY = {
 
 def __getattr__(name: str) -> Any:
     module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module 'raven_wbc' has no attribute {name!r}")
-    return getattr(importlib.import_module(module), name)
+    if module is not None:
+        return getattr(importlib.import_module(module), name)
+    try:  # a submodule, e.g. raven_wbc.model after a bare ``import raven_wbc``
+        return importlib.import_module(f"raven_wbc.{name}")
+    except ModuleNotFoundError as exc:
+        if exc.name != f"raven_wbc.{name}":
+            raise
+        raise AttributeError(f"module 'raven_wbc' has no attribute {name!r}") from None
 
 
 def __dir__() -> list[str]:

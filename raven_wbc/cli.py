@@ -127,7 +127,7 @@ def cmd_takeoff(args: argparse.Namespace) -> int:
     _check_controller(args.controller)
     out = _out_folder(args, f"out/{sc.name}")
     run = _run(args.scenario, args.controller, args.quiet)
-    paths = write_outputs(run, out, html=not args.no_html, plots=not args.no_plots)
+    paths = write_outputs(run, out, html=not args.no_html, plots=not args.no_plots, lock=False)
     print_summary(run.summary.to_dict())
     for kind, path in paths.items():
         print(f"  wrote {kind:10s} {path}")
@@ -260,7 +260,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         outs[controller] = _out_folder(args, args.out)
     for controller in ("hqp", "nullspace"):
         run = _run("jumping_takeoff", controller, args.quiet)
-        paths = write_outputs(run, outs[controller])
+        paths = write_outputs(run, outs[controller], lock=False)
         print_summary(run.summary.to_dict())
         print(
             f"  outputs in {paths['summary'].parent}/ (summary.json, log.npz, takeoff.png, "
@@ -322,7 +322,7 @@ def cmd_legged(args: argparse.Namespace) -> int:
     _check_controller(args.controller)
     out = _out_folder(args, f"out/{sc.name}")
     run = run_legged(args.scenario, args.controller, progress=not args.quiet)
-    paths = write_legged_outputs(run, out, html=not args.no_html)
+    paths = write_legged_outputs(run, out, html=not args.no_html, lock=False)
     summary = run.summary.to_dict()
     print(f"{summary['scenario']} / {summary['controller']} ({summary['robot']})")
     for key, label, fmt in LEGGED_ROWS:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import fcntl
 import json
 import math
 import os
@@ -66,18 +67,50 @@ def json_ready(value: Any) -> Any:
 
 
 LOCK_SUFFIX = ".lock"
+RUN_MARKER = ".raven-wbc-run"
+"""File every output set holds: a folder without it is never replaced (it may hold anything)."""
+RUN_FILES = frozenset(
+    {
+        "summary.json",
+        "log.npz",
+        "takeoff.png",
+        "poses.html",
+        "animation.html",
+        "compare.json",
+        "compare.png",
+    }
+)
+"""The files a run writes: a folder holding only these is a run of an earlier version."""
+
+
+def is_run_folder(path: Path) -> bool:
+    """True for a folder a run wrote (its marker, or nothing but run files)."""
+    return (path / RUN_MARKER).exists() or all(p.name in RUN_FILES for p in path.iterdir())
 
 
 def check_output_folder(path: str | Path) -> Path:
     """Validate an output folder before any work: ``path`` is a folder or can become one.
 
+    Returns:
+        The absolute path.
+
     Raises:
         OutputError: ``path`` names a file (or a device such as /dev/null), a path under a
-            file, or a folder whose nearest existing ancestor is not writable.
+            file, the file system's root, a folder whose nearest existing ancestor is not
+            writable, or an existing non-empty folder that is not a raven-wbc run (replacing
+            it would delete what it holds).
     """
-    path = Path(path)
+    path = Path(path).absolute()
+    if not path.name:
+        raise OutputError(str(path), "is the root of the file system; give a folder under it")
     if path.exists() and not path.is_dir():
         raise OutputError(str(path), "exists and is not a folder (give a folder path)")
+    if path.is_dir() and not is_run_folder(path):
+        raise OutputError(
+            str(path),
+            "exists and holds files that are not a raven-wbc run; a run replaces its whole "
+            "output folder, so give a new or empty folder (or one a previous run wrote)",
+        )
     ancestor = path if path.exists() else path.parent
     while not ancestor.exists():
         ancestor = ancestor.parent
@@ -88,63 +121,55 @@ def check_output_folder(path: str | Path) -> Path:
     return path
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # someone else's live process
-        return True
-    return True
-
-
 class OutputLock:
-    """An exclusive lock on an output folder: a ``<folder>.lock`` file beside it.
+    """An exclusive lock on an output folder: ``flock`` on a ``<folder>.lock`` file beside it.
 
-    The lock file holds the owner's process id; a lock left by a process that no longer runs
-    is taken over, and a lock this process already holds is re-entered (only the outer holder
-    releases it). Use as a context manager; :meth:`acquire` raises :class:`OutputError` when
-    another live process holds the folder.
+    The kernel releases the lock when its process ends, so a crashed run leaves no stale lock;
+    the file holds the owner's process id for the message. Not re-entrant: a function that
+    writes outputs takes ``lock=False`` when its caller already holds the lock (the CLI
+    takes it before the simulation). Use as a context manager; :meth:`acquire` raises
+    :class:`OutputError` when another process holds the folder.
     """
 
     def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
+        self.path = Path(path).absolute()
         self.lock_path = self.path.with_name(self.path.name + LOCK_SUFFIX)
-        self._held = False
+        self._fd: int | None = None
 
     def acquire(self) -> OutputLock:
         """Take the lock or raise :class:`OutputError`."""
         check_output_folder(self.path)
         self.lock_path.parent.mkdir(parents=True, exist_ok=True)
-        for _ in range(2):
+        while True:
+            fd = os.open(self.lock_path, os.O_CREAT | os.O_RDWR, 0o644)
             try:
-                fd = os.open(self.lock_path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-            except FileExistsError:
-                try:
-                    owner = int(self.lock_path.read_text().strip() or "0")
-                except (OSError, ValueError):
-                    owner = 0
-                if owner > 0 and owner != os.getpid() and _pid_alive(owner):
-                    raise OutputError(
-                        str(self.path),
-                        f"another run (process {owner}) is writing it; wait for it to finish "
-                        f"or choose another folder (lock file {self.lock_path})",
-                    ) from None
-                if owner == os.getpid():
-                    return self  # held by this process already (e.g. the CLI): re-entrant
-                self.lock_path.unlink(missing_ok=True)  # stale: its owner is gone
-                continue
-            with os.fdopen(fd, "w") as stream:
-                stream.write(f"{os.getpid()}\n")
-            self._held = True
-            return self
-        raise OutputError(str(self.path), f"could not take the lock {self.lock_path}")
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                owner = os.read(fd, 32).decode(errors="replace").strip() or "?"
+                os.close(fd)
+                raise OutputError(
+                    str(self.path),
+                    f"another run (process {owner}) is writing it; wait for it to finish "
+                    f"or choose another folder (lock file {self.lock_path})",
+                ) from None
+            try:  # the file we locked must still be the one at the path (a releaser unlinks)
+                same = os.stat(self.lock_path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self._fd = fd
+        return self
 
     def release(self) -> None:
-        """Remove the lock file (if this object holds it)."""
-        if self._held:
+        """Remove the lock file and release the lock (if this object holds it)."""
+        if self._fd is not None:
             self.lock_path.unlink(missing_ok=True)
-            self._held = False
+            os.close(self._fd)
+            self._fd = None
 
     def __enter__(self) -> OutputLock:
         return self.acquire()
@@ -157,11 +182,13 @@ class OutputLock:
 def output_folder(path: str | Path) -> Iterator[Path]:
     """Yield a fresh temporary folder beside ``path``; on success it replaces ``path``.
 
-    The outputs of one run are written into the temporary folder, which is renamed onto
-    ``path`` at the end (the previous folder, if any, is moved aside first and removed after):
-    ``path`` always holds one complete run, the old one or the new one, never a mix. On any
-    exception, Ctrl-C included, the temporary folder is removed and ``path`` is untouched.
-    The caller holds the :class:`OutputLock` of ``path`` (concurrent writers are refused).
+    The outputs of one run are written into the temporary folder, which is marked as a run
+    (:data:`RUN_MARKER`) and renamed onto ``path`` at the end (the previous run, if any, is
+    moved aside first and removed after): ``path`` always holds one complete run, the old one
+    or the new one, never a mix. A folder that is not a previous run is refused
+    (:func:`check_output_folder`), never replaced. On any exception, Ctrl-C included, the
+    temporary folder is removed and ``path`` is untouched. The caller holds the
+    :class:`OutputLock` of ``path`` (concurrent writers are refused).
     """
     path = check_output_folder(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -170,16 +197,17 @@ def output_folder(path: str | Path) -> Iterator[Path]:
     old: Path | None = None
     try:
         yield tmp
+        (tmp / RUN_MARKER).write_text("written by raven-wbc; this folder is one run's outputs\n")
         if path.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
             os.rmdir(old)
             os.replace(path, old)
         os.replace(tmp, path)
     finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
-        if old is not None:
+        if old is not None:  # first of all, never leave the previous run hidden
             if path.exists():
                 shutil.rmtree(old, ignore_errors=True)
             else:  # interrupted between the two renames: put the previous run back
                 os.replace(old, path)
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from contextlib import nullcontext
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -347,16 +348,18 @@ def run_legged(
     return LeggedRun(sc, robot, definition.name, log, summary, recorder.ticks)
 
 
-def write_legged_outputs(run: LeggedRun, out_dir: str | Path, *, html: bool = True) -> dict:
+def write_legged_outputs(
+    run: LeggedRun, out_dir: str | Path, *, html: bool = True, lock: bool = True
+) -> dict:
     """Write summary.json, log.npz and meshcat pages (poses, animation) as one set.
 
     Like :func:`raven_wbc.takeoff.write_outputs`: written into a temporary folder that
-    replaces ``out_dir``, under its lock.
+    replaces ``out_dir``, under its lock (``lock=False`` when the caller holds it).
     """
     from raven_wbc.viz import animation_html, pose_html
 
     out = Path(out_dir)
-    with OutputLock(out), output_folder(out) as tmp:
+    with OutputLock(out) if lock else nullcontext(), output_folder(out) as tmp:
         names: dict[str, str] = {"log": run.log.save(tmp / "log.npz").name}
         if html:
             log = run.log

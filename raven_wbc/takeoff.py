@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+from contextlib import nullcontext
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -199,7 +200,12 @@ def run_takeoff(
 
 
 def write_outputs(
-    run: TakeoffRun, out_dir: str | Path, *, html: bool = True, plots: bool = True
+    run: TakeoffRun,
+    out_dir: str | Path,
+    *,
+    html: bool = True,
+    plots: bool = True,
+    lock: bool = True,
 ) -> dict[str, Path]:
     """Write summary.json, log.npz, plots (PNG) and meshcat pages into ``out_dir``.
 
@@ -215,7 +221,7 @@ def write_outputs(
         OutputError: ``out_dir`` is not a folder, not writable, or in use by another run.
     """
     out = Path(out_dir)
-    with OutputLock(out), output_folder(out) as tmp:
+    with OutputLock(out) if lock else nullcontext(), output_folder(out) as tmp:
         names: dict[str, str] = {}
         names["log"] = run.log.save(tmp / "log.npz").name
         if plots:

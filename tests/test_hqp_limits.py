@@ -196,3 +196,70 @@ def test_limits_reject_non_positive_horizons():
         Limits(horizon=0.0)
     with pytest.raises(raven_wbc.RavenError, match="speed_horizon"):
         Limits(speed_horizon=-1.0)
+
+
+def test_a_joint_beyond_its_limit_gets_one_braking_acceleration(robot):
+    """Hip far below its lower limit and moving up at 99 % of its speed limit: the position
+    row asks for more acceleration than the speed row allows. The two rows of that joint are
+    set to their midpoint (one braking acceleration) instead of making the hard level
+    infeasible."""
+    q = robot.q0.copy()
+    hip_q, hip_v = robot.feet[0].hip_q, robot.feet[0].hip_v
+    h, hs = Limits().horizon, Limits().speed_horizon
+    speed = 0.99 * robot.speed_limit[0]
+    speed_upper = (robot.speed_limit[0] - speed) / hs  # the speed row's upper bound
+    # far enough below the limit that the position row's lower bound exceeds it
+    q[hip_q] = robot.model.lowerPositionLimit[hip_q] - (h * speed + speed_upper * h**2 / 2 + 0.1)
+    v = np.zeros(robot.nv)
+    v[hip_v] = speed
+    refs = pushing_refs(robot, q)
+    ctl = HQPController(
+        robot,
+        stack(),
+        lambda t, s: refs,
+        aero=False,
+        on_infeasible="raise",
+        limits=Limits(torque=False, unilateral=False, friction=False),
+    )
+    state = RobotState(q, v, initial_contact(robot, q, "FLIGHT"))
+    problem = ctl.assemble(
+        state,
+        compute_terms(robot, ctl.data, q, v),
+        external_forces(robot, ctl.data, q, 0.0, aero=False).total,
+        refs,
+    )
+    names = problem.row_names
+    rows = [names.index("qddot_hip_position"), names.index("qddot_hip_speed")]
+    lower, upper = problem.l_in[rows], problem.u_in[rows]
+    np.testing.assert_array_equal(lower, upper)  # one acceleration
+    assert lower[0] == lower[1]
+    cmd = ctl.compute(state, 0.0)  # feasible: no InfeasibleStackError
+    assert cmd.qddot[hip_v] == pytest.approx(lower[0], rel=1e-6)
+
+
+def test_solving_a_relaxed_problem_twice_gives_the_same_answer(robot):
+    """The relaxation keeps its bounds to itself: the problem is not changed by a solve."""
+    q, v = robot.q0.copy(), np.zeros(robot.nv)
+    refs = pushing_refs(robot, q)
+    ctl = HQPController(
+        robot,
+        stack(),
+        lambda t, s: refs,
+        aero=False,
+        limits=Limits(torque_scale=1e-4, min_normal_force=50.0),
+    )
+    state = RobotState(q, v, initial_contact(robot, q, "FLAT", ground_height=0.0))
+    problem = ctl.assemble(
+        state,
+        compute_terms(robot, ctl.data, q, v),
+        external_forces(robot, ctl.data, q, 0.0, aero=False).total,
+        refs,
+    )
+    lower, upper = problem.lower.copy(), problem.upper.copy()
+    y1, _, info1 = ctl.solve(problem)
+    y2, _, info2 = ctl.solve(problem)
+    assert info1["relaxed"] and info2["relaxed"]
+    assert info1["hard_violation"] == pytest.approx(info2["hard_violation"], rel=1e-9)
+    np.testing.assert_allclose(y1, y2, rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(problem.lower, lower)
+    np.testing.assert_array_equal(problem.upper, upper)

@@ -26,6 +26,7 @@ from raven_wbc.contact import contact_constraints
 from raven_wbc.controllers.definition import ControllerDefinition
 from raven_wbc.dynamics import compute_terms
 from raven_wbc.exceptions import ConfigError, RavenError
+from raven_wbc.io import RUN_MARKER
 from raven_wbc.legged import (
     LeggedRun,
     LeggedScenario,
@@ -388,6 +389,7 @@ def test_write_legged_outputs(jump: LeggedRun, tmp_path: Path) -> None:
     paths = write_legged_outputs(jump, tmp_path / "out")
     out = tmp_path / "out"
     assert sorted(p.name for p in out.iterdir()) == [
+        RUN_MARKER,
         "animation.html",
         "log.npz",
         "poses.html",
@@ -441,7 +443,7 @@ def mesh_bytes(geometry: dict) -> bytes:
 
 def test_write_legged_outputs_without_html(talos: LeggedRun, tmp_path: Path) -> None:
     write_legged_outputs(talos, tmp_path, html=False)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["log.npz", "summary.json"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [RUN_MARKER, "log.npz", "summary.json"]
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["takeoff_time_s"] is None and summary["liftoff_spread_s"] is None
     assert summary["min_normal_force_N"] >= 10.0
@@ -467,7 +469,7 @@ def test_write_legged_outputs_failure_leaves_the_previous_run(
     assert json.loads((out / "summary.json").read_text()) == {"old": True}
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no .part folder, no lock
     paths = write_legged_outputs(stand, out, html=False)  # and the next write succeeds
-    assert sorted(p.name for p in out.iterdir()) == ["log.npz", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == [RUN_MARKER, "log.npz", "summary.json"]
     SimLog.load(paths["log"])
 
 

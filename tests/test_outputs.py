@@ -13,7 +13,7 @@ import pytest
 
 import raven_wbc.cli as cli
 from raven_wbc.exceptions import OutputError, RavenError
-from raven_wbc.io import OutputLock, check_output_folder, output_folder
+from raven_wbc.io import RUN_MARKER, OutputLock, check_output_folder, output_folder
 
 
 # ----------------------------------------------------------------------------- folder checks
@@ -51,27 +51,53 @@ def test_a_new_or_existing_folder_is_accepted(tmp_path):
 # ----------------------------------------------------------------------------- the set
 def test_output_folder_replaces_the_whole_previous_run(tmp_path):
     out = tmp_path / "run"
-    out.mkdir()
-    (out / "old_only.txt").write_text("old")
-    (out / "summary.json").write_text("old")
+    with output_folder(out) as tmp:  # a previous run, with a file the next one does not write
+        (tmp / "summary.json").write_text("old")
+        (tmp / "takeoff.png").write_text("old")
     with output_folder(out) as tmp:
         assert tmp.parent == tmp_path and tmp != out
         (tmp / "summary.json").write_text("new")
-    assert sorted(p.name for p in out.iterdir()) == ["summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == [RUN_MARKER, "summary.json"]
     assert (out / "summary.json").read_text() == "new"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # nothing left beside it
+
+
+def test_a_folder_that_is_not_a_run_is_never_replaced(tmp_path):
+    """--out naming a folder of the user's own files is refused before any work: a run
+    replaces its whole folder and must not delete what it did not write."""
+    mine = tmp_path / "results"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("precious")
+    with pytest.raises(OutputError, match="not a raven-wbc run"):
+        check_output_folder(mine)
+    with pytest.raises(OutputError, match="not a raven-wbc run"):
+        with output_folder(mine):
+            pass
+    assert (mine / "notes.txt").read_text() == "precious"
+    legacy = tmp_path / "legacy"  # an earlier version's run: only run files, no marker
+    legacy.mkdir()
+    (legacy / "summary.json").write_text("{}")
+    (legacy / "log.npz").write_text("")
+    assert check_output_folder(legacy) == legacy
+
+
+def test_the_root_and_the_current_folder_are_handled(tmp_path, monkeypatch):
+    with pytest.raises(OutputError, match="root of the file system"):
+        check_output_folder("/")
+    monkeypatch.chdir(tmp_path)
+    assert check_output_folder(".") == tmp_path  # "." resolves to a named folder
 
 
 @pytest.mark.parametrize("error", [KeyboardInterrupt, RuntimeError])
 def test_an_interrupted_write_leaves_the_previous_run(tmp_path, error):
     out = tmp_path / "run"
-    out.mkdir()
-    (out / "summary.json").write_text("old")
+    with output_folder(out) as tmp:
+        (tmp / "summary.json").write_text("old")
     with pytest.raises(error):
         with output_folder(out) as tmp:
             (tmp / "log.npz").write_text("half")
             raise error()
-    assert sorted(p.name for p in out.iterdir()) == ["summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == [RUN_MARKER, "summary.json"]
     assert (out / "summary.json").read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
 

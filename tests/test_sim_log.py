@@ -140,3 +140,18 @@ def test_csv_write_is_atomic(log, tmp_path, monkeypatch):
     monkeypatch.undo()
     assert [p.name for p in tmp_path.iterdir()] == ["run.csv"]
     assert target.read_text() == before
+
+
+def test_a_thinned_log_is_not_thinned_again_when_saved_again(tmp_path):
+    import dataclasses
+
+    from raven_wbc.sim.scenario import Scenario
+    from raven_wbc.takeoff import run_takeoff
+
+    sc = Scenario.load("passive_drop")
+    sc = dataclasses.replace(sc, settings=dataclasses.replace(sc.settings, log_every=10))
+    log = run_takeoff(sc, "hold").log
+    first = SimLog.load(log.save(tmp_path / "a.npz"))
+    second = SimLog.load(first.save(tmp_path / "b.npz"))
+    assert len(second) == len(first) == pytest.approx(len(log) / 10, abs=2)
+    assert first.meta["saved_every"] == 10

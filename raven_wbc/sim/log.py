@@ -182,7 +182,9 @@ class SimLog:
         source = self.thinned(every)
         arrays = {name: getattr(source, name) for name in SERIES}
         arrays["events_json"] = np.array(json.dumps([e.as_dict() for e in self.events]))
-        arrays["meta_json"] = np.array(json.dumps(self.meta))
+        # The file holds the thinned rows: loaded and saved again it must not thin twice.
+        meta = self.meta if every <= 1 else {**self.meta, "log_every": 1, "saved_every": every}
+        arrays["meta_json"] = np.array(json.dumps(meta))
         arrays["phase_names"] = np.array(self.phase_names)
         with atomic_path(path) as tmp, open(tmp, "wb") as stream:
             np.savez_compressed(stream, **arrays)

@@ -111,14 +111,24 @@ class SimSettings:
             raise SimulationError(
                 f"control_period ({self.control_period}) must be a whole multiple of dt ({self.dt})"
             )
-        if len(self.baumgarte) != 2:
-            raise SimulationError(f"baumgarte must be (kp, kd), got {self.baumgarte!r}")
+
+        def number(x: object) -> bool:
+            return isinstance(x, int | float) and not isinstance(x, bool)
+
+        if not (
+            isinstance(self.baumgarte, tuple | list)
+            and len(self.baumgarte) == 2
+            and all(number(x) for x in self.baumgarte)
+        ):
+            raise SimulationError(f"baumgarte must be (kp, kd) numbers, got {self.baumgarte!r}")
         kp, kd = self.baumgarte
         if kp < 0 or kd < 0 or not (math.isfinite(kp) and math.isfinite(kd)):
             raise SimulationError(f"baumgarte gains must be finite and >= 0, got {self.baumgarte}")
-        if self.friction is not None and not self.friction >= 0:
-            raise SimulationError(f"friction must be >= 0, got {self.friction}")
-        if self.stop_after_takeoff is not None and not self.stop_after_takeoff >= 0:
+        if self.friction is not None and not (number(self.friction) and self.friction >= 0):
+            raise SimulationError(f"friction must be a number >= 0, got {self.friction!r}")
+        if self.stop_after_takeoff is not None and not (
+            number(self.stop_after_takeoff) and self.stop_after_takeoff >= 0
+        ):
             raise SimulationError(
                 f"stop_after_takeoff must be >= 0 or None, got {self.stop_after_takeoff}"
             )

@@ -262,7 +262,7 @@ class ProblemWorkspace:
         self.level_rows.append(slice(start, start + n))
         self._level_starts = np.array([rows.start for rows in self.level_rows], dtype=np.intp)
         # Compile the flight layout now: a limit with inconsistent rows fails before any run.
-        self.layout_rows(
+        flight = self.layout_rows(
             ContactConstraints(
                 np.zeros((0, nv)),
                 np.zeros(0),
@@ -274,6 +274,18 @@ class ProblemWorkspace:
                 np.zeros((0, nv)),
             )
         )
+        # Look-ahead rows bounding the same quantity (a joint's acceleration from its position
+        # and from its speed limit): where their bounds cross, the joint is beyond a limit
+        # already and is given one braking acceleration, the midpoint.
+        heuristic = np.flatnonzero(~flight.physical)
+        pairs = [
+            (a, b)
+            for n, a in enumerate(heuristic)
+            for b in heuristic[n + 1 :]
+            if np.array_equal(flight.matrix[a], flight.matrix[b])
+        ]
+        self._pair_a = np.array([a for a, _ in pairs], dtype=np.intp)
+        self._pair_b = np.array([b for _, b in pairs], dtype=np.intp)
 
     def layout_rows(self, constraints: ContactConstraints) -> _LayoutRows:
         """The compiled hard rows for the contact layout of ``constraints``."""
@@ -383,6 +395,15 @@ class ProblemWorkspace:
             u_in[self._affine_rows] = self._affine_upper
         for limit, sl in self._custom:
             limit.update_bounds(state, l_in[sl], u_in[sl])
+        if self._pair_a.size:
+            a, b = self._pair_a, self._pair_b
+            lo, hi = np.maximum(l_in[a], l_in[b]), np.minimum(u_in[a], u_in[b])
+            crossed = lo > hi
+            if crossed.any():
+                mid = 0.5 * (lo[crossed] + hi[crossed])
+                for rows in (a[crossed], b[crossed]):
+                    l_in[rows] = mid
+                    u_in[rows] = mid
         A_in = layout.matrix
         C = A_in @ Z0
         offset = A_in @ x_p

@@ -283,7 +283,8 @@ class HierarchySolver:
         y = np.zeros(d)
         Z: np.ndarray | None = None  # None: the identity (no level solved yet)
         eps = self.eps_abs
-        lo_eps, hi_eps = problem.lower - eps, problem.upper + eps
+        lo, hi = problem.lower, problem.upper  # relaxed in place of the problem's if need be
+        lo_eps, hi_eps = lo - eps, hi + eps
         # Per level: (optimal residual or None, status, iterations, solve_us, dim).
         outcomes: list[tuple[float | None, str, int, float, int]] = []
         info: dict[str, Any] = {"relaxed": False, "hard_violation": 0.0}
@@ -321,15 +322,19 @@ class HierarchySolver:
                         (time.perf_counter() - tic) * 1e6,
                     )
             if y_next is None:
-                w, sol = self._constrained_level(k, name, problem, A, target, Z, y, info)
+                w, sol, (lo_k, hi_k) = self._constrained_level(
+                    k, name, problem, (lo, hi), A, target, Z, y, info
+                )
                 y_next = y + w if Z is None else y + Z @ w
                 status, iterations, solve_us = sol.status, sol.iterations, sol.solve_us
-                if info["relaxed"]:  # the relaxed rows are the hard set from here on
-                    lo_eps, hi_eps = problem.lower - eps, problem.upper + eps
+                if lo_k is not lo:  # relaxed: the relaxed rows are the hard set from here on
+                    lo, hi = lo_k, hi_k
+                    lo_eps, hi_eps = lo - eps, hi + eps
             y = y_next
             outcomes.append((_norm(T @ y - t), status, iterations, solve_us, dz))
-            basis = nullspace(A)
-            Z = basis if Z is None else Z @ basis
+            if k < len(problem.blocks) - 1:  # the last level's null space serves nothing
+                basis = nullspace(A)
+                Z = basis if Z is None else Z @ basis
         # Final residual of each level at the final y (strictness check); a skipped or
         # uncontrollable level's optimum is that residual too (its freedom could not change
         # it).
@@ -348,14 +353,20 @@ class HierarchySolver:
         k: int,
         name: str,
         problem: WholeBodyProblem,
+        bounds: tuple[np.ndarray, np.ndarray],
         A: np.ndarray,
         target: np.ndarray,
         Z: np.ndarray | None,
         y: np.ndarray,
         info: dict[str, Any],
-    ) -> tuple[np.ndarray, LevelSolution]:
-        """Level k through the solver: min |A w - target| over the hard rows at y + Z w."""
-        lo, hi = problem.lower, problem.upper
+    ) -> tuple[np.ndarray, LevelSolution, tuple[np.ndarray, np.ndarray]]:
+        """Level k through the solver: min |A w - target| over the hard rows at y + Z w.
+
+        Returns:
+            (w, the solution, the hard rows' bounds from here on: ``bounds`` or, after a
+            relaxation of the first level, the relaxed ones).
+        """
+        lo, hi = bounds
         if Z is None:
             Cz, lo_w, hi_w = problem.C, lo, hi
         else:
@@ -371,9 +382,10 @@ class HierarchySolver:
             w1 = interval_minimizer(A, target, Cz[:, 0], lo_w, hi_w, self.epsilon)
             if w1 is not None:
                 w = np.array([w1])
-                return w, LevelSolution(
+                solution = LevelSolution(
                     w, True, INTERVAL_STATUS, 0, (time.perf_counter() - tic) * 1e6
                 )
+                return w, solution, (lo, hi)
         w, sol = self._qp(name, A, target, Cz, lo_w, hi_w)
         if not sol.ok:
             # A proximal solver's failure is not a proof of infeasibility (degenerate feasible
@@ -390,8 +402,7 @@ class HierarchySolver:
                     status=sol.status,
                 )
             lo_r, hi_r, violation = self._relax(problem, lo, hi)
-            # The relaxed set is the hard set of every level from here on.
-            problem.lower, problem.upper = lo_r, hi_r
+            lo, hi = lo_r, hi_r  # the hard set of every level from here on
             info.update(relaxed=True, hard_violation=violation)
             w, sol = self._qp(name, A, target, Cz, lo_r, hi_r)
             if not sol.ok:
@@ -408,7 +419,7 @@ class HierarchySolver:
             )
         if k > 0:
             w = self._keep_feasible(name, w, Cz, lo_w, hi_w, info)
-        return w, sol
+        return w, sol, (lo, hi)
 
     @staticmethod
     def _keep_feasible(
