@@ -99,6 +99,14 @@ def test_joint_bounds_stop_a_constant_acceleration_at_the_limit(robot):
         np.testing.assert_allclose(va + hs * s_lo, -robot.speed_limit, atol=1e-9)
 
 
+def assemble(ctl, state, refs):
+    """The controller's reduced problem at ``state`` (no thrust, no aerodynamics)."""
+    robot, q, v = ctl.robot, state.q, state.v
+    terms = compute_terms(robot, ctl.data, q, v)
+    external = external_forces(robot, ctl.data, q, 0.0, aero=False).total
+    return ctl.assemble(state, terms, external, refs)
+
+
 def stack():
     return [
         PitchTask("pitch", 400.0, 40.0),
@@ -222,12 +230,7 @@ def test_a_joint_beyond_its_limit_gets_one_braking_acceleration(robot):
         limits=Limits(torque=False, unilateral=False, friction=False),
     )
     state = RobotState(q, v, initial_contact(robot, q, "FLIGHT"))
-    problem = ctl.assemble(
-        state,
-        compute_terms(robot, ctl.data, q, v),
-        external_forces(robot, ctl.data, q, 0.0, aero=False).total,
-        refs,
-    )
+    problem = assemble(ctl, state, refs)
     names = problem.row_names
     rows = [names.index("qddot_hip_position"), names.index("qddot_hip_speed")]
     lower, upper = problem.l_in[rows], problem.u_in[rows]
@@ -249,12 +252,7 @@ def test_solving_a_relaxed_problem_twice_gives_the_same_answer(robot):
         limits=Limits(torque_scale=1e-4, min_normal_force=50.0),
     )
     state = RobotState(q, v, initial_contact(robot, q, "FLAT", ground_height=0.0))
-    problem = ctl.assemble(
-        state,
-        compute_terms(robot, ctl.data, q, v),
-        external_forces(robot, ctl.data, q, 0.0, aero=False).total,
-        refs,
-    )
+    problem = assemble(ctl, state, refs)
     lower, upper = problem.lower.copy(), problem.upper.copy()
     y1, _, info1 = ctl.solve(problem)
     y2, _, info2 = ctl.solve(problem)
