@@ -277,6 +277,11 @@ class Simulator:
         self._push_frames = [robot.frame_id(p.frame) for p in self.pushes]
         self.data = robot.model.createData()
         self._row_cache: dict = {}
+        self._points = tuple(
+            (i, element, fid)
+            for i, group in enumerate(robot.contact_groups)
+            for element, fid in group.points
+        )
         self.mu = (
             robot.friction_coefficient if self.settings.friction is None else self.settings.friction
         )
@@ -296,11 +301,11 @@ class Simulator:
 
     def _point_heights(self, state: ContactState) -> dict[tuple[int, Element], float]:
         """Height above the ground (m) of every point (needs the placements in data)."""
-        out = {}
-        for i, (foot, fc) in enumerate(zip(self.robot.contact_groups, state.feet, strict=True)):
-            for element, fid in foot.points:
-                out[(i, element)] = float(self.data.oMf[fid].translation[2]) - fc.ground_height
-        return out
+        oMf, feet = self.data.oMf, state.feet
+        return {
+            (i, element): oMf[fid].translation[2] - feet[i].ground_height
+            for i, element, fid in self._points
+        }
 
     def _update_sliding(self, v: np.ndarray, state: ContactState) -> ContactState:
         """Sliding feet: turn friction against the sliding velocity; re-stick when it stops.
@@ -510,7 +515,7 @@ class Simulator:
         sel = robot.selection
         for k in range(n_steps + 1):
             t = k * s.dt
-            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+            if not math.isfinite(float(q.sum()) + float(v.sum())):  # NaN or inf anywhere
                 raise SimulationError(f"state became non-finite at t = {t:.6f} s")
             if k % s.steps_per_tick == 0:
                 if self.controller is not None:
