@@ -10,8 +10,9 @@
 * **Other robots** (example-robot-data, :mod:`raven_wbc.robots`): the same HQP in closed loop
   on the legged scenarios ``solo12_jump`` (nv 18, 12 motors, 4 point feet) and
   ``talos_legs_push`` (nv 18, 12 motors, 2 heel-toe soles), with ``hqp_legged`` /
-  ``hqp_talos``: step time over every control tick, its ratio to planar RAVEN's median in the
-  same run, and the run's outcome.
+  ``hqp_talos`` on ProxQP and on DAQP-native (runs alternated): step time over every control
+  tick, its ratio to planar RAVEN's median in the same run, ProxQP / DAQP-native, and the
+  ProxQP run's outcome.
 
     python benchmarks/scaling.py [--quick]
 """
@@ -342,36 +343,47 @@ def status_text(entry: dict[str, Any]) -> str:
 
 
 def legged_case(name: str, repeats: int, progress: common.Progress) -> dict[str, Any]:
-    """HQP-ProxQP closed-loop run of a legged scenario: step time and outcome."""
-    from raven_wbc.legged import run_legged
+    """Closed-loop runs of a legged scenario with its HQP on ProxQP and on DAQP-native,
+    alternated run by run: step times, their ratio, and the ProxQP run's outcome."""
+    from raven_wbc.controllers.definition import ControllerDefinition
+    from raven_wbc.legged import LeggedScenario, run_legged
 
-    steps: list[float] = []
+    steps: dict[str, list[float]] = {"proxqp": [], "daqp-native": []}
     entry: dict[str, Any] = {"scenario": name}
-    for _ in range(repeats):
-        try:
-            run = run_legged(name)
-        except RavenError as exc:
-            progress.update(1, "error")
-            entry["error"] = f"{type(exc).__name__}: {exc}"
-            return entry
-        progress.update(1, name)
-        steps += list(run.log.meta.get("control_step_us", []))
-        s = run.summary
-        entry.update(
-            robot=run.robot.name,
-            controller=run.controller_name,
-            nv=run.robot.nv,
-            motors=len(run.robot.actuated_v),
-            outcome={
-                "liftoff_spread_s": s.liftoff_spread_s,
-                "max_com_deviation_m": s.max_com_deviation_m,
-                "max_friction_ratio": s.max_friction_ratio,
-                "torque_limit_excess_Nm": s.torque_limit_excess_Nm,
-                "relaxed_ticks": s.relaxed_ticks,
-                "slip_events": s.slip_events,
-            },
-        )
-    entry["step_us"] = common.stats(steps)
+    definition = ControllerDefinition.load(LeggedScenario.load(name).controller)
+    for k in range(repeats):
+        order = ("proxqp", "daqp-native") if k % 2 == 0 else ("daqp-native", "proxqp")
+        for backend in order:
+            try:
+                run = run_legged(name, dataclasses.replace(definition, backend=backend))
+            except RavenError as exc:
+                progress.update(1, "error")
+                entry.setdefault("error", f"{backend}: {type(exc).__name__}: {exc}")
+                continue
+            progress.update(1, f"{name} {backend}")
+            steps[backend] += list(run.log.meta.get("control_step_us", []))
+            if backend != "proxqp":
+                continue
+            s = run.summary
+            entry.update(
+                robot=run.robot.name,
+                controller=run.controller_name,
+                nv=run.robot.nv,
+                motors=len(run.robot.actuated_v),
+                outcome={
+                    "liftoff_spread_s": s.liftoff_spread_s,
+                    "max_com_deviation_m": s.max_com_deviation_m,
+                    "max_friction_ratio": s.max_friction_ratio,
+                    "torque_limit_excess_Nm": s.torque_limit_excess_Nm,
+                    "relaxed_ticks": s.relaxed_ticks,
+                    "slip_events": s.slip_events,
+                },
+            )
+    entry["step_us"] = common.stats(steps["proxqp"])
+    entry["step_us_daqp_native"] = common.stats(steps["daqp-native"])
+    entry["ratio_proxqp_to_daqp_native"] = common.ratio_stats(
+        entry["step_us"], entry["step_us_daqp_native"]
+    )
     return entry
 
 
@@ -387,7 +399,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         2 * len(LEVEL_TASKS) * level_passes
         + 2 * len(DOF_VARIANTS) * dof_passes
         + len(TAKEOFF_SCENARIOS) * takeoff_repeats
-        + len(LEGGED_SCENARIOS) * takeoff_repeats,
+        + 2 * len(LEGGED_SCENARIOS) * takeoff_repeats,
         "scaling",
     )
     with warnings.catch_warnings():
@@ -488,21 +500,26 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 ]
             )
     for o in others:
-        st = o.get("step_us", {})
-        rows.append(
-            [
-                o.get("robot", o["scenario"]),
-                o.get("nv"),
-                o.get("motors"),
-                None,
-                f"proxqp ({o['scenario']})",
-                st.get("min"),
-                st.get("median"),
-                st.get("p95"),
-                o.get("ratio_to_planar_median"),
-                o.get("error", "ok")[:60],
-            ]
-        )
+        for key, label in (("step_us", "proxqp"), ("step_us_daqp_native", "daqp-native")):
+            st = o.get(key, {})
+            status = o.get("error", "ok")[:60]
+            if key == "step_us_daqp_native" and "ratio_proxqp_to_daqp_native" in o:
+                ratio = o["ratio_proxqp_to_daqp_native"]["median"]
+                status = f"{status}; proxqp / daqp-native median {common.fmt(ratio)}"
+            rows.append(
+                [
+                    o.get("robot", o["scenario"]),
+                    o.get("nv"),
+                    o.get("motors"),
+                    None,
+                    f"{label} ({o['scenario']})",
+                    st.get("min"),
+                    st.get("median"),
+                    st.get("p95"),
+                    o.get("ratio_to_planar_median") if key == "step_us" else None,
+                    status,
+                ]
+            )
     print(
         common.format_table(
             [
