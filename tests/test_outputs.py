@@ -1,7 +1,6 @@
 """Output folders: checked before any work, locked against concurrent runs, written as a set
 (a folder always holds one complete run), and the CLI's one-line errors around them."""
 
-import json
 import os
 import subprocess
 import sys
@@ -284,4 +283,5 @@ def test_a_lazy_name_still_imports():
     with pytest.raises(AttributeError, match="no_such_name"):
         raven_wbc.no_such_name  # noqa: B018
     assert "load_raven" in dir(raven_wbc)
-    assert json.dumps(sorted(raven_wbc.__all__))  # every exported name is listed
+    for name in raven_wbc.__all__:  # every exported name resolves
+        assert getattr(raven_wbc, name) is not None, name
