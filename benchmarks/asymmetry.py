@@ -24,7 +24,7 @@ except ImportError:  # run as a script: benchmarks/ is on sys.path
     import common  # type: ignore[no-redef]
 
 from raven_wbc.exceptions import RavenError
-from raven_wbc.takeoff import run_takeoff
+from raven_wbc.experiments.run import run_takeoff
 
 CASES = (
     ("jumping_takeoff", "hqp"),

@@ -23,21 +23,22 @@ from typing import Any
 
 import numpy as np
 
-from raven_wbc.actuators import ActuatorModel
-from raven_wbc.contact import ContactState, contact_constraints, foot_force_summary
 from raven_wbc.controllers.base import ControlCommand, RobotState
 from raven_wbc.controllers.definition import ControllerDefinition
-from raven_wbc.dynamics import compute_terms, constrained_dynamics
+from raven_wbc.core.actuators import ActuatorModel
+from raven_wbc.core.contact import ContactState, contact_constraints, foot_force_summary
+from raven_wbc.core.dynamics import compute_terms, constrained_dynamics
+from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import RavenError
-from raven_wbc.forces import external_forces
+from raven_wbc.experiments.run import make_controller
 from raven_wbc.io import write_json_atomic
-from raven_wbc.model import RobotModel, load_raven
-from raven_wbc.params import RavenParams
+from raven_wbc.robots.raven.forces import force_parts
+from raven_wbc.robots.raven.model import load_raven
+from raven_wbc.robots.raven.params import RavenParams
+from raven_wbc.robots.raven.scenario import Scenario
+from raven_wbc.robots.raven.summary import TakeoffSummary, summarize
 from raven_wbc.sim import Simulator
 from raven_wbc.sim.log import SimLog
-from raven_wbc.sim.scenario import Scenario
-from raven_wbc.summary import TakeoffSummary, summarize
-from raven_wbc.takeoff import make_controller
 
 BENCH_DIR = Path(__file__).resolve().parent
 RESULTS_DIR = BENCH_DIR / "results"
@@ -552,7 +553,7 @@ class BenchRecorder:
         if command.qddot is None or command.forces is None:
             return out
         terms = compute_terms(robot, data, seen.q, seen.v)
-        ext = external_forces(robot, data, seen.q, float(ctrl.throttle(t)), aero=ctrl.aero)
+        ext = force_parts(robot, data, seen.q, float(ctrl.throttle(t)), aero=ctrl.aero)
         cons = contact_constraints(robot, data, seen.q, seen.v, contact, ctrl.mu)
         f = np.asarray(command.forces, dtype=float)
         if f.shape[0] != cons.size:  # contact changed under us: skip the force figures
@@ -602,7 +603,7 @@ class BenchRecorder:
         planned = plan(t, seen) if plan is not None else None
         contact = planned if planned is not None else seen.contact
         terms = compute_terms(robot, data, seen.q, seen.v)
-        ext = external_forces(robot, data, seen.q, float(ctrl.throttle(t)), aero=ctrl.aero)
+        ext = force_parts(robot, data, seen.q, float(ctrl.throttle(t)), aero=ctrl.aero)
         cons = contact_constraints(robot, data, seen.q, seen.v, contact)
         z_rows = [j for j, k in enumerate(cons.kinds) if k.axis == "z"]
         if not z_rows:

@@ -32,8 +32,8 @@ except ImportError:  # run as a script: benchmarks/ is on sys.path
     import common  # type: ignore[no-redef]
 
 from raven_wbc.controllers.definition import build_task
-from raven_wbc.references import TakeoffReference
-from raven_wbc.sim.scenario import Scenario
+from raven_wbc.robots.raven.scenario import Scenario
+from raven_wbc.robots.raven.takeoff import TakeoffReference
 
 CONTROLLERS = (
     "nullspace_printed",

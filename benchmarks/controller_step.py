@@ -32,7 +32,7 @@ try:
 except ImportError:  # run as a script: benchmarks/ is on sys.path
     import common  # type: ignore[no-redef]
 
-from raven_wbc.sim.scenario import Scenario
+from raven_wbc.robots.raven.scenario import Scenario
 
 CONTROLLERS = (
     "hqp_proxqp",

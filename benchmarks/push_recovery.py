@@ -19,7 +19,7 @@ try:
 except ImportError:  # run as a script: benchmarks/ is on sys.path
     import common  # type: ignore[no-redef]
 
-from raven_wbc.legged import LeggedScenario, run_legged
+from raven_wbc.experiments.legged import LeggedScenario, run_legged
 from raven_wbc.sim.simulator import ExternalPush
 
 FORCES = (40.0, 60.0, 80.0, 100.0, 120.0, 150.0)

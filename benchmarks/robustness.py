@@ -45,11 +45,11 @@ except ImportError:  # run as a script: benchmarks/ is on sys.path
 
 import pinocchio as pin  # noqa: E402
 
-from raven_wbc.forces import thrust_force  # noqa: E402
-from raven_wbc.model import load_raven  # noqa: E402
-from raven_wbc.params import RavenParams  # noqa: E402
-from raven_wbc.push_bound import push_friction_bound  # noqa: E402
-from raven_wbc.sim.scenario import Scenario  # noqa: E402
+from raven_wbc.robots.raven.forces import thrust_force  # noqa: E402
+from raven_wbc.robots.raven.model import load_raven  # noqa: E402
+from raven_wbc.robots.raven.params import RavenParams  # noqa: E402
+from raven_wbc.robots.raven.push_bound import push_friction_bound  # noqa: E402
+from raven_wbc.robots.raven.scenario import Scenario  # noqa: E402
 
 CONTROLLERS = ("hqp_proxqp", "nullspace")
 SPEED_TOL = 0.05
@@ -159,9 +159,9 @@ def run_case(job: tuple[str, dict[str, Any], str, bool]) -> dict[str, Any]:
 def reachability(scenario: Scenario, params: RavenParams, case: dict[str, Any]) -> dict[str, Any]:
     """Whether the commanded speed along the commanded direction is within physical reach.
 
-    The point-mass bound of :func:`raven_wbc.push_bound.push_friction_bound` on the simulated
-    robot (its mass and CoM) with this case's thrust: if the least friction ratio a push needs
-    exceeds the case's mu, no controller can succeed.
+    The point-mass bound of :func:`raven_wbc.robots.raven.push_bound.push_friction_bound` on
+    the simulated robot (its mass and CoM) with this case's thrust: if the least friction ratio
+    a push needs exceeds the case's mu, no controller can succeed.
     """
     robot = load_raven(scenario.model, params)
     q0, _, _ = scenario.initial_state(robot)
@@ -321,7 +321,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     print(
         f"\n{len(unreachable)} of {n_runs} cases are out of physical reach along the commanded "
         "direction: the least friction ratio a point-mass push over the whole leg stroke needs "
-        "exceeds the ground's mu (raven_wbc.push_bound):"
+        "exceeds the ground's mu (raven_wbc.robots.raven.push_bound):"
     )
     for r in unreachable:
         print(

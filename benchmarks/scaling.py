@@ -33,14 +33,15 @@ try:
 except ImportError:  # run as a script: benchmarks/ is on sys.path
     import common  # type: ignore[no-redef]
 
-from raven_wbc.contact import initial_contact, max_constraint_rows
 from raven_wbc.controllers.base import RobotState
 from raven_wbc.controllers.definition import ControllerDefinition, build_controller
+from raven_wbc.core.contact import initial_contact, max_constraint_rows
+from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import RavenError
-from raven_wbc.model import RobotModel, load_raven
+from raven_wbc.experiments.run import make_controller
+from raven_wbc.robots.raven.model import load_raven
+from raven_wbc.robots.raven.scenario import Scenario
 from raven_wbc.sim import SimSettings, Simulator
-from raven_wbc.sim.scenario import Scenario
-from raven_wbc.takeoff import make_controller
 from raven_wbc.tasks.base import constant_reference
 
 LEVEL_TASKS = (
@@ -346,7 +347,7 @@ def legged_case(name: str, repeats: int, progress: common.Progress) -> dict[str,
     """Closed-loop runs of a legged scenario with its HQP on ProxQP and on DAQP-native,
     alternated run by run: step times, their ratio, and the ProxQP run's outcome."""
     from raven_wbc.controllers.definition import ControllerDefinition
-    from raven_wbc.legged import LeggedScenario, run_legged
+    from raven_wbc.experiments.legged import LeggedScenario, run_legged
 
     steps: dict[str, list[float]] = {"proxqp": [], "daqp-native": []}
     entry: dict[str, Any] = {"scenario": name}

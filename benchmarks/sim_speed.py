@@ -4,13 +4,13 @@ Two 1 s cases at the default integration settings (``SimSettings()``: dt, 1 ms c
 period, aerodynamics on):
 
 * ``passive_drop``: the shipped scenario (dropped from 0.3 m, FLIGHT) with its ``hold``
-  controller, built exactly as :func:`raven_wbc.takeoff.run_takeoff` builds it;
+  controller, built exactly as :func:`raven_wbc.experiments.run.run_takeoff` builds it;
 * ``open_loop_push``: standing at the paper's pose (FLAT), a JointHold (kp 5 N m/rad,
   kd 0.1 N m s/rad, static feed-forward) pulls the ankle towards its initial flexion
   - 0.6 rad (extension); no thrust. The robot pushes off, takes off at about 1 m/s, flies
   and lands again, so the second exercises stance, release, flight and touchdown;
 * ``hqp_takeoff``: the shipped jumping take-off in closed loop with its HQP (``hqp``), built
-  as :func:`raven_wbc.takeoff.run_takeoff` builds it, run for the whole duration (push,
+  as :func:`raven_wbc.experiments.run.run_takeoff` builds it, run for the whole duration (push,
   release, flight), its controller's cost included.
 
 Only ``Simulator.run`` is timed (the controller's own cost is inside it; building the
@@ -44,14 +44,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import format_table, jsonable, machine_info, now_iso  # noqa: E402
 
-from raven_wbc import initial_contact, load_raven  # noqa: E402
+from raven_wbc import initial_contact  # noqa: E402
 from raven_wbc.controllers import JointHold  # noqa: E402
-from raven_wbc.dynamics import static_torques  # noqa: E402
-from raven_wbc.forces import spring_torques  # noqa: E402
+from raven_wbc.core.dynamics import static_torques  # noqa: E402
+from raven_wbc.experiments.run import make_controller  # noqa: E402
 from raven_wbc.io import write_json_atomic  # noqa: E402
+from raven_wbc.robots.raven.forces import spring_torques  # noqa: E402
+from raven_wbc.robots.raven.model import load_raven  # noqa: E402
+from raven_wbc.robots.raven.scenario import Scenario  # noqa: E402
 from raven_wbc.sim import SimSettings, Simulator  # noqa: E402
-from raven_wbc.sim.scenario import Scenario  # noqa: E402
-from raven_wbc.takeoff import make_controller  # noqa: E402
 
 RESULT = Path(__file__).resolve().parent / "results" / "sim_speed.json"
 PUSH = {"kp": 5.0, "kd": 0.1, "ankle_offset_rad": -0.6}

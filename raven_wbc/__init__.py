@@ -1,4 +1,9 @@
-"""raven_wbc: whole-body control research on RAVEN, a bird-inspired jumping drone.
+"""raven_wbc: whole-body control of legged robots that jump into flight.
+
+A robot (:mod:`raven_wbc.robots`: the shipped bird-inspired drone, example-robot-data robots,
+any Pinocchio model with named feet), a behaviour (:mod:`raven_wbc.references`), a controller
+(:mod:`raven_wbc.controllers`: a strict-priority HQP, the null-space cascade) and the
+simulator (:mod:`raven_wbc.sim`), joined by one run (:func:`raven_wbc.experiments.run`).
 
 The names below are imported on first use (PEP 562): ``import raven_wbc`` and the
 ``raven-wbc`` command start without loading Pinocchio, so that Ctrl-C or a bad argument is
@@ -25,8 +30,8 @@ from raven_wbc.exceptions import (
 )
 
 if TYPE_CHECKING:
-    from raven_wbc.actuators import ActuatorModel, TorqueBounds
-    from raven_wbc.contact import (
+    from raven_wbc.core.actuators import ActuatorModel, TorqueBounds
+    from raven_wbc.core.contact import (
         ContactConstraints,
         ContactState,
         Element,
@@ -35,7 +40,7 @@ if TYPE_CHECKING:
         contact_constraints,
         initial_contact,
     )
-    from raven_wbc.dynamics import (
+    from raven_wbc.core.dynamics import (
         ConstrainedDynamics,
         DynamicsTerms,
         compute_terms,
@@ -43,40 +48,36 @@ if TYPE_CHECKING:
         impact_map,
         unilateral_dynamics,
     )
-    from raven_wbc.feet import Foot, JointStop, RavenFoot
-    from raven_wbc.forces import ExternalForces, external_forces, spring_torques
-    from raven_wbc.model import RavenModel, RobotModel, load_raven
-    from raven_wbc.params import RavenParams, parameter_table
+    from raven_wbc.core.feet import Foot, JointStop
+    from raven_wbc.core.forces import ExternalForceModel, ExternalForces
+    from raven_wbc.core.model import RobotModel
+    from raven_wbc.robots.legged import ContactPoint, legged_robot
 
 __version__ = "0.1.0"
 
 _LAZY = {
-    "ActuatorModel": "raven_wbc.actuators",
-    "ConstrainedDynamics": "raven_wbc.dynamics",
-    "ContactConstraints": "raven_wbc.contact",
-    "ContactState": "raven_wbc.contact",
-    "DynamicsTerms": "raven_wbc.dynamics",
-    "Element": "raven_wbc.contact",
-    "ExternalForces": "raven_wbc.forces",
-    "Foot": "raven_wbc.feet",
-    "FootContact": "raven_wbc.contact",
-    "JointStop": "raven_wbc.feet",
-    "Phase": "raven_wbc.contact",
-    "RavenFoot": "raven_wbc.feet",
-    "RavenModel": "raven_wbc.model",
-    "RavenParams": "raven_wbc.params",
-    "RobotModel": "raven_wbc.model",
-    "TorqueBounds": "raven_wbc.actuators",
-    "compute_terms": "raven_wbc.dynamics",
-    "constrained_dynamics": "raven_wbc.dynamics",
-    "contact_constraints": "raven_wbc.contact",
-    "external_forces": "raven_wbc.forces",
-    "impact_map": "raven_wbc.dynamics",
-    "initial_contact": "raven_wbc.contact",
-    "load_raven": "raven_wbc.model",
-    "parameter_table": "raven_wbc.params",
-    "spring_torques": "raven_wbc.forces",
-    "unilateral_dynamics": "raven_wbc.dynamics",
+    "ActuatorModel": "raven_wbc.core.actuators",
+    "ConstrainedDynamics": "raven_wbc.core.dynamics",
+    "ContactConstraints": "raven_wbc.core.contact",
+    "ContactPoint": "raven_wbc.robots.legged",
+    "ContactState": "raven_wbc.core.contact",
+    "DynamicsTerms": "raven_wbc.core.dynamics",
+    "Element": "raven_wbc.core.contact",
+    "ExternalForceModel": "raven_wbc.core.forces",
+    "ExternalForces": "raven_wbc.core.forces",
+    "Foot": "raven_wbc.core.feet",
+    "FootContact": "raven_wbc.core.contact",
+    "JointStop": "raven_wbc.core.feet",
+    "Phase": "raven_wbc.core.contact",
+    "RobotModel": "raven_wbc.core.model",
+    "TorqueBounds": "raven_wbc.core.actuators",
+    "compute_terms": "raven_wbc.core.dynamics",
+    "constrained_dynamics": "raven_wbc.core.dynamics",
+    "contact_constraints": "raven_wbc.core.contact",
+    "impact_map": "raven_wbc.core.dynamics",
+    "initial_contact": "raven_wbc.core.contact",
+    "legged_robot": "raven_wbc.robots.legged",
+    "unilateral_dynamics": "raven_wbc.core.dynamics",
 }
 
 
@@ -84,7 +85,7 @@ def __getattr__(name: str) -> Any:
     module = _LAZY.get(name)
     if module is not None:
         return getattr(importlib.import_module(module), name)
-    try:  # a submodule, e.g. raven_wbc.model after a bare ``import raven_wbc``
+    try:  # a submodule, e.g. raven_wbc.core after a bare ``import raven_wbc``
         return importlib.import_module(f"raven_wbc.{name}")
     except ModuleNotFoundError as exc:
         if exc.name != f"raven_wbc.{name}":
@@ -101,10 +102,12 @@ __all__ = [
     "ConfigError",
     "ConstrainedDynamics",
     "ContactConstraints",
+    "ContactPoint",
     "ContactState",
     "DynamicsError",
     "DynamicsTerms",
     "Element",
+    "ExternalForceModel",
     "ExternalForces",
     "Foot",
     "FootContact",
@@ -116,9 +119,6 @@ __all__ = [
     "Phase",
     "QPError",
     "RavenError",
-    "RavenFoot",
-    "RavenModel",
-    "RavenParams",
     "RobotModel",
     "SimulationError",
     "StateError",
@@ -128,11 +128,8 @@ __all__ = [
     "compute_terms",
     "constrained_dynamics",
     "contact_constraints",
-    "external_forces",
     "impact_map",
     "initial_contact",
-    "load_raven",
-    "parameter_table",
-    "spring_torques",
+    "legged_robot",
     "unilateral_dynamics",
 ]

@@ -1,7 +1,7 @@
-"""The ``raven-wbc`` command: a thin layer over :mod:`raven_wbc.takeoff`.
+"""The ``raven-wbc`` command: a thin layer over :mod:`raven_wbc.experiments.run`.
 
 Subcommands: ``takeoff``, ``poses``, ``compare``, ``demo``, ``info`` (RAVEN) and ``legged``
-(example-robot-data robots, :mod:`raven_wbc.legged`).
+(example-robot-data robots, :mod:`raven_wbc.experiments.legged`).
 
 Errors: every argument is checked before any simulation (the output folder is a writable
 folder and is locked against a concurrent run, ``--at`` instants are known names or finite
@@ -91,7 +91,7 @@ def print_summary(summary: dict, stream=None) -> None:  # noqa: ANN001
 
 
 def _run(scenario: str, controller: str | None, quiet: bool):  # noqa: ANN202
-    from raven_wbc.takeoff import run_takeoff
+    from raven_wbc.experiments.run import run_takeoff
 
     return run_takeoff(scenario, controller, progress=not quiet)
 
@@ -107,7 +107,7 @@ def _out_folder(args: argparse.Namespace, default: str) -> Path:
 
 
 def _load_scenario(name: str):  # noqa: ANN202
-    from raven_wbc.sim.scenario import Scenario
+    from raven_wbc.robots.raven.scenario import Scenario
 
     return Scenario.load(name)
 
@@ -121,7 +121,7 @@ def _check_controller(name: str | None) -> None:
 
 def cmd_takeoff(args: argparse.Namespace) -> int:
     """Simulate, print the summary, write the outputs."""
-    from raven_wbc.takeoff import write_outputs
+    from raven_wbc.experiments.run import write_outputs
 
     sc = _load_scenario(args.scenario)
     _check_controller(args.controller)
@@ -167,8 +167,8 @@ def cmd_poses(args: argparse.Namespace) -> int:
     """Meshcat pages of chosen instants and an animation of the run."""
     import numpy as np
 
+    from raven_wbc.experiments.run import key_instants
     from raven_wbc.io import output_folder
-    from raven_wbc.takeoff import key_instants
     from raven_wbc.viz import animation_html, pose_html
 
     sc = _load_scenario(args.scenario)
@@ -212,7 +212,7 @@ def _names(text: str, what: str) -> list[str]:
 def cmd_compare(args: argparse.Namespace) -> int:
     """Run scenarios x controllers and tabulate them."""
     from raven_wbc.io import output_folder, write_json_atomic
-    from raven_wbc.plots import plot_compare
+    from raven_wbc.robots.raven.plots import plot_compare
 
     scenarios = _names(args.scenarios, "scenarios")
     controllers = _names(args.controllers, "controllers")
@@ -251,7 +251,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """The jumping take-off with the HQP and with the paper's null-space cascade."""
-    from raven_wbc.takeoff import write_outputs
+    from raven_wbc.experiments.run import write_outputs
 
     base = Path(args.out)
     outs = {}
@@ -274,9 +274,9 @@ def cmd_info(args: argparse.Namespace) -> int:
     import numpy as np
     import pinocchio as pin
 
-    from raven_wbc import load_raven
-    from raven_wbc.dynamics import compute_terms
-    from raven_wbc.params import parameter_table
+    from raven_wbc.core.dynamics import compute_terms
+    from raven_wbc.robots.raven.model import load_raven
+    from raven_wbc.robots.raven.params import parameter_table
 
     robot = load_raven(args.model)
     data = robot.model.createData()
@@ -316,7 +316,7 @@ LEGGED_ROWS = (
 
 def cmd_legged(args: argparse.Namespace) -> int:
     """Simulate a legged-robot scenario, print its summary, write its outputs."""
-    from raven_wbc.legged import LeggedScenario, run_legged, write_legged_outputs
+    from raven_wbc.experiments.legged import LeggedScenario, run_legged, write_legged_outputs
 
     sc = LeggedScenario.load(args.scenario)
     _check_controller(args.controller)

@@ -1,20 +1,21 @@
-"""Meshcat pages of RAVEN, or of any Pinocchio model: chosen poses and animated runs.
+"""Meshcat pages of a robot, or of any Pinocchio model: chosen poses and animated runs.
 
 Every page is one self-contained HTML file (meshcat's viewer and the scene inlined, about
 1 MB) that opens offline in any browser with WebGL.
 
 * :func:`pose_html` / :func:`scene_html`: several instants of a run in one static scene, side
   by side in a row along world +x (each copy labelled), seen from the robot's right side.
-  The row runs along x, not y, because RAVEN's wingspan (1 m) is twice its length: copies
-  spaced along y would overlap wing to wing, and a side view would hide the legs of one
-  copy behind another.
+  The row runs along x, not y: a winged robot's span is often larger than its length, so
+  copies spaced along y would overlap wing to wing, and a side view would hide the legs of
+  one copy behind another.
 * :func:`animation_html` / :func:`scene_animation_html`: one copy of the robot driven by a
   ``meshcat.animation.Animation`` (decimated to ``fps``) that plays when the page opens; the
   "Animations" panel replays, pauses and scrubs it.
 
-RAVEN is always drawn with the 3D model's visual geometry (the URDF's boxes and cylinders and
-its material colours); a planar configuration is mapped to the symmetric 3D one with
-:meth:`raven_wbc.model.RobotModel.to_3d`.
+A robot is drawn with the model and geometry of its
+:meth:`~raven_wbc.core.model.RobotModel.visual_geometry`, each configuration mapped by
+:meth:`~raven_wbc.core.model.RobotModel.drawn_configuration` (a planar model is drawn with
+its 3D twin).
 
 meshcat's static export needs a live ``meshcat.Visualizer`` (it starts a zmq server process on
 127.0.0.1); each call here starts its own and always stops it before returning.
@@ -41,15 +42,14 @@ import meshcat.geometry as mg
 import numpy as np
 import pinocchio as pin
 
+from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import ModelError, RavenError, StateError, UnknownNameError
 from raven_wbc.io import write_text_atomic
-from raven_wbc.model import RavenModel, RobotModel
 
 __all__ = [
     "LAYOUTS",
     "animation_html",
     "pose_html",
-    "raven_visual_model",
     "visual_model",
     "scene_animation_html",
     "scene_html",
@@ -97,59 +97,19 @@ class _Part:
     local: np.ndarray  # 4x4, in the geometry object's frame (includes meshScale)
 
 
-# ---------------------------------------------------------------------------------- RAVEN
-
-
 def visual_model(robot: RobotModel) -> tuple[pin.Model, pin.GeometryModel]:
-    """The model and visual geometry that draw ``robot``.
-
-    RAVEN: :func:`raven_visual_model`. Any other robot: its own model and the
-    ``visual_model`` it was loaded with (example-robot-data meshes).
+    """The model and visual geometry that draw ``robot`` (:meth:`RobotModel.visual_geometry`).
 
     Raises:
         ModelError: the robot has no visual geometry.
     """
-    if isinstance(robot, RavenModel):
-        return raven_visual_model(robot)
-    if robot.visual_model is None:
-        raise ModelError(f"robot {robot.name!r} has no visual model to draw")
-    return robot.model, robot.visual_model
-
-
-def raven_visual_model(robot: RavenModel) -> tuple[pin.Model, pin.GeometryModel]:
-    """Build the 3D model of RAVEN and its visual geometry, used to draw either kind of robot.
-
-    Args:
-        robot: a RAVEN model from :func:`raven_wbc.load_raven` (``planar`` or ``3d``).
-
-    Returns:
-        ``(model3d, visual_model)``: the free-flyer model built from ``robot.urdf_text`` and
-        the URDF's visual geometry attached to it.
-
-    Raises:
-        ModelError: the URDF cannot be parsed into a model or its visual geometry.
-
-    """
-    if robot.kind == "3d":
-        model3d = robot.model
-    else:
-        try:
-            model3d = pin.buildModelFromXML(robot.urdf_text, pin.JointModelFreeFlyer())
-        except Exception as exc:  # Pinocchio raises plain RuntimeError / ValueError
-            raise ModelError(f"cannot build the 3D model from the URDF: {exc}") from exc
-    try:
-        visual = pin.buildGeomFromUrdfString(model3d, robot.urdf_text, pin.GeometryType.VISUAL)
-    except Exception as exc:
-        raise ModelError(f"cannot read the URDF's visual geometry: {exc}") from exc
-    return model3d, visual
+    return robot.visual_geometry()
 
 
 def _drawn_q(robot: RobotModel, q: np.ndarray, name: str) -> np.ndarray:
-    """Validate one configuration and return the one that draws it (RAVEN planar: in 3D)."""
+    """Validate one configuration and return the one that draws it."""
     q = robot.check_configuration(q, name=name, limits=False)
-    if isinstance(robot, RavenModel) and robot.kind == "planar":
-        return np.asarray(robot.to_3d(q)[0], dtype=float)
-    return q
+    return np.asarray(robot.drawn_configuration(q), dtype=float)
 
 
 def pose_html(
@@ -160,16 +120,16 @@ def pose_html(
     layout: str = "one_page",
     title: str | None = None,
 ) -> Path:
-    """Write a static meshcat page showing RAVEN at chosen instants.
+    """Write a static meshcat page showing a robot at chosen instants.
 
     Args:
-        robot: a RAVEN model (``planar`` or ``3d``); it is drawn with the 3D visual geometry.
+        robot: the robot (drawn with its :meth:`~RobotModel.visual_geometry`).
         configurations: the instants: a mapping label -> q (labels are drawn above each copy),
             or a sequence of q (labelled ``#0``, ``#1``...). Each q has ``robot.nq`` entries.
         path: the HTML file to write (written atomically; parent folders are created).
         layout: ``"one_page"`` (side by side along +x, each copy moved so it stands at its own
             slot) or ``"overlay"`` (every copy where its configuration puts it).
-        title: the page title; default ``"RAVEN poses"``.
+        title: the page title; default ``"<robot name> poses"``.
 
     Returns:
         ``path`` as a :class:`~pathlib.Path`.
@@ -191,7 +151,7 @@ def pose_html(
         dict(zip(labels, qs3, strict=True)),
         path,
         layout=layout,
-        title=title or "RAVEN poses",
+        title=title or f"{robot.name} poses",
     )
 
 
@@ -204,16 +164,16 @@ def animation_html(
     fps: float = 50.0,
     title: str | None = None,
 ) -> Path:
-    """Write a meshcat page with an animation of a RAVEN run that plays offline.
+    """Write a meshcat page with an animation of a run that plays offline.
 
     Args:
-        robot: a RAVEN model (``planar`` or ``3d``); it is drawn with the 3D visual geometry.
+        robot: the robot (drawn with its :meth:`~RobotModel.visual_geometry`).
         times: sample times, shape ``(N,)``, non-decreasing (s).
         configurations: the configurations at ``times``, shape ``(N, robot.nq)``.
         path: the HTML file to write (written atomically; parent folders are created).
         fps: frame rate of the animation (frames/s); the run is decimated to it by taking, at
             each frame time, the latest sample at or before it. Playback is in real time.
-        title: the page title; default ``"RAVEN run"``.
+        title: the page title; default ``"<robot name> run"``.
 
     Returns:
         ``path`` as a :class:`~pathlib.Path`.
@@ -230,7 +190,7 @@ def animation_html(
     # Already decimated: hand over one sample per frame, on the frame grid.
     frame_times = times[0] + np.arange(len(picks)) / fps
     return scene_animation_html(
-        model3d, visual, frame_times, qs3, path, fps=fps, title=title or "RAVEN run"
+        model3d, visual, frame_times, qs3, path, fps=fps, title=title or f"{robot.name} run"
     )
 
 

@@ -12,8 +12,8 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-import raven_wbc
-from raven_wbc.model import RobotModel
+from raven_wbc.core.model import RobotModel
+from raven_wbc.robots.raven.model import load_raven
 
 SEED = 20240611
 
@@ -22,12 +22,12 @@ RandomState = Callable[..., tuple[np.ndarray, np.ndarray]]
 
 @pytest.fixture(scope="session")
 def planar() -> RobotModel:
-    return raven_wbc.load_raven("planar")
+    return load_raven("planar")
 
 
 @pytest.fixture(scope="session")
 def robot3d() -> RobotModel:
-    return raven_wbc.load_raven("3d")
+    return load_raven("3d")
 
 
 @pytest.fixture(params=["planar", "3d"])

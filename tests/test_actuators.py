@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import raven_wbc as rw
-from raven_wbc.actuators import ActuatorModel
+from raven_wbc.core.actuators import ActuatorModel
 
 DEG = math.pi / 180.0
 NO_LOAD_JOINT_SPEED = 99_900.0 / 19.13 * DEG  # paper: motor 99,900 deg/s, gear ratio 19.13

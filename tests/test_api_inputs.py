@@ -8,16 +8,17 @@ import numpy as np
 import pytest
 
 import raven_wbc as rw
-from raven_wbc.contact import contact_constraints, initial_contact
-from raven_wbc.dynamics import compute_terms, constrained_dynamics, impact_map
+from raven_wbc.core.contact import contact_constraints, initial_contact
+from raven_wbc.core.dynamics import compute_terms, constrained_dynamics, impact_map
 from raven_wbc.exceptions import ConfigError, SimulationError, StateError
-from raven_wbc.params import ActuatorParams, BodyParams, LegParams, RavenParams
+from raven_wbc.robots.raven.model import load_raven
+from raven_wbc.robots.raven.params import ActuatorParams, BodyParams, LegParams, RavenParams
 from raven_wbc.sim import SimSettings, Simulator
 
 
 @pytest.fixture(scope="module")
 def planar():
-    return rw.load_raven("planar")
+    return load_raven("planar")
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +51,7 @@ def test_compute_terms_refuses_bad_states(planar, q_edit, v_edit, name, message)
 
 
 def test_compute_terms_refuses_another_models_data(planar):
-    other = rw.load_raven("3d").model.createData()
+    other = load_raven("3d").model.createData()
     with pytest.raises(StateError, match="another model.*createData"):
         compute_terms(planar, other, planar.q0, np.zeros(planar.nv))
 
@@ -121,9 +122,9 @@ def test_the_default_parameters_pass_their_own_checks():
 
 def test_legged_robot_refuses_what_is_not_a_model_or_a_feet_mapping():
     from raven_wbc.exceptions import ModelError
-    from raven_wbc.robots import legged_robot
+    from raven_wbc.robots.legged import legged_robot
 
-    model = rw.load_raven("3d").model
+    model = load_raven("3d").model
     with pytest.raises(ModelError, match="pinocchio.Model, got str"):
         legged_robot("solo", {"fl": ["toe_tip_left"]}, name="x")
     with pytest.raises(ModelError, match="feet must map foot names"):

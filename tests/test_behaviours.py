@@ -1,4 +1,4 @@
-"""Legged references (raven_wbc.behaviours): balance and the vertical-jump state machine.
+"""Legged references (raven_wbc.references.balance): balance and the vertical-jump state machine.
 
 The jump's phases are driven here by synthetic robot states (no simulation): a standing
 solo12, the same robot moving straight up, lifted, in the air, landed elsewhere.
@@ -12,18 +12,18 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from raven_wbc.behaviours import (
+from raven_wbc.controllers.base import RobotState
+from raven_wbc.core.contact import ContactState, FootContact, initial_contact
+from raven_wbc.core.model import RobotModel
+from raven_wbc.exceptions import ConfigError, RavenError
+from raven_wbc.references.balance import (
     JUMP_PHASES,
     LEGGED_TASKS,
     BalanceReference,
     JumpSpec,
     VerticalJumpReference,
 )
-from raven_wbc.contact import ContactState, FootContact, initial_contact
-from raven_wbc.controllers.base import RobotState
-from raven_wbc.exceptions import ConfigError, RavenError
-from raven_wbc.model import RobotModel
-from raven_wbc.robots import load_robot
+from raven_wbc.robots.erd import load_robot
 
 SPEC = JumpSpec(stand=0.1, speed=0.6, push_height=0.05)
 

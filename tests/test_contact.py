@@ -11,7 +11,7 @@ import pinocchio as pin
 import pytest
 
 import raven_wbc as rw
-from raven_wbc.contact import (
+from raven_wbc.core.contact import (
     Element,
     FootContact,
     Phase,

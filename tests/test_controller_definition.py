@@ -11,10 +11,8 @@ import copy
 import numpy as np
 import pytest
 
-import raven_wbc
 import raven_wbc as rw
 from raven_wbc.config import read_toml
-from raven_wbc.contact import initial_contact
 from raven_wbc.controllers.base import RobotState
 from raven_wbc.controllers.definition import (
     KINDS,
@@ -25,9 +23,11 @@ from raven_wbc.controllers.definition import (
 from raven_wbc.controllers.hold import JointHold
 from raven_wbc.controllers.hqp import BACKENDS, HQPController
 from raven_wbc.controllers.nullspace import RECURSIONS, NullSpaceController
+from raven_wbc.core.contact import initial_contact
 from raven_wbc.exceptions import ConfigError, RavenError, UnknownNameError
-from raven_wbc.references import TakeoffReference, TakeoffSpec
 from raven_wbc.resources import shipped_file, shipped_names
+from raven_wbc.robots.raven.model import load_raven
+from raven_wbc.robots.raven.takeoff import TakeoffReference, TakeoffSpec
 from raven_wbc.tasks import AngularMomentumTask, ComTask, FramePositionTask, PitchTask, PostureTask
 
 TASK_CLASSES = {
@@ -43,7 +43,7 @@ SHIPPED = shipped_names("controllers")
 
 @pytest.fixture(scope="module")
 def robot():
-    return raven_wbc.load_raven("planar")
+    return load_raven("planar")
 
 
 def raw(name: str) -> dict:
@@ -81,14 +81,14 @@ LEGGED = {"hqp_legged": "solo12", "hqp_talos": "talos_legs"}
 
 
 def build_legged(definition, name):
-    from raven_wbc.behaviours import BalanceReference
-    from raven_wbc.robots import load_robot
+    from raven_wbc.references.balance import BalanceReference
+    from raven_wbc.robots.erd import load_robot
 
     legged = load_robot(name, visuals=False)
     phase = "TIP" if len(legged.feet[0].points) == 1 else "FLAT"
     contact = initial_contact(legged, legged.q0, phase)
     reference = BalanceReference(legged, legged.q0)
-    ctl = build_controller(definition, legged, reference, aero=False)
+    ctl = build_controller(definition, legged, reference)
     return legged, ctl, contact
 
 
@@ -355,9 +355,9 @@ def test_a_hold_controller_with_a_task_stack_is_refused():
 def test_references_share_one_interface(robot):
     """Every shipped reference is a Reference (reset, contact_plan, phase); a plain function
     is wrapped; anything else is refused when the controller is built."""
-    from raven_wbc.behaviours import BalanceReference
-    from raven_wbc.controllers.base import FunctionReference, Reference, as_reference
-    from raven_wbc.references import TakeoffReference, TakeoffSpec
+    from raven_wbc.references.balance import BalanceReference
+    from raven_wbc.references.base import FunctionReference, Reference, as_reference
+    from raven_wbc.robots.raven.takeoff import TakeoffReference, TakeoffSpec
 
     assert isinstance(TakeoffReference(robot, TakeoffSpec(), robot.q0), Reference)
     assert isinstance(BalanceReference(robot, robot.q0), Reference)

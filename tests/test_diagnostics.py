@@ -5,12 +5,12 @@ import math
 import numpy as np
 import pytest
 
-import raven_wbc as rw
 from raven_wbc.controllers import StepDiagnostics
 from raven_wbc.controllers.base import RobotState
 from raven_wbc.controllers.definition import ControllerDefinition
-from raven_wbc.sim.scenario import Scenario
-from raven_wbc.takeoff import make_controller
+from raven_wbc.experiments.run import make_controller
+from raven_wbc.robots.raven.model import load_raven
+from raven_wbc.robots.raven.scenario import Scenario
 
 
 @pytest.fixture(scope="module")
@@ -57,7 +57,7 @@ def test_the_record_reads_like_the_former_dict():
 
 
 def test_a_verified_hqp_fills_the_residuals():
-    robot = rw.load_raven("planar")
+    robot = load_raven("planar")
     sc = Scenario.load("jumping_takeoff")
     q0, v0, contact0 = sc.initial_state(robot)
     _, ctrl = make_controller(sc, robot, "hqp", q0, contact0, verify=True)

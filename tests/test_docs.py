@@ -2,14 +2,14 @@
 
 from pathlib import Path
 
-from raven_wbc.params import assumptions_document
+from raven_wbc.robots.raven.assumptions import assumptions_document
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_assumptions_document_is_current():
     text = (ROOT / "docs" / "ASSUMPTIONS.md").read_text()
-    assert text == assumptions_document(), "run: python -m raven_wbc.params"
+    assert text == assumptions_document(), "run: python -m raven_wbc.robots.raven.params"
 
 
 def test_readme_quick_start_is_two_commands():

@@ -12,8 +12,9 @@ import pinocchio as pin
 import pytest
 
 import raven_wbc as rw
-from raven_wbc.contact import Element, Phase
-from raven_wbc.dynamics import kinetic_energy, solve_kkt
+from raven_wbc.core.contact import Element, Phase
+from raven_wbc.core.dynamics import kinetic_energy, solve_kkt
+from raven_wbc.robots.raven.forces import force_parts, spring_torques
 
 N_STATES = 5
 WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -63,7 +64,7 @@ def row_values(robot, data_fk, q, state, kind):
 
 def random_generalized_force(robot, q, rng):
     tau = rng.uniform(-1.0, 1.0, len(robot.actuated_v))
-    return robot.selection.T @ tau + rw.spring_torques(robot, q)
+    return robot.selection.T @ tau + spring_torques(robot, q)
 
 
 # ---------------------------------------------------------------------- joint-space terms
@@ -244,7 +245,7 @@ def test_q0_flat_state_is_consistent_and_stays_put(robot, rng):
     state = rw.initial_contact(robot, q, "FLAT")
     v_raw = robot.velocity(q, *rng.normal(size=6))
     tau = rng.uniform(-1.0, 1.0, 2) / robot.leg_multiplicity
-    gen = robot.selection.T @ np.tile(tau, len(robot.feet)) + rw.spring_torques(robot, q)
+    gen = robot.selection.T @ np.tile(tau, len(robot.feet)) + spring_torques(robot, q)
     terms = rw.compute_terms(robot, data, q, v_raw)
     cons = rw.contact_constraints(robot, data, q, v_raw, state)
     np.testing.assert_allclose(cons.error, 0.0, atol=1e-9)
@@ -272,7 +273,7 @@ def test_nearly_symmetric_3d_double_stance_solves(robot3d, offset):
     data = robot.model.createData()
     terms = rw.compute_terms(robot, data, q, v)
     cons = rw.contact_constraints(robot, data, q, v, rw.initial_contact(robot, q, "FLAT"))
-    gen = rw.spring_torques(robot, q)
+    gen = spring_torques(robot, q)
     res = rw.constrained_dynamics(robot, terms, cons, gen)
     lhs = terms.mass_matrix @ res.acceleration + terms.bias
     assert np.abs(lhs - gen - cons.jacobian.T @ res.forces).max() < 1e-9
@@ -294,9 +295,9 @@ def test_flight_is_unconstrained_forward_dynamics(robot, random_state, rng):
 def test_planar_and_3d_constrained_dynamics_agree(planar, robot3d, rng):
     """Symmetric state: the 3D solution is the planar one, each 3D foot carrying half the force."""
     tau = rng.uniform(-1.0, 1.0, 2)  # planar (hip, ankle) torques = both legs' sum
-    gen_p = planar.selection.T @ tau + rw.spring_torques(planar, planar.q0)
+    gen_p = planar.selection.T @ tau + spring_torques(planar, planar.q0)
     q3 = robot3d.configuration(*planar.q0)
-    gen_3 = robot3d.selection.T @ np.concatenate([tau, tau]) / 2 + rw.spring_torques(robot3d, q3)
+    gen_3 = robot3d.selection.T @ np.concatenate([tau, tau]) / 2 + spring_torques(robot3d, q3)
     out = {}
     for robot, q, gen in ((planar, planar.q0, gen_p), (robot3d, q3, gen_3)):
         data = robot.model.createData()
@@ -327,7 +328,7 @@ def test_unilateral_dynamics_releases_pulling_elements(robot, rng):
     data = robot.model.createData()
     terms = rw.compute_terms(robot, data, q, v)
     tau = np.tile([0.0, 1.0], len(robot.feet))
-    gen = rw.spring_torques(robot, q) + robot.selection.T @ tau
+    gen = spring_torques(robot, q) + robot.selection.T @ tau
     state = rw.initial_contact(robot, q, "FLAT")
     res, final, released = rw.unilateral_dynamics(robot, data, q, v, terms, state, gen)
     assert released, "expected the joint point to be released"
@@ -438,7 +439,7 @@ def test_unilateral_dynamics_slides_outside_the_friction_cone(planar):
 
 def test_static_torques_known_answer(robot, rng):
     """With f_ext = g - S^T tau* - J^T f*, static_torques returns (tau*, f*) and no residual."""
-    from raven_wbc.dynamics import static_torques
+    from raven_wbc.core.dynamics import static_torques
 
     q = robot.q0
     state = rw.initial_contact(robot, q, "PIVOT")
@@ -458,11 +459,11 @@ def test_initial_pose_is_nearly_a_static_equilibrium(robot):
     """params.body.com_from_hip's x is derived so that q0 (with its 25 deg toe deflection held
     by the toe spring) is an equilibrium, rounded to 1 mm: the moment residual is then below
     m g x 0.5 mm. The feet carry the weight and push."""
-    from raven_wbc.dynamics import static_torques
+    from raven_wbc.core.dynamics import static_torques
 
     q = robot.q0
     state = rw.initial_contact(robot, q, "FLAT")
-    spring = rw.spring_torques(robot, q)
+    spring = spring_torques(robot, q)
     tau, f, residual = static_torques(robot, robot.model.createData(), q, state, spring)
     assert residual < 0.6 * 9.81 * 0.5e-3
     cons = static_problem(robot, q, state)[2]
@@ -473,7 +474,7 @@ def test_initial_pose_is_nearly_a_static_equilibrium(robot):
     data = robot.model.createData()
     pin.computeAllTerms(robot.model, data, q, np.zeros(robot.nv))
     pin.updateFramePlacements(robot.model, data)
-    thrust = rw.external_forces(robot, data, q, 0.9, aero=False).total
+    thrust = force_parts(robot, data, q, 0.9, aero=False).total
     _, f_thrust, residual_thrust = static_torques(robot, robot.model.createData(), q, state, thrust)
     assert residual_thrust > 0.05 or f_thrust[cons.normal_rows].min() < 0.0
 

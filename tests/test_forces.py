@@ -9,9 +9,9 @@ import pinocchio as pin
 import pytest
 
 import raven_wbc as rw
-from raven_wbc.forces import (
+from raven_wbc.robots.raven.forces import (
     aero_forces,
-    external_forces,
+    force_parts,
     lift_drag_coefficients,
     propeller_power,
     spring_energy,
@@ -19,6 +19,7 @@ from raven_wbc.forces import (
     thrust_force,
     thrust_magnitude,
 )
+from raven_wbc.robots.raven.model import load_raven
 
 DEG = math.pi / 180.0
 K_ANKLE = 3.207e-3 / DEG  # paper: 3.207 N mm/deg, in N m/rad
@@ -114,7 +115,7 @@ def test_spring_torque_is_minus_energy_gradient(robot, random_state):
 
 
 def test_thrust_magnitude():
-    robot = rw.load_raven("planar")
+    robot = load_raven("planar")
     assert thrust_magnitude(robot, 0.0) == 0.0
     assert thrust_magnitude(robot, 1.0) == pytest.approx(MAX_THRUST, rel=1e-12)
     assert thrust_magnitude(robot, 0.9) == pytest.approx(
@@ -238,12 +239,12 @@ def test_3d_aero_matches_planar_for_symmetric_motion(planar, robot3d, random_sta
 def test_external_forces_sum(robot, random_state):
     q, v = random_state(robot)
     data = kinematics(robot, q, v)
-    ext = external_forces(robot, data, q, 0.7)
+    ext = force_parts(robot, data, q, 0.7)
     np.testing.assert_allclose(ext.spring, spring_torques(robot, q))
     np.testing.assert_allclose(ext.thrust, thrust_force(robot, data, 0.7)[0])
     np.testing.assert_allclose(ext.aero, aero_forces(robot, data)[0])
     np.testing.assert_allclose(ext.total, ext.spring + ext.thrust + ext.aero, atol=1e-14)
-    off = external_forces(robot, data, q, 0.0, aero=False)
+    off = force_parts(robot, data, q, 0.0, aero=False)
     np.testing.assert_array_equal(off.thrust, 0.0)
     np.testing.assert_array_equal(off.aero, 0.0)
     np.testing.assert_allclose(off.total, spring_torques(robot, q))

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from raven_wbc.contact import PYRAMID_FACES, Element, RowKind, friction_pyramid
+from raven_wbc.core.contact import PYRAMID_FACES, Element, RowKind, friction_pyramid
 
 J, T = Element.JOINT_POINT, Element.TIP
 

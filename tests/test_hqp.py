@@ -29,9 +29,6 @@ import qpsolvers
 import scipy.linalg as sla
 from scipy.optimize import linprog
 
-import raven_wbc
-from raven_wbc.actuators import ActuatorModel
-from raven_wbc.contact import contact_constraints, foot_tangential_force, initial_contact
 from raven_wbc.controllers.base import RobotState
 from raven_wbc.controllers.hqp import (
     BACKENDS,
@@ -39,10 +36,12 @@ from raven_wbc.controllers.hqp import (
     Limits,
     WholeBodyProblem,
 )
-from raven_wbc.dynamics import compute_terms, constrained_dynamics
+from raven_wbc.core.actuators import ActuatorModel
+from raven_wbc.core.contact import contact_constraints, foot_tangential_force, initial_contact
+from raven_wbc.core.dynamics import compute_terms, constrained_dynamics
+from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import InfeasibleStackError, QPError, RavenError
-from raven_wbc.forces import external_forces
-from raven_wbc.model import RobotModel
+from raven_wbc.robots.raven.model import load_raven
 from raven_wbc.tasks import ComTask, PitchTask, PostureTask, constant_reference
 
 SEED = 31_337
@@ -68,7 +67,7 @@ MAX_ITER = 200
 
 @pytest.fixture(scope="module")
 def robot() -> RobotModel:
-    return raven_wbc.load_raven("planar")
+    return load_raven("planar")
 
 
 # ----------------------------------------------------------------------------- sampling
@@ -261,7 +260,7 @@ def cases(robot) -> list[Case]:
         for config in CONFIGS:
             ctl = controller(robot, refs, "qpsolvers:quadprog", config)
             terms = compute_terms(robot, ctl.data, q, v)
-            ext = external_forces(robot, ctl.data, q, 0.0, aero=ctl.aero)
+            ext = ctl.forces.compute(ctl.data, q, 0.0)
             problem = ctl.assemble(RobotState(q, v, contact), terms, ext.total, refs)
             problems[config] = problem
             margins[config] = feasibility_margin(problem)
@@ -309,7 +308,7 @@ def check_command(robot, case: Case, config: str, ctl: HQPController, cmd) -> di
     q, v = case.q, case.v
     data = robot.model.createData()
     terms = compute_terms(robot, data, q, v)
-    ext = external_forces(robot, data, q, 0.0, aero=ctl.aero).total
+    ext = ctl.forces.compute(data, q, 0.0).total
     cons = contact_constraints(robot, data, q, v, case.contact, friction)
     qdd, tau, f = cmd.qddot, cmd.tau, cmd.forces
     assert f.shape == (cons.size,)
@@ -752,7 +751,7 @@ def test_infeasible_stack_raises(robot, backend):
     for label_, q, v, contact, limits, refs in infeasible_cases(robot):
         ctl = relaxed_controller(robot, limits, refs, backend, "raise")
         terms = compute_terms(robot, ctl.data, q, v)
-        ext = external_forces(robot, ctl.data, q, 0.0, aero=ctl.aero)
+        ext = ctl.forces.compute(ctl.data, q, 0.0)
         assert (
             feasibility_margin(ctl.assemble(RobotState(q, v, contact), terms, ext.total, refs)) < 0
         ), label_
@@ -786,7 +785,7 @@ def test_infeasible_stack_relaxes(robot, backend):
         problem = ctl.assemble(
             RobotState(q, v, contact),
             terms,
-            external_forces(robot, ctl.data, q, 0.0, aero=ctl.aero).total,
+            ctl.forces.compute(ctl.data, q, 0.0).total,
             refs,
         )
         expected = independent_relaxation(problem)

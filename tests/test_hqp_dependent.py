@@ -15,15 +15,17 @@ import numpy as np
 import pytest
 
 import raven_wbc as rw
-from raven_wbc.behaviours import BalanceReference
 from raven_wbc.controllers.base import RobotState
 from raven_wbc.controllers.definition import ControllerDefinition, build_controller
-from raven_wbc.references import TakeoffReference, TakeoffSpec
+from raven_wbc.references.balance import BalanceReference
+from raven_wbc.robots.raven.forces import force_parts
+from raven_wbc.robots.raven.model import load_raven
+from raven_wbc.robots.raven.takeoff import TakeoffReference, TakeoffSpec
 
 
 @pytest.fixture(scope="module")
 def robot3d():
-    return rw.load_raven("3d")
+    return load_raven("3d")
 
 
 def test_hqp_forces_equal_the_simulators_with_dependent_rows(robot3d):
@@ -35,14 +37,14 @@ def test_hqp_forces_equal_the_simulators_with_dependent_rows(robot3d):
         robot3d,
         TakeoffReference(robot3d, spec, q),
         directions={"takeoff": spec.direction, "takeoff_normal": spec.normal},
-        aero=False,
+        forces=robot3d.external_force_model(aero=False),
     )
     cmd = ctl.compute(RobotState(q, v, contact), 0.0)
     data = robot3d.model.createData()
     terms = rw.compute_terms(robot3d, data, q, v)
     cons = rw.contact_constraints(robot3d, data, q, v, contact)
     assert np.linalg.matrix_rank(cons.jacobian) < cons.size  # really dependent
-    ext = rw.external_forces(robot3d, data, q, 0.0, aero=False).total
+    ext = force_parts(robot3d, data, q, 0.0, aero=False).total
     sim = rw.constrained_dynamics(
         robot3d, terms, cons, robot3d.selection.T @ cmd.tau + ext, baumgarte=(400.0, 40.0)
     )
@@ -58,14 +60,12 @@ def test_hqp_forces_equal_the_simulators_with_dependent_rows(robot3d):
 
 
 def test_level_the_freedom_left_cannot_move_is_skipped():
-    from raven_wbc.robots import load_robot
+    from raven_wbc.robots.erd import load_robot
 
     solo = load_robot("solo12", visuals=False)
     q, v = solo.q0, np.zeros(solo.nv)
     contact = rw.initial_contact(solo, q, "TIP")
-    ctl = build_controller(
-        ControllerDefinition.load("hqp_legged"), solo, BalanceReference(solo, q), aero=False
-    )
+    ctl = build_controller(ControllerDefinition.load("hqp_legged"), solo, BalanceReference(solo, q))
     cmd = ctl.compute(RobotState(q, v, contact), 0.0)
     statuses = {lr.name: lr.status for lr in cmd.info["levels"]}
     assert statuses["posture"] == "uncontrollable"
@@ -82,14 +82,14 @@ def test_friction_margin_applies_to_sliding_friction_too():
     """The HQP plans with friction_scale * mu everywhere: its pyramid and a sliding foot's
     friction. Its planned accelerations are the simulator's dynamics at that coefficient, and
     differ from the simulator's at the true mu (it does not count on the slide's help)."""
-    from raven_wbc.robots import load_robot
+    from raven_wbc.robots.erd import load_robot
 
     talos = load_robot("talos_legs", visuals=False)
     q, v = talos.q0, np.zeros(talos.nv)
     flat = rw.initial_contact(talos, q, "FLAT")
     contact = rw.ContactState((flat.feet[0], flat.feet[1].sliding_along(np.array([0, 1.0, 0]))))
     ctl = build_controller(
-        ControllerDefinition.load("hqp_talos"), talos, BalanceReference(talos, q), aero=False
+        ControllerDefinition.load("hqp_talos"), talos, BalanceReference(talos, q)
     )
     scale = ctl.limits.friction_scale
     assert scale < 1.0 and ctl.mu == pytest.approx(scale * talos.friction_coefficient)
@@ -111,7 +111,7 @@ def test_first_level_is_solved_even_when_it_cannot_move():
     import pinocchio as pin
 
     from raven_wbc.controllers.hqp import HQPController
-    from raven_wbc.robots import load_robot
+    from raven_wbc.robots.erd import load_robot
     from raven_wbc.tasks import ComTask, PostureTask
     from raven_wbc.tasks.base import constant_reference
 
@@ -124,9 +124,7 @@ def test_first_level_is_solved_even_when_it_cannot_move():
     refs = {"com": constant_reference(com), "posture": constant_reference(solo.q0[solo.actuated_q])}
     flight = rw.ContactState(tuple(rw.FootContact() for _ in solo.feet))
     stack = [ComTask("com", "xyz"), PostureTask("posture", solo.actuated_names)]
-    cmd = HQPController(solo, stack, lambda t, s: refs, aero=False).compute(
-        RobotState(q, v, flight), 0.0
-    )
+    cmd = HQPController(solo, stack, lambda t, s: refs).compute(RobotState(q, v, flight), 0.0)
     assert cmd.info["levels"][0].status != "uncontrollable"
     # the over-speed joint is braked back towards the limit within one control period
     assert cmd.qddot[solo.actuated_v[1]] < 0.0

@@ -6,8 +6,6 @@ import pinocchio as pin
 import pytest
 
 import raven_wbc
-from raven_wbc.actuators import ActuatorModel
-from raven_wbc.contact import initial_contact
 from raven_wbc.controllers.base import RobotState
 from raven_wbc.controllers.hqp import (
     DecisionSpace,
@@ -20,15 +18,18 @@ from raven_wbc.controllers.hqp import (
     Limits,
     TorqueEnvelope,
 )
-from raven_wbc.dynamics import compute_terms
+from raven_wbc.core.actuators import ActuatorModel
+from raven_wbc.core.contact import initial_contact
+from raven_wbc.core.dynamics import compute_terms
 from raven_wbc.exceptions import ConfigError
-from raven_wbc.forces import external_forces
+from raven_wbc.robots.raven.forces import force_parts
+from raven_wbc.robots.raven.model import load_raven
 from raven_wbc.tasks import ComTask, PitchTask, PostureTask, constant_reference
 
 
 @pytest.fixture(scope="module")
 def robot():
-    return raven_wbc.load_raven("planar")
+    return load_raven("planar")
 
 
 def random_state(robot, rng):
@@ -103,7 +104,7 @@ def assemble(ctl, state, refs):
     """The controller's reduced problem at ``state`` (no thrust, no aerodynamics)."""
     robot, q, v = ctl.robot, state.q, state.v
     terms = compute_terms(robot, ctl.data, q, v)
-    external = external_forces(robot, ctl.data, q, 0.0, aero=False).total
+    external = ctl.forces.compute(ctl.data, q, 0.0).total
     return ctl.assemble(state, terms, external, refs)
 
 
@@ -130,10 +131,12 @@ def test_compiled_bounds_equal_each_limit_and_only_joint_rows_are_heuristic(robo
     rng = np.random.default_rng(4)
     q, v = random_state(robot, rng)
     refs = pushing_refs(robot, q)
-    ctl = HQPController(robot, stack(), lambda t, s: refs, aero=False)
+    ctl = HQPController(
+        robot, stack(), lambda t, s: refs, forces=robot.external_force_model(aero=False)
+    )
     contact = initial_contact(robot, q, "FLAT", ground_height=0.0)
     terms = compute_terms(robot, ctl.data, q, v)
-    ext = external_forces(robot, ctl.data, q, 0.0, aero=False).total
+    ext = force_parts(robot, ctl.data, q, 0.0, aero=False).total
     problem = ctl.assemble(RobotState(q, v, contact), terms, ext, refs)
     names = problem.row_names
     for limit in ctl.hard_limits:
@@ -174,11 +177,22 @@ def test_a_new_limit_is_a_new_class(robot):
     refs = pushing_refs(robot, q)
     contact = initial_contact(robot, q, "FLAT", ground_height=0.0)
     state = RobotState(q, v, contact)
-    free = HQPController(robot, stack(), lambda t, s: refs, aero=False, verify=True)
+    free = HQPController(
+        robot,
+        stack(),
+        lambda t, s: refs,
+        forces=robot.external_force_model(aero=False),
+        verify=True,
+    )
     total = float(free.compute(state, 0.0).tau.sum())
     cap = total - 0.2 * abs(total)
     capped = HQPController(
-        robot, stack(), lambda t, s: refs, aero=False, verify=True, extra_limits=[TorqueSum(cap)]
+        robot,
+        stack(),
+        lambda t, s: refs,
+        forces=robot.external_force_model(aero=False),
+        verify=True,
+        extra_limits=[TorqueSum(cap)],
     )
     cmd = capped.compute(state, 0.0)
     assert float(cmd.tau.sum()) <= cap + 1e-7
@@ -225,7 +239,7 @@ def test_a_joint_beyond_its_limit_gets_one_braking_acceleration(robot):
         robot,
         stack(),
         lambda t, s: refs,
-        aero=False,
+        forces=robot.external_force_model(aero=False),
         on_infeasible="raise",
         limits=Limits(torque=False, unilateral=False, friction=False),
     )
@@ -248,7 +262,7 @@ def test_solving_a_relaxed_problem_twice_gives_the_same_answer(robot):
         robot,
         stack(),
         lambda t, s: refs,
-        aero=False,
+        forces=robot.external_force_model(aero=False),
         limits=Limits(torque_scale=1e-4, min_normal_force=50.0),
     )
     state = RobotState(q, v, initial_contact(robot, q, "FLAT", ground_height=0.0))

@@ -1,4 +1,4 @@
-"""Legged scenarios (raven_wbc.legged): solo12 jump and stance, talos_legs push recovery.
+"""Legged scenarios: solo12 jump and stance, talos_legs push recovery.
 
 Each shipped scenario is simulated once (module fixtures) and its log checked against
 physics: a synchronous four-foot take-off at the asked speed, a ballistic flight, a landing,
@@ -21,22 +21,22 @@ import pinocchio as pin
 import pytest
 import umsgpack
 
-import raven_wbc.legged as legged
-from raven_wbc.contact import contact_constraints
+import raven_wbc.experiments.legged as legged
 from raven_wbc.controllers.definition import ControllerDefinition
-from raven_wbc.dynamics import compute_terms
+from raven_wbc.core.contact import contact_constraints
+from raven_wbc.core.dynamics import compute_terms
 from raven_wbc.exceptions import ConfigError, RavenError
-from raven_wbc.io import RUN_MARKER
-from raven_wbc.legged import (
+from raven_wbc.experiments.legged import (
     LeggedRun,
     LeggedScenario,
     is_legged_scenario,
     run_legged,
     write_legged_outputs,
 )
+from raven_wbc.experiments.run import RecordingController
+from raven_wbc.io import RUN_MARKER
+from raven_wbc.robots.raven.scenario import Scenario
 from raven_wbc.sim.log import SimLog
-from raven_wbc.sim.scenario import Scenario
-from raven_wbc.takeoff import RecordingController
 
 G = 9.81
 FLIGHT_PHASES = ("FLIGHT", "FLIGHT_STOP")
@@ -479,7 +479,6 @@ def test_shipped_scenarios_load() -> None:
         assert is_legged_scenario(name)
         sc = LeggedScenario.load(name)
         assert sc.name == name and sc.source and sc.source.endswith(f"{name}.toml")
-        assert not sc.settings.aero
     push = LeggedScenario.load("talos_legs_push")
     assert push.controller == "hqp_talos" and push.behaviour == "balance"
     assert len(push.pushes) == 1

@@ -10,8 +10,9 @@ import pinocchio as pin
 import pytest
 
 import raven_wbc as rw
-from raven_wbc.model import BODY_FRAMES, LEG_FRAMES, wrap_angle
-from raven_wbc.urdf import raven_urdf
+from raven_wbc.core.model import wrap_angle
+from raven_wbc.robots.raven.model import BODY_FRAMES, LEG_FRAMES, load_raven
+from raven_wbc.robots.raven.urdf import raven_urdf
 
 COMMITTED = Path(__file__).resolve().parents[1] / "urdf" / "raven.urdf"
 DEG = math.pi / 180.0
@@ -262,7 +263,7 @@ def test_to_3d(planar, robot3d, random_state):
 
 
 def test_load_from_urdf_path_equals_generated(planar):
-    robot = rw.load_raven("planar", urdf_path=COMMITTED)
+    robot = load_raven("planar", urdf_path=COMMITTED)
     q = planar.q0
     np.testing.assert_allclose(
         pin.crba(robot.model, robot.model.createData(), q),
@@ -292,7 +293,7 @@ def test_wrap_angle_half_open_range():
 
 def test_unknown_model_kind():
     with pytest.raises(rw.UnknownNameError) as info:
-        rw.load_raven("2.5d")
+        load_raven("2.5d")
     assert isinstance(info.value, rw.RavenError)
     assert "'2.5d'" in str(info.value) and "planar" in str(info.value) and "3d" in str(info.value)
 
@@ -300,7 +301,7 @@ def test_unknown_model_kind():
 def test_missing_urdf_path(tmp_path):
     path = tmp_path / "nope.urdf"
     with pytest.raises(rw.ModelError, match="not found") as info:
-        rw.load_raven("3d", urdf_path=path)
+        load_raven("3d", urdf_path=path)
     assert str(path) in str(info.value)
 
 
@@ -308,10 +309,10 @@ def test_malformed_urdf(tmp_path):
     path = tmp_path / "broken.urdf"
     path.write_text(raven_urdf()[: len(raven_urdf()) // 2])  # cut in the middle
     with pytest.raises(rw.ModelError, match="cannot build"):
-        rw.load_raven("planar", urdf_path=path)
+        load_raven("planar", urdf_path=path)
     path.write_text("this is not xml")
     with pytest.raises(rw.ModelError):
-        rw.load_raven("3d", urdf_path=path)
+        load_raven("3d", urdf_path=path)
 
 
 def test_urdf_without_ravens_frames(tmp_path):
@@ -327,7 +328,7 @@ def test_urdf_without_ravens_frames(tmp_path):
         "</robot>\n"
     )
     with pytest.raises(rw.ModelError, match="not a RAVEN description") as info:
-        rw.load_raven("3d", urdf_path=path)
+        load_raven("3d", urdf_path=path)
     message = str(info.value)
     assert "left_ankle" in message and "right_toe_tip" in message and "wing_force_point" in message
     assert "left_hip," not in message  # present, so not listed as missing

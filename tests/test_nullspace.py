@@ -17,8 +17,6 @@ import pinocchio as pin
 import pytest
 import scipy.linalg as sla
 
-import raven_wbc
-from raven_wbc.contact import ContactState, contact_constraints, initial_contact
 from raven_wbc.controllers.base import RobotState
 from raven_wbc.controllers.hqp import HQPController, Limits, Regularization
 from raven_wbc.controllers.nullspace import (
@@ -27,10 +25,12 @@ from raven_wbc.controllers.nullspace import (
     constrained_torques,
     damped_pinv,
 )
-from raven_wbc.dynamics import compute_terms
+from raven_wbc.core.contact import ContactState, contact_constraints, initial_contact
+from raven_wbc.core.dynamics import compute_terms
+from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import ConfigError, RavenError
-from raven_wbc.forces import external_forces
-from raven_wbc.model import RobotModel
+from raven_wbc.robots.raven.forces import force_parts
+from raven_wbc.robots.raven.model import load_raven
 from raven_wbc.tasks import (
     ComTask,
     FramePositionTask,
@@ -300,7 +300,7 @@ def test_qr_torques_rank_deficient_contact_rows():
 # ----------------------------------------------------------------------------- controller
 @pytest.fixture(scope="module")
 def planar() -> RobotModel:
-    return raven_wbc.load_raven("planar")
+    return load_raven("planar")
 
 
 @pytest.mark.parametrize("recursion", ["printed", "standard"])
@@ -325,12 +325,17 @@ def test_nullspace_controller_matches_reference(planar: RobotModel, recursion: s
         }
         contact = initial_contact(planar, q, phase)
         ctl = NullSpaceController(
-            planar, tasks, lambda t, s, r=refs: r, damping=lam, recursion=recursion, aero=False
+            planar,
+            tasks,
+            lambda t, s, r=refs: r,
+            damping=lam,
+            recursion=recursion,
+            forces=planar.external_force_model(aero=False),
         )
         cmd = ctl.compute(RobotState(q, v, contact), 0.0)
         data = planar.model.createData()
         terms = compute_terms(planar, data, q, v)
-        ext = external_forces(planar, data, q, 0.0, aero=False)
+        ext = force_parts(planar, data, q, 0.0, aero=False)
         eqs = [t.compute_equation(planar, data, q, v, refs[t.name]) for t in tasks]
         ref_qdd, _ = reference_cascade(
             [e.jacobian for e in eqs], [e.target for e in eqs], planar.nv, lam, recursion
@@ -450,7 +455,6 @@ def test_hqp_equals_undamped_standard_recursion_on_fully_actuated_arm(
             arm,
             tasks,
             lambda t, s: ARM_REFS,
-            aero=False,
             shortcut=shortcut,
             limits=Limits(joint_position=False, joint_speed=False),
             regularization=Regularization(qddot=1.0, torque=0.0, force=0.0, epsilon=epsilon),
@@ -470,7 +474,7 @@ def test_hqp_equals_undamped_standard_recursion_on_fully_actuated_arm(
         worst = max(worst, rel)
         assert rel < tol, (stack, shortcut, rel)
         # fully actuated: tau = M qddot + h - f_ext (a generic robot has no external forces)
-        ext = external_forces(arm, data, q, 0.0, aero=False).total
+        ext = arm.forces.compute(data, q, 0.0).total
         np.testing.assert_allclose(
             cmd.tau, terms.mass_matrix @ cmd.qddot + terms.bias - ext, atol=1e-9
         )

@@ -22,9 +22,9 @@ import pinocchio as pin
 import pytest
 
 from raven_wbc.controllers.definition import ControllerDefinition, build_controller, build_task
-from raven_wbc.dynamics import compute_terms
+from raven_wbc.core.dynamics import compute_terms
+from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import ConfigError, FrameNotFoundError, RavenError
-from raven_wbc.model import RobotModel
 from raven_wbc.tasks import OrientationTask, TaskReference
 
 SEED = 4_242

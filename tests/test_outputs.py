@@ -104,9 +104,9 @@ def test_an_interrupted_write_leaves_the_previous_run(tmp_path, error):
 def test_interrupting_a_real_run_while_writing_keeps_the_old_run(tmp_path, monkeypatch):
     """A take-off's outputs interrupted after its log is written: the folder is still the
     previous run's (its summary and log), never the new log beside the old summary."""
-    import raven_wbc.plots
+    import raven_wbc.robots.raven.plots
+    from raven_wbc.experiments.run import run_takeoff, write_outputs
     from raven_wbc.sim.log import SimLog
-    from raven_wbc.takeoff import run_takeoff, write_outputs
 
     run = run_takeoff("passive_drop", "hold")
     out = tmp_path / "run"
@@ -116,7 +116,7 @@ def test_interrupting_a_real_run_while_writing_keeps_the_old_run(tmp_path, monke
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(raven_wbc.plots, "plot_takeoff", interrupted)
+    monkeypatch.setattr(raven_wbc.robots.raven.plots, "plot_takeoff", interrupted)
     with pytest.raises(KeyboardInterrupt):
         write_outputs(run, out, html=False)
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
@@ -279,9 +279,9 @@ def test_sigint_during_start_up_exits_130_without_a_traceback():
 def test_a_lazy_name_still_imports():
     import raven_wbc
 
-    assert raven_wbc.load_raven("planar").nv == 6
+    assert raven_wbc.RobotModel.__name__ == "RobotModel"
     with pytest.raises(AttributeError, match="no_such_name"):
         raven_wbc.no_such_name  # noqa: B018
-    assert "load_raven" in dir(raven_wbc)
+    assert "legged_robot" in dir(raven_wbc)
     for name in raven_wbc.__all__:  # every exported name resolves
         assert getattr(raven_wbc, name) is not None, name

@@ -7,7 +7,7 @@ import dataclasses
 import pytest
 
 import raven_wbc
-from raven_wbc.params import RavenParams, parameter_table
+from raven_wbc.robots.raven.params import RavenParams, parameter_table
 
 
 def test_star_import():
@@ -76,12 +76,11 @@ def test_every_params_dataclass_field_has_metadata():
 @pytest.mark.parametrize(
     "name",
     [
-        "load_raven",
         "compute_terms",
         "contact_constraints",
         "constrained_dynamics",
         "impact_map",
-        "spring_torques",
+        "legged_robot",
     ],
 )
 def test_public_functions_are_documented(name):

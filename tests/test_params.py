@@ -7,11 +7,11 @@ import math
 
 import pytest
 
-from raven_wbc.params import (
+from raven_wbc.robots.raven.assumptions import assumptions_markdown
+from raven_wbc.robots.raven.params import (
     ContactParams,
     LegParams,
     RavenParams,
-    assumptions_markdown,
     deg,
     parameter_table,
 )

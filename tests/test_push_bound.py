@@ -1,4 +1,4 @@
-"""The least friction a take-off push needs (raven_wbc.push_bound)."""
+"""The least friction a take-off push needs (raven_wbc.robots.raven.push_bound)."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from raven_wbc import load_raven
-from raven_wbc.forces import thrust_force
-from raven_wbc.push_bound import push_friction_bound, push_reach
+from raven_wbc.robots.raven.forces import thrust_force
+from raven_wbc.robots.raven.model import load_raven
+from raven_wbc.robots.raven.push_bound import push_friction_bound, push_reach
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +63,7 @@ def test_bound_is_the_point_mass_ground_force_ratio(robot):
 def test_the_hqp_never_plans_beyond_the_bound(robot):
     """Any push reaching 2.5 m/s needs at least the bound at some instant: the HQP's
     simulated 30 deg take-off with thrust uses at least that much friction."""
-    from raven_wbc.takeoff import run_takeoff
+    from raven_wbc.experiments.run import run_takeoff
 
     run = run_takeoff("jumping_takeoff")
     data = robot.model.createData()

@@ -25,10 +25,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-import raven_wbc
 from raven_wbc.config import read_toml
-from raven_wbc.contact import Phase, initial_contact
 from raven_wbc.controllers.hold import ZeroTorque
+from raven_wbc.core.contact import Phase, initial_contact
 from raven_wbc.exceptions import (
     ConfigError,
     FrameNotFoundError,
@@ -36,9 +35,10 @@ from raven_wbc.exceptions import (
     SimulationError,
     UnknownNameError,
 )
-from raven_wbc.model import RavenModel
 from raven_wbc.resources import resolve
-from raven_wbc.sim.scenario import Scenario, parse_pushes
+from raven_wbc.robots.raven.model import RavenModel, load_raven
+from raven_wbc.robots.raven.scenario import Scenario
+from raven_wbc.sim.scenario import parse_pushes
 from raven_wbc.sim.simulator import ExternalPush, SimSettings, Simulator
 
 FORCE = (0.3, -0.2, 0.5)  # N, world
@@ -109,7 +109,7 @@ def test_zero_duration_push_never_acts():
 # ----------------------------------------------------------------------------- Simulator
 @pytest.fixture(scope="module")
 def raven3d() -> RavenModel:
-    return raven_wbc.load_raven("3d")
+    return load_raven("3d")
 
 
 def free_fall_start(robot: RavenModel) -> tuple[np.ndarray, np.ndarray]:
@@ -123,15 +123,15 @@ def free_fall_start(robot: RavenModel) -> tuple[np.ndarray, np.ndarray]:
 
 
 def free_fall(robot, pushes, dt=DT, duration=64 * DT, controller=True):
-    settings = SimSettings(dt=dt, control_period=dt, duration=duration, aero=False)
+    settings = SimSettings(dt=dt, control_period=dt, duration=duration)
     q0, v0 = free_fall_start(robot)
     contact0 = initial_contact(robot, q0, Phase.FLIGHT)
     sim = Simulator(
         robot,
         settings,
         controller=ZeroTorque(robot) if controller else None,
-        throttle=lambda t: 0.0,
         pushes=pushes,
+        forces=robot.external_force_model(aero=False),
     )
     return sim.run(q0, v0, contact0)
 
@@ -154,7 +154,7 @@ def test_push_changes_momentum_by_force_times_duration(raven3d, frame):
     log = free_fall(raven3d, [ExternalPush(frame, FORCE, START, DURATION)])
     assert not [e for e in log.events if not e.kind.startswith("limit_")]  # no contact ever
     assert np.abs(log.tau_applied).max() == 0.0
-    assert np.abs(log.thrust_world).max() == 0.0
+    assert np.abs(log.point_force("thrust")).max() == 0.0
     force = np.array(FORCE)
     impulse = force * DURATION
     # log.push_world: F inside [start, start + T), 0 elsewhere
@@ -218,19 +218,26 @@ def test_two_pushes_add_up(raven3d):
 
 def test_unknown_push_frame_raises_at_construction(raven3d):
     with pytest.raises(FrameNotFoundError, match="beak") as info:
-        Simulator(raven3d, SimSettings(), pushes=[ExternalPush("beak", FORCE, 0.0, 0.1)])
+        Simulator(
+            raven3d,
+            SimSettings(),
+            pushes=[ExternalPush("beak", FORCE, 0.0, 0.1)],
+            forces=raven3d.external_force_model(aero=False),
+        )
     assert isinstance(info.value, UnknownNameError)
     assert "body_com" in info.value.valid  # lists the valid frames
 
 
 def test_push_on_the_planar_model(planar):
     """The planar model: a vertical push is the force on its (x, z) CoM."""
-    settings = SimSettings(dt=DT, control_period=DT, duration=32 * DT, aero=False)
+    settings = SimSettings(dt=DT, control_period=DT, duration=32 * DT)
     q0 = planar.q0.copy()
     q0[1] += 0.5
     contact0 = initial_contact(planar, q0, Phase.FLIGHT)
     push = ExternalPush("body_com", (0.0, 0.0, 2.0), 0.0, 16 * DT)
-    log = Simulator(planar, settings, pushes=[push]).run(q0, np.zeros(planar.nv), contact0)
+    log = Simulator(
+        planar, settings, pushes=[push], forces=planar.external_force_model(aero=False)
+    ).run(q0, np.zeros(planar.nv), contact0)
     assert log.push_world[:16, 2].tolist() == [2.0] * 16
     assert not log.push_world[16:].any()
     residual = newton_residuals(planar, log)

@@ -13,8 +13,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from raven_wbc.actuators import ActuatorModel
-from raven_wbc.contact import (
+from raven_wbc.core.actuators import ActuatorModel
+from raven_wbc.core.contact import (
     ContactState,
     FootContact,
     Phase,
@@ -22,22 +22,17 @@ from raven_wbc.contact import (
     initial_contact,
     max_constraint_rows,
 )
-from raven_wbc.dynamics import compute_terms, static_torques
+from raven_wbc.core.dynamics import compute_terms, static_torques
+from raven_wbc.core.feet import Element
+from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import (
     FrameNotFoundError,
     ModelError,
     RavenError,
     UnknownNameError,
 )
-from raven_wbc.feet import Element
-from raven_wbc.model import RobotModel
-from raven_wbc.robots import (
-    ROBOTS,
-    ContactPoint,
-    legged_robot,
-    load_robot,
-    robot_assumptions,
-)
+from raven_wbc.robots.erd import ROBOTS, load_robot, robot_assumptions
+from raven_wbc.robots.legged import ContactPoint, legged_robot
 
 G = 9.81
 NAMES = ("solo12", "talos_legs")

@@ -11,14 +11,14 @@ import pinocchio as pin
 import pytest
 
 from raven_wbc import ConfigError, Phase, RavenError
-from raven_wbc.actuators import ActuatorModel
-from raven_wbc.contact import Element
-from raven_wbc.legged import is_legged_scenario
+from raven_wbc.core.actuators import ActuatorModel
+from raven_wbc.core.contact import Element
+from raven_wbc.experiments.legged import is_legged_scenario
+from raven_wbc.experiments.run import run_takeoff
 from raven_wbc.resources import shipped_file, shipped_names
+from raven_wbc.robots.raven.scenario import Scenario
 from raven_wbc.sim import SimSettings
 from raven_wbc.sim.log import SERIES
-from raven_wbc.sim.scenario import Scenario
-from raven_wbc.takeoff import run_takeoff
 
 EVENT_KINDS = {
     "touchdown",
@@ -239,7 +239,7 @@ def test_scenario_overrides_are_applied(tmp_path):
         }
     )
     sc = load_text(tmp_path, text + "\n[contact]\nfriction = 0.5\nground_height = 0.1\n")
-    assert sc.settings.dt == 5e-4 and sc.settings.aero is False
+    assert sc.settings.dt == 5e-4 and sc.aero is False
     assert sc.friction == 0.5 and sc.ground_height == 0.1
     robot = sc.robot()
     q0, _, contact0 = sc.initial_state(robot)
@@ -398,7 +398,7 @@ def test_two_runs_of_a_scenario_are_bit_identical():
     assert a.phase_names == b.phase_names
     strip = {k: v for k, v in a.meta.items() if k not in WALL_CLOCK_META}
     assert strip == {k: v for k, v in b.meta.items() if k not in WALL_CLOCK_META}
-    assert np.abs(a.wing_world).max() > 0.0  # aero was on: a non-trivial run
+    assert np.abs(a.point_force("wing")).max() > 0.0  # aero was on: a non-trivial run
 
 
 def test_a_lateral_com_offset_on_the_planar_model_is_refused(tmp_path):

@@ -8,10 +8,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from raven_wbc.legged import run_legged
-from raven_wbc.model import BODY_CONTACTS
+from raven_wbc.experiments.legged import run_legged
+from raven_wbc.experiments.run import run_takeoff
 from raven_wbc.resources import shipped_names
-from raven_wbc.takeoff import run_takeoff
+from raven_wbc.robots.raven.model import BODY_CONTACTS
 
 BODY_POINTS = (*BODY_CONTACTS, "base", "body_com", "thrust_point", "wing_force_point")
 IMPACT_PENETRATION = 2e-3  # m: a point crossing the ground moves at most a step before it

@@ -14,22 +14,16 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from raven_wbc import (
-    RavenError,
-    SimulationError,
-    StateError,
-    UnknownNameError,
-    initial_contact,
-    load_raven,
-)
-from raven_wbc.contact import ContactState, Element, Phase, contact_constraints
+from raven_wbc import RavenError, SimulationError, StateError, UnknownNameError, initial_contact
 from raven_wbc.controllers import JointHold, ZeroTorque
 from raven_wbc.controllers.base import ControlCommand
-from raven_wbc.dynamics import compute_terms, static_torques
-from raven_wbc.forces import spring_torques
+from raven_wbc.core.contact import ContactState, Element, Phase, contact_constraints
+from raven_wbc.core.dynamics import compute_terms, static_torques
+from raven_wbc.experiments.summary import interpolate as _interp
+from raven_wbc.robots.raven.forces import spring_torques
+from raven_wbc.robots.raven.model import load_raven
 from raven_wbc.sim import SimLog, SimSettings, Simulator
 from raven_wbc.sim.simulator import foot_contact
-from raven_wbc.summary import _interp
 
 WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 G = 9.81
@@ -109,8 +103,9 @@ def test_rigid_ballistic_flight_is_the_exact_semi_implicit_euler_parabola(robot)
     dt = 1e-3
     log = Simulator(  # the ankle rests at its spring rest, which is its straight-leg stop
         robot,
-        SimSettings(dt=dt, control_period=dt, duration=0.3, aero=False, joint_stops=False),
+        SimSettings(dt=dt, control_period=dt, duration=0.3, joint_stops=False),
         controller=ZeroTorque(robot),
+        forces=robot.external_force_model(aero=False),
     ).run(q0, v0, initial_contact(robot, q0, "FLIGHT"))
     k = np.arange(len(log))
     up = np.array([0.0, 0.0, 1.0])
@@ -143,10 +138,13 @@ def swinging_flights(robot):
     for dt in (2e-4, 1e-4, 5e-5):
         # The integrator on a conservative motion: the swing passes the ankle's straight-leg
         # stop, whose plastic impact would dissipate energy, so the stops are off here.
-        settings = SimSettings(
-            dt=dt, control_period=20 * dt, duration=0.2, aero=False, joint_stops=False
-        )
-        logs[dt] = Simulator(robot, settings, controller=ZeroTorque(robot)).run(q0, v0, contact0)
+        settings = SimSettings(dt=dt, control_period=20 * dt, duration=0.2, joint_stops=False)
+        logs[dt] = Simulator(
+            robot,
+            settings,
+            controller=ZeroTorque(robot),
+            forces=robot.external_force_model(aero=False),
+        ).run(q0, v0, contact0)
     return logs
 
 
@@ -203,11 +201,11 @@ def test_energy_drift_of_a_conservative_flight_shrinks_linearly_with_dt(swinging
 @pytest.fixture(scope="module")
 def standing(robot, stance):
     contact0, tau0, _, _ = stance
-    settings = SimSettings(dt=5e-4, control_period=1e-3, duration=1.0, aero=False)
+    settings = SimSettings(dt=5e-4, control_period=1e-3, duration=1.0)
     controller = JointHold(robot, kp=20.0, kd=0.05, feedforward=tau0)
-    return Simulator(robot, settings, controller=controller).run(
-        robot.q0, np.zeros(robot.nv), contact0
-    )
+    return Simulator(
+        robot, settings, controller=controller, forces=robot.external_force_model(aero=False)
+    ).run(robot.q0, np.zeros(robot.nv), contact0)
 
 
 def test_standing_contact_holds_the_feet_in_place(robot, stance, standing):
@@ -248,12 +246,13 @@ def test_unloading_pull_releases_the_contact_exactly_when_the_normal_force_cross
     (1 - t / T) f0, so the first point is released at t = T."""
     contact0, tau0, f0, pull = stance
     T = 0.05
-    settings = SimSettings(dt=dt, control_period=1e-3, duration=T + 0.015, aero=False)
+    settings = SimSettings(dt=dt, control_period=1e-3, duration=T + 0.015)
     log = Simulator(
         robot,
         settings,
         controller=JointHold(robot, 20.0, 0.05, feedforward=tau0),
         torque_disturbance=lambda t: (t / T) * pull,
+        forces=robot.external_force_model(aero=False),
     ).run(robot.q0, np.zeros(robot.nv), contact0)
     liftoffs = log.events_of("liftoff")
     assert liftoffs, "the pull never released the contact"
@@ -291,12 +290,13 @@ def test_hip_push_releases_only_at_zero_crossings_and_balances_momentum(robot, s
         out[1] = rate * t
         return out
 
-    settings = SimSettings(dt=dt, control_period=1e-3, duration=0.03, aero=False)
+    settings = SimSettings(dt=dt, control_period=1e-3, duration=0.03)
     log = Simulator(
         robot,
         settings,
         controller=JointHold(robot, 20.0, 0.05, feedforward=tau0),
         torque_disturbance=push,
+        forces=robot.external_force_model(aero=False),
     ).run(robot.q0, np.zeros(robot.nv), contact0)
     phases = [Phase(p) for p in log.phases()]
     first = log.events[0]
@@ -333,8 +333,10 @@ def small_drop(robot):
     """Limp legs, feet 5 mm above the ground moving down at 0.5 m/s."""
     q0, contact0 = flight_start(robot, 0.005)
     v0 = robot.velocity(q0, 0.0, -0.5, 0.0, 0.0, 0.0, 0.0)
-    settings = SimSettings(dt=2.5e-4, control_period=1e-3, duration=0.06, aero=False)
-    return Simulator(robot, settings, controller=ZeroTorque(robot)).run(q0, v0, contact0)
+    settings = SimSettings(dt=2.5e-4, control_period=1e-3, duration=0.06)
+    return Simulator(
+        robot, settings, controller=ZeroTorque(robot), forces=robot.external_force_model(aero=False)
+    ).run(q0, v0, contact0)
 
 
 def test_touchdown_is_a_plastic_impact(robot, small_drop):
@@ -417,10 +419,13 @@ def test_touchdown_never_leaves_a_point_sinking_into_the_ground(robot, stance):
     q0, contact0 = flight_start(robot, 0.005)
     v0 = robot.velocity(q0, 0.0, -0.5, 0.0, 0.0, 0.0, 0.0)
     target = q0[[3, 4]] + [0.0, 0.6]
-    settings = SimSettings(dt=2.5e-4, control_period=1e-3, duration=0.04, aero=False)
-    log = Simulator(robot, settings, controller=JointHold(robot, 20.0, 0.4, target=target)).run(
-        q0, v0, contact0
-    )
+    settings = SimSettings(dt=2.5e-4, control_period=1e-3, duration=0.04)
+    log = Simulator(
+        robot,
+        settings,
+        controller=JointHold(robot, 20.0, 0.4, target=target),
+        forces=robot.external_force_model(aero=False),
+    ).run(q0, v0, contact0)
     touchdowns = log.events_of("touchdown")
     assert len(touchdowns) >= 3
     phases = log.phases()
@@ -454,13 +459,11 @@ def test_takeoff_velocity_of_an_open_loop_push_converges_in_dt(robot, stance):
     steps = sorted({default, default / 2, 2.5e-4, 1.25e-4}, reverse=True)
     results = {}
     for dt in steps:
-        settings = SimSettings(
-            dt=dt, control_period=1e-3, duration=0.2, aero=False, stop_after_takeoff=0.002
-        )
+        settings = SimSettings(dt=dt, control_period=1e-3, duration=0.2, stop_after_takeoff=0.002)
         controller = JointHold(robot, 5.0, 0.1, target=target, feedforward=tau0)
-        log = Simulator(robot, settings, controller=controller).run(
-            robot.q0, np.zeros(robot.nv), contact0
-        )
+        log = Simulator(
+            robot, settings, controller=controller, forces=robot.external_force_model(aero=False)
+        ).run(robot.q0, np.zeros(robot.nv), contact0)
         assert [e.kind for e in log.events if e.kind != "slip"] == [
             "liftoff",
             "liftoff",
@@ -487,7 +490,9 @@ def test_takeoff_velocity_of_an_open_loop_push_converges_in_dt(robot, stance):
 # --------------------------------------------------------------------------- 8. bad input
 def test_bad_initial_states_raise_state_errors(robot):
     q0, contact0 = flight_start(robot, 0.1)
-    sim = Simulator(robot, SimSettings(dt=1e-3, duration=0.01))
+    sim = Simulator(
+        robot, SimSettings(dt=1e-3, duration=0.01), forces=robot.external_force_model(aero=False)
+    )
     v0 = np.zeros(robot.nv)
     cases = {
         "NaN in q0": (np.r_[q0[:2], np.nan, q0[3:]], v0, "q0"),
@@ -548,7 +553,9 @@ def test_more_bad_settings_raise_simulation_errors(kwargs):
 
 def test_bad_contact_states_raise(robot):
     q0, contact0 = flight_start(robot, 0.1)
-    sim = Simulator(robot, SimSettings(dt=1e-3, duration=0.01))
+    sim = Simulator(
+        robot, SimSettings(dt=1e-3, duration=0.01), forces=robot.external_force_model(aero=False)
+    )
     with pytest.raises(UnknownNameError, match="unknown phase 'HOVER'; valid phases: FLAT"):
         initial_contact(robot, q0, "HOVER")
     with pytest.raises(UnknownNameError, match="HOVER"):
@@ -574,13 +581,17 @@ def test_bad_controller_and_throttle_outputs_raise(robot):
             return ControlCommand(np.zeros(3))
 
     with pytest.raises(StateError, match=r"controller tau: has shape \(3,\), expected \(2,\)"):
-        Simulator(robot, settings, controller=WrongSize()).run(q0, np.zeros(robot.nv), contact0)
+        Simulator(
+            robot, settings, controller=WrongSize(), forces=robot.external_force_model(aero=False)
+        ).run(q0, np.zeros(robot.nv), contact0)
     with pytest.raises(StateError, match="throttle"):
-        Simulator(robot, settings, throttle=lambda t: 1.5).run(q0, np.zeros(robot.nv), contact0)
-    with pytest.raises(RavenError):
-        Simulator(robot, settings, throttle=lambda t: math.nan).run(
+        Simulator(robot, settings, forces=robot.external_force_model(throttle=lambda t: 1.5)).run(
             q0, np.zeros(robot.nv), contact0
         )
+    with pytest.raises(RavenError):
+        Simulator(
+            robot, settings, forces=robot.external_force_model(throttle=lambda t: math.nan)
+        ).run(q0, np.zeros(robot.nv), contact0)
 
 
 @pytest.mark.parametrize("case", ["disturbance-shape", "disturbance-nan", "wind-shape"])
@@ -588,11 +599,21 @@ def test_bad_disturbance_and_wind_raise_state_errors(robot, case):
     q0, contact0 = flight_start(robot, 0.1)
     settings = SimSettings(dt=1e-3, duration=0.01)
     if case == "disturbance-shape":
-        sim = Simulator(robot, settings, torque_disturbance=lambda t: np.zeros(robot.nv + 1))
+        sim = Simulator(
+            robot,
+            settings,
+            torque_disturbance=lambda t: np.zeros(robot.nv + 1),
+            forces=robot.external_force_model(aero=False),
+        )
     elif case == "disturbance-nan":
-        sim = Simulator(robot, settings, torque_disturbance=lambda t: np.full(robot.nv, np.nan))
+        sim = Simulator(
+            robot,
+            settings,
+            torque_disturbance=lambda t: np.full(robot.nv, np.nan),
+            forces=robot.external_force_model(aero=False),
+        )
     else:
-        sim = Simulator(robot, settings, wind_world=np.zeros(2))
+        sim = Simulator(robot, settings, forces=robot.external_force_model(wind=np.zeros(2)))
     with pytest.raises(StateError, match="disturbance|wind"):
         sim.run(q0, np.zeros(robot.nv), contact0)
 

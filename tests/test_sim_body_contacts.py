@@ -9,12 +9,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from raven_wbc import StateError, load_raven
-from raven_wbc.contact import initial_contact, with_body_contacts
+from raven_wbc import StateError
 from raven_wbc.controllers import ZeroTorque
-from raven_wbc.model import BODY_CONTACTS
+from raven_wbc.core.contact import initial_contact, with_body_contacts
+from raven_wbc.experiments.run import run_takeoff
+from raven_wbc.robots.raven.model import BODY_CONTACTS, load_raven
 from raven_wbc.sim.simulator import SimSettings, Simulator
-from raven_wbc.takeoff import run_takeoff
 
 
 @pytest.fixture(scope="module")
@@ -44,9 +44,12 @@ def test_a_body_dropped_flat_rests_on_its_tail_and_nose(robot):
     low_foot = min(heights(robot, q0, ["toe_joint_point", "toe_tip"]).values())
     assert low_foot > 0.1 and feet == ["leg"]  # the legs raised above the body
     state = initial_contact(robot, q0, "FLIGHT")
-    log = Simulator(robot, SimSettings(duration=0.5, aero=False), controller=ZeroTorque(robot)).run(
-        q0, np.zeros(robot.nv), state
-    )
+    log = Simulator(
+        robot,
+        SimSettings(duration=0.5),
+        controller=ZeroTorque(robot),
+        forces=robot.external_force_model(aero=False),
+    ).run(q0, np.zeros(robot.nv), state)
     touched = {e.foot for e in log.events_of("touchdown")}
     assert {"tail_tip", "nose"} <= touched
     final = heights(robot, log.q[-1], BODY_CONTACTS)
@@ -61,7 +64,7 @@ def test_a_body_dropped_flat_rests_on_its_tail_and_nose(robot):
 
 
 def test_the_standing_take_off_starts_on_its_toes_and_tail():
-    from raven_wbc.sim.scenario import Scenario
+    from raven_wbc.robots.raven.scenario import Scenario
 
     scenario = Scenario.load("standing_takeoff")
     robot = scenario.robot()
@@ -89,4 +92,6 @@ def test_a_touching_foot_in_the_air_is_an_impossible_start(robot):
     state = initial_contact(robot, q, "FLAT")
     q[1] += 0.2
     with pytest.raises(StateError, match="in contact .* above its ground"):
-        Simulator(robot, SimSettings(duration=0.01)).run(q, np.zeros(robot.nv), state)
+        Simulator(
+            robot, SimSettings(duration=0.01), forces=robot.external_force_model(aero=False)
+        ).run(q, np.zeros(robot.nv), state)

@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from raven_wbc import load_raven
-from raven_wbc.contact import Element, initial_contact
 from raven_wbc.controllers.base import ControlCommand
-from raven_wbc.dynamics import compute_terms, kinetic_energy
+from raven_wbc.core.contact import Element, initial_contact
+from raven_wbc.core.dynamics import compute_terms, kinetic_energy
+from raven_wbc.robots.raven.model import load_raven
 from raven_wbc.sim.simulator import SimSettings, Simulator
 
 
@@ -49,10 +49,13 @@ def test_a_joint_pushed_into_its_stop_rests_on_it(robot):
     """-1 N m extends the ankle from 20 deg to its straight-leg stop: it engages once, never
     passes 0 (the crossing step is projected onto it), and the stop carries the torque."""
     q0 = flight_pose(robot, 20.0)
-    settings = SimSettings(duration=0.3, aero=False)
-    log = Simulator(robot, settings, controller=ConstantTorque([0.0, -1.0])).run(
-        q0, np.zeros(robot.nv), initial_contact(robot, q0, "FLIGHT")
-    )
+    settings = SimSettings(duration=0.3)
+    log = Simulator(
+        robot,
+        settings,
+        controller=ConstantTorque([0.0, -1.0]),
+        forces=robot.external_force_model(aero=False),
+    ).run(q0, np.zeros(robot.nv), initial_contact(robot, q0, "FLIGHT"))
     events = [(e.kind, e.foot, e.element) for e in log.events]
     assert events == [("limit_engaged", "", "ankle.lower")]
     assert log.q[:, 4].min() >= -1e-9
@@ -65,10 +68,13 @@ def test_a_joint_pushed_into_its_stop_rests_on_it(robot):
 def test_engaging_a_stop_is_a_plastic_impact(robot):
     """Right after the engagement the joint's rate is zero and kinetic energy did not grow."""
     q0 = flight_pose(robot, 20.0)
-    settings = SimSettings(dt=5e-4, duration=0.05, aero=False)
-    log = Simulator(robot, settings, controller=ConstantTorque([0.0, -1.0])).run(
-        q0, np.zeros(robot.nv), initial_contact(robot, q0, "FLIGHT")
-    )
+    settings = SimSettings(dt=5e-4, duration=0.05)
+    log = Simulator(
+        robot,
+        settings,
+        controller=ConstantTorque([0.0, -1.0]),
+        forces=robot.external_force_model(aero=False),
+    ).run(q0, np.zeros(robot.nv), initial_contact(robot, q0, "FLIGHT"))
     t_hit = log.events_of("limit_engaged")[0].time_s
     k1 = int(np.searchsorted(log.t, t_hit + 1e-12))
     assert log.v[k1, 4] == pytest.approx(0.0, abs=1e-9)
@@ -86,9 +92,12 @@ def test_a_stop_releases_when_the_torque_pulls_away(robot):
             return ControlCommand(np.array([0.0, -1.0 if t < 0.1 else 1.0]))
 
     q0 = flight_pose(robot, 20.0)
-    log = Simulator(robot, SimSettings(duration=0.2, aero=False), controller=Reverse([0, 0])).run(
-        q0, np.zeros(robot.nv), initial_contact(robot, q0, "FLIGHT")
-    )
+    log = Simulator(
+        robot,
+        SimSettings(duration=0.2),
+        controller=Reverse([0, 0]),
+        forces=robot.external_force_model(aero=False),
+    ).run(q0, np.zeros(robot.nv), initial_contact(robot, q0, "FLIGHT"))
     first = [(e.kind, e.foot, e.element) for e in log.events[:2]]
     assert first == [("limit_engaged", "", "ankle.lower"), ("limit_released", "", "ankle.lower")]
     released = log.events_of("limit_released")[0].time_s
@@ -99,7 +108,7 @@ def test_a_stop_releases_when_the_torque_pulls_away(robot):
 
 def test_limit_rows_are_unilateral_constraints(robot):
     """The row of an engaged stop: J = -side e_v, its force in the normal rows."""
-    from raven_wbc.contact import contact_constraints
+    from raven_wbc.core.contact import contact_constraints
 
     q = flight_pose(robot, 0.0)
     state = initial_contact(robot, q, "FLIGHT")
@@ -118,8 +127,11 @@ def test_limit_rows_are_unilateral_constraints(robot):
 
 def test_stops_off_let_a_joint_pass(robot):
     q0 = flight_pose(robot, 20.0)
-    settings = SimSettings(duration=0.1, aero=False, joint_stops=False)
-    log = Simulator(robot, settings, controller=ConstantTorque([0.0, -1.0])).run(
-        q0, np.zeros(robot.nv), initial_contact(robot, q0, "FLIGHT")
-    )
+    settings = SimSettings(duration=0.1, joint_stops=False)
+    log = Simulator(
+        robot,
+        settings,
+        controller=ConstantTorque([0.0, -1.0]),
+        forces=robot.external_force_model(aero=False),
+    ).run(q0, np.zeros(robot.nv), initial_contact(robot, q0, "FLIGHT"))
     assert not log.events and log.q[:, 4].min() < -0.1

@@ -7,8 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from raven_wbc import SimulationError, initial_contact, load_raven
+from raven_wbc import SimulationError, initial_contact
 from raven_wbc.controllers import JointHold
+from raven_wbc.robots.raven.model import load_raven
 from raven_wbc.sim import Event, SimLog, SimSettings, Simulator
 from raven_wbc.sim.log import SERIES
 
@@ -61,8 +62,11 @@ def test_csv_has_a_header_and_one_row_per_step(log, tmp_path):
     header = lines[0].split(",")
     assert len(lines) == len(log) + 1
     assert header[:3] == ["t", "q_0", "q_1"] and "contact_forces_6" in header
-    assert header[-4:] == ["kinetic_energy", "potential_energy", "spring_energy", "throttle"]
-    width = 1 + 3 * 6 + 2 * 2 + 7 + 3 + 3 + 4
+    energies = ["kinetic_energy", "potential_energy", "spring_energy", "power_external"]
+    points = [f"{p}_world_{a}" for p in log.point_force_names for a in "xyz"]
+    assert log.point_force_names == ("thrust", "wing", "tail")  # RAVEN's force model
+    assert header[-13:] == energies + points
+    width = 1 + 3 * 6 + 2 * 2 + 7 + 3 + 3 + 4 + 9
     assert len(header) == width
     table = np.loadtxt(path, delimiter=",", skiprows=1)
     assert table.shape == (len(log), width)
@@ -145,8 +149,8 @@ def test_csv_write_is_atomic(log, tmp_path, monkeypatch):
 def test_a_thinned_log_is_not_thinned_again_when_saved_again(tmp_path):
     import dataclasses
 
-    from raven_wbc.sim.scenario import Scenario
-    from raven_wbc.takeoff import run_takeoff
+    from raven_wbc.experiments.run import run_takeoff
+    from raven_wbc.robots.raven.scenario import Scenario
 
     sc = Scenario.load("passive_drop")
     sc = dataclasses.replace(sc, settings=dataclasses.replace(sc.settings, log_every=10))

@@ -11,9 +11,9 @@ import pinocchio as pin
 import pytest
 import scipy.linalg
 
-from raven_wbc import load_raven
-from raven_wbc.contact import initial_contact
-from raven_wbc.dynamics import compute_terms
+from raven_wbc.core.contact import initial_contact
+from raven_wbc.core.dynamics import compute_terms
+from raven_wbc.robots.raven.model import load_raven
 from raven_wbc.sim import SimSettings, Simulator
 
 
@@ -39,10 +39,10 @@ def oscillate(robot, q0, mode, omega, dt, periods=1.0, amplitude=1e-6):
     v0 = amplitude * mode
     duration = periods * 2 * np.pi / omega
     # An oscillation about the ankle spring's rest, the straight-leg stop: stops off.
-    settings = SimSettings(
-        dt=dt, control_period=dt, duration=duration, aero=False, joint_stops=False
+    settings = SimSettings(dt=dt, control_period=dt, duration=duration, joint_stops=False)
+    log = Simulator(robot, settings, forces=robot.external_force_model(aero=False)).run(
+        q0, v0, initial_contact(robot, q0, "FLIGHT")
     )
-    log = Simulator(robot, settings).run(q0, v0, initial_contact(robot, q0, "FLIGHT"))
     expected = q0[None, :] + amplitude * np.outer(np.sin(omega * log.t), mode) / omega
     error = np.abs(log.q - expected).max()
     return error, amplitude * np.abs(mode).max() / omega

@@ -6,10 +6,10 @@ import math
 import numpy as np
 import pytest
 
+from raven_wbc.core.values import GRAVITY
+from raven_wbc.experiments.run import run_takeoff, write_outputs
+from raven_wbc.experiments.summary import takeoff_instant
 from raven_wbc.io import atomic_path, write_json_atomic
-from raven_wbc.params import GRAVITY
-from raven_wbc.summary import takeoff_instant
-from raven_wbc.takeoff import run_takeoff, write_outputs
 
 REQUIRED_KEYS = {
     "scenario",
@@ -178,12 +178,12 @@ def test_write_outputs_writes_every_file(hqp_run, tmp_path):
 
 
 def test_interrupted_output_leaves_no_partial_summary(hqp_run, tmp_path, monkeypatch):
-    import raven_wbc.plots
+    import raven_wbc.robots.raven.plots
 
     def boom(*args, **kwargs):
         raise RuntimeError("interrupted")
 
-    monkeypatch.setattr(raven_wbc.plots, "plot_takeoff", boom)
+    monkeypatch.setattr(raven_wbc.robots.raven.plots, "plot_takeoff", boom)
     with pytest.raises(RuntimeError):
         write_outputs(hqp_run, tmp_path / "o", html=False)
     assert not (tmp_path / "o" / "summary.json").exists()
@@ -218,8 +218,8 @@ def test_log_every_thins_the_file_not_the_summary(hqp_run, tmp_path):
     normal force and the friction ratio of the thinned log) and saves one row in ten."""
     from dataclasses import replace
 
+    from raven_wbc.robots.raven.scenario import Scenario
     from raven_wbc.sim.log import SimLog
-    from raven_wbc.sim.scenario import Scenario
 
     sc = Scenario.load("jumping_takeoff")
     thinned = replace(sc, settings=replace(sc.settings, log_every=10))

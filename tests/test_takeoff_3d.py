@@ -24,17 +24,17 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-import raven_wbc
 from raven_wbc.config import read_toml
-from raven_wbc.contact import Phase, initial_contact
 from raven_wbc.controllers.definition import ControllerDefinition
-from raven_wbc.dynamics import compute_terms, unilateral_dynamics
+from raven_wbc.core.contact import Phase, initial_contact
+from raven_wbc.core.dynamics import compute_terms, unilateral_dynamics
 from raven_wbc.exceptions import ConfigError, RavenError
-from raven_wbc.forces import external_forces
+from raven_wbc.experiments.run import make_controller, run_takeoff
+from raven_wbc.experiments.summary import first_foot_off
 from raven_wbc.resources import resolve
-from raven_wbc.sim.scenario import Scenario
-from raven_wbc.summary import first_foot_off
-from raven_wbc.takeoff import make_controller, run_takeoff
+from raven_wbc.robots.raven.forces import force_parts
+from raven_wbc.robots.raven.model import load_raven
+from raven_wbc.robots.raven.scenario import Scenario
 
 FLIGHT_PHASES = ("FLIGHT", "FLIGHT_STOP")
 NEW_KEYS = {
@@ -179,7 +179,7 @@ def test_simultaneous_slip_of_mirrored_feet_gives_mirrored_friction(sym_run):
     state = initial_contact(robot, q, Phase.TIP)
     data = robot.model.createData()
     terms = compute_terms(robot, data, q, v)
-    ext = external_forces(robot, data, q, float(log.throttle[i]), aero=True)
+    ext = force_parts(robot, data, q, sym_run.scenario.throttle_schedule()(log.t[i]), aero=True)
     gen = robot.selection.T @ tau + ext.total
     _, new_state, _ = unilateral_dynamics(
         robot, data, q, v, terms, state, gen, baumgarte=(400.0, 40.0), mu=robot.friction_coefficient
@@ -398,7 +398,7 @@ def base_table() -> dict:
 def test_body_com_offset_shifts_the_com_by_its_mass_share():
     sc = Scenario.load("jumping_takeoff_3d_com_offset")
     assert sc.body_com_offset == (0.0, 0.005, 0.0)
-    robot, nominal = sc.robot(), raven_wbc.load_raven("3d")
+    robot, nominal = sc.robot(), load_raven("3d")
     np.testing.assert_array_equal(robot.q0, nominal.q0)
     assert robot.total_mass == pytest.approx(nominal.total_mass, rel=1e-15)
     body_mass = robot.params.body.mass
@@ -434,9 +434,9 @@ def test_torque_scale_is_applied_to_the_model():
     names = robot.actuated_names
     assert robot.torque_scale[names.index("left_hip")] == 0.7
     assert robot.torque_scale[names.index("right_hip")] == 1.0
-    direct = raven_wbc.load_raven("3d", torque_scale={"left_hip": 0.7, "left_ankle": 0.7})
+    direct = load_raven("3d", torque_scale={"left_hip": 0.7, "left_ankle": 0.7})
     np.testing.assert_array_equal(direct.torque_scale, robot.torque_scale)
-    np.testing.assert_array_equal(raven_wbc.load_raven("3d").torque_scale, np.ones(4))
+    np.testing.assert_array_equal(load_raven("3d").torque_scale, np.ones(4))
 
 
 def test_torque_scale_with_unknown_joint_lists_the_valid_joints():
@@ -576,7 +576,7 @@ def test_parsing_errors_are_raven_errors():
 
 def test_a_step_too_high_for_the_legs_is_a_config_error():
     """No roll within +-0.5 rad stands both feet on grounds 0.3 m apart in height."""
-    from raven_wbc.sim.scenario import Scenario
+    from raven_wbc.robots.raven.scenario import Scenario
 
     table = copy.deepcopy(read_toml(resolve("sim", "jumping_takeoff_3d")))
     table["contact"] = {"ground_height": [0.3, 0.0]}

@@ -19,7 +19,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from raven_wbc.dynamics import compute_terms
+from raven_wbc.core.dynamics import compute_terms
+from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import (
     ConfigError,
     FrameNotFoundError,
@@ -27,7 +28,6 @@ from raven_wbc.exceptions import (
     StateError,
     UnknownNameError,
 )
-from raven_wbc.model import RobotModel
 from raven_wbc.tasks import (
     AngularMomentumTask,
     ComTask,

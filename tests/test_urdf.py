@@ -10,9 +10,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from raven_wbc.model import BODY_FRAMES, LEG_FRAMES, LEG_JOINTS
-from raven_wbc.params import LegParams, RavenParams
-from raven_wbc.urdf import body_inertia, default_urdf_path, main, raven_urdf
+from raven_wbc.robots.raven.model import BODY_FRAMES, LEG_FRAMES, LEG_JOINTS
+from raven_wbc.robots.raven.params import LegParams, RavenParams
+from raven_wbc.robots.raven.urdf import body_inertia, default_urdf_path, main, raven_urdf
 
 COMMITTED = Path(__file__).resolve().parents[1] / "urdf" / "raven.urdf"
 SIDES = ("left", "right")
@@ -24,7 +24,7 @@ def tree() -> ET.Element:
 
 
 def test_committed_urdf_is_up_to_date():
-    """Regenerate with ``python -m raven_wbc.urdf`` when this fails."""
+    """Regenerate with ``python -m raven_wbc.robots.raven.urdf`` when this fails."""
     assert COMMITTED.read_bytes() == raven_urdf().encode()
 
 

@@ -15,9 +15,10 @@ import pinocchio as pin
 import pytest
 import umsgpack
 
-import raven_wbc
 from raven_wbc import viz
+from raven_wbc.robots.raven.visuals import raven_visual_model
 from raven_wbc.exceptions import ModelError, RavenError, StateError, UnknownNameError
+from raven_wbc.robots.raven.model import load_raven
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_FLAGS = [
@@ -75,12 +76,12 @@ needs_proc = pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="
 
 @pytest.fixture(scope="module")
 def planar():
-    return raven_wbc.load_raven("planar")
+    return load_raven("planar")
 
 
 @pytest.fixture(scope="module")
 def robot3d():
-    return raven_wbc.load_raven("3d")
+    return load_raven("3d")
 
 
 def planar_poses(robot) -> dict[str, np.ndarray]:
@@ -135,10 +136,10 @@ def test_pose_page_holds_the_scene(pose_page, planar):
     page = pose_page.read_text()
     assert pose_page.stat().st_size > 100_000
     assert "MeshCat.Viewer" in page and "raven_wbc.viz" in page
-    assert "<title>RAVEN poses</title>" in page
+    assert "<title>raven poses</title>" in page
     cmds = commands(page)
     objects = [c["path"] for c in cmds if c["type"] == "set_object"]
-    _, visual = viz.raven_visual_model(planar)
+    _, visual = raven_visual_model(planar)
     for k, label in enumerate(["initial", "push-off", "flight"]):
         prefix = f"/meshcat/scene/instants/{k:03d}_{label}/"
         assert sum(p.startswith(prefix) for p in objects) == visual.ngeoms == 14
@@ -149,7 +150,7 @@ def test_pose_page_holds_the_scene(pose_page, planar):
 
 
 def test_pose_page_places_the_geometry_by_forward_kinematics(pose_page, planar):
-    model3d, visual = viz.raven_visual_model(planar)
+    model3d, visual = raven_visual_model(planar)
     data, gdata = model3d.createData(), visual.createData()
     poses = transforms(commands(pose_page.read_text()))
     base_x = []
@@ -184,7 +185,7 @@ def test_overlay_layout_keeps_world_positions(planar, tmp_path):
     poses = planar_poses(planar)
     page = viz.pose_html(planar, poses, tmp_path / "overlay.html", layout="overlay")
     shown = transforms(commands(page.read_text()))
-    model3d, visual = viz.raven_visual_model(planar)
+    model3d, visual = raven_visual_model(planar)
     data, gdata = model3d.createData(), visual.createData()
     pin.forwardKinematics(model3d, data, planar.to_3d(poses["flight"])[0])
     pin.updateGeometryPlacements(model3d, data, visual, gdata)
@@ -195,12 +196,12 @@ def test_overlay_layout_keeps_world_positions(planar, tmp_path):
 def test_animation_page_holds_the_whole_run(animation_page, planar):
     page = animation_page.read_text()
     assert animation_page.stat().st_size > 100_000
-    assert "MeshCat.Viewer" in page and "<title>RAVEN run</title>" in page
+    assert "MeshCat.Viewer" in page and "<title>raven run</title>" in page
     cmds = commands(page)
     animations = [c for c in cmds if c["type"] == "set_animation"]
     assert len(animations) == 1 and animations[0]["options"]["play"] is True
     clips = animations[0]["animations"]
-    _, visual = viz.raven_visual_model(planar)
+    _, visual = raven_visual_model(planar)
     assert len(clips) == visual.ngeoms
     objects = {c["path"] for c in cmds if c["type"] == "set_object"}
     for clip in clips:
@@ -446,7 +447,7 @@ def test_animation_page_plays_offline(animation_page, tmp_path):
 @pytest.fixture(scope="module")
 def talos_pages(tmp_path_factory):
     """Pose and animation pages of talos_legs from raven_wbc.robots (ERD meshes)."""
-    from raven_wbc.robots import load_robot
+    from raven_wbc.robots.erd import load_robot
 
     robot = load_robot("talos_legs")
     out = tmp_path_factory.mktemp("talos")
@@ -473,7 +474,7 @@ def test_robot_pages_hold_every_mesh(talos_pages):
 
 
 def test_robot_without_visuals_is_a_model_error(tmp_path):
-    from raven_wbc.robots import load_robot
+    from raven_wbc.robots.erd import load_robot
 
     robot = load_robot("solo12", visuals=False)
     with pytest.raises(ModelError, match="no visual model"):

@@ -2,18 +2,17 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, NamedTuple, Protocol
 
 import numpy as np
 
-from raven_wbc.contact import ContactState
 from raven_wbc.controllers.diagnostics import StepDiagnostics
-from raven_wbc.exceptions import ConfigError
+from raven_wbc.core.contact import ContactState
 
 if TYPE_CHECKING:
-    from raven_wbc.tasks.base import TaskReference
+    pass
 
 
 class RobotState(NamedTuple):
@@ -55,55 +54,3 @@ class Controller(Protocol):
 
     def compute(self, state: RobotState, t: float) -> ControlCommand:
         """Torques for ``state`` at time ``t`` (s)."""
-
-
-class Reference:
-    """A source of task references for a controller: ``reference(t, state)``.
-
-    Subclasses implement :meth:`__call__`; a reference with phases also overrides
-    :meth:`reset`, :meth:`contact_plan` and :attr:`phase`. A plain function
-    ``(t, state) -> {task name: TaskReference}`` is wrapped by :func:`as_reference`.
-
-    Attributes:
-        phase: the current phase of a reference with a state machine (None otherwise).
-    """
-
-    phase: str | None = None
-
-    def __call__(self, t: float, state: RobotState) -> dict[str, TaskReference]:
-        """{task name: reference} at time ``t`` (s) for ``state``."""
-        raise NotImplementedError
-
-    def reset(self) -> None:
-        """Back to the initial phase before a new run (default: nothing to reset)."""
-
-    def contact_plan(self, t: float, state: RobotState) -> ContactState | None:
-        """The contact state the controller should plan with; None: the measured one."""
-        return None
-
-
-class FunctionReference(Reference):
-    """A plain function ``(t, state) -> references`` as a :class:`Reference`."""
-
-    def __init__(self, function: Callable[[float, RobotState], dict[str, TaskReference]]):
-        self.function = function
-
-    def __call__(self, t: float, state: RobotState) -> dict[str, TaskReference]:
-        """The function's references."""
-        return self.function(t, state)
-
-
-def as_reference(source: Reference | Callable[..., Any]) -> Reference:
-    """``source`` as a :class:`Reference` (a plain function is wrapped).
-
-    Raises:
-        ConfigError: ``source`` is neither a Reference nor callable.
-    """
-    if isinstance(source, Reference):
-        return source
-    if callable(source):
-        return FunctionReference(source)
-    raise ConfigError(
-        f"reference {source!r} is not a Reference nor a function (t, state) -> "
-        "{task name: TaskReference}"
-    )

@@ -45,14 +45,14 @@ from typing import Any
 import numpy as np
 
 from raven_wbc.config import check_keys, get_number, get_numbers, read_toml
-from raven_wbc.contact import ContactState
 from raven_wbc.controllers.hold import JointHold
 from raven_wbc.controllers.hqp import BACKENDS, POLICIES, HQPController, Limits, Regularization
 from raven_wbc.controllers.nullspace import RECURSIONS, NullSpaceController
-from raven_wbc.dynamics import static_torques
+from raven_wbc.core.contact import ContactState
+from raven_wbc.core.dynamics import static_torques
+from raven_wbc.core.forces import ExternalForceModel
+from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import ConfigError, UnknownNameError
-from raven_wbc.forces import external_forces
-from raven_wbc.model import RobotModel
 from raven_wbc.resources import resolve
 from raven_wbc.tasks import (
     AngularMomentumTask,
@@ -364,16 +364,16 @@ def build_controller(
     robot: RobotModel,
     reference: Callable,
     *,
-    throttle: Callable[[float], float] | None = None,
+    forces: ExternalForceModel | None = None,
     directions: Mapping[str, np.ndarray] | None = None,
     baumgarte: tuple[float, float] = (400.0, 40.0),
-    aero: bool = True,
     friction: float | None = None,
     limits: Limits | None = None,
     initial_state: tuple[np.ndarray, ContactState] | None = None,
 ) -> HQPController | NullSpaceController | JointHold:
     """The controller a definition describes, for ``robot`` and ``reference``.
 
+    ``forces`` are the external forces the controller knows (default the robot's own);
     ``initial_state`` (q0, contact0) is needed by the ``hold`` kind's static feed-forward.
     """
     if definition.kind == "hold":
@@ -385,7 +385,7 @@ def build_controller(
                 )
             q0, contact0 = initial_state
             data = robot.model.createData()
-            springs = external_forces(robot, data, q0, 0.0, aero=False).spring
+            springs = (forces or robot.forces).spring_torques(q0)
             feedforward, _, _ = static_torques(robot, data, q0, contact0, springs)
         kp, kd = definition.flight_hold
         return JointHold(robot, kp=kp, kd=kd, feedforward=feedforward)
@@ -402,9 +402,8 @@ def build_controller(
             eps_abs=definition.eps_abs,
             max_iter=definition.max_iter,
             on_infeasible=definition.on_infeasible,
-            throttle=throttle,
+            forces=forces,
             baumgarte=baumgarte,
-            aero=aero,
             friction=friction,
             verify=definition.verify,
         )
@@ -414,9 +413,8 @@ def build_controller(
         reference,
         damping=definition.damping,
         recursion=definition.recursion,
-        throttle=throttle,
+        forces=forces,
         flight_hold=definition.flight_hold,
         baumgarte=baumgarte,
-        aero=aero,
         diagnostics=definition.diagnostics,
     )

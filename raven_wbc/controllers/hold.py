@@ -6,7 +6,7 @@ import numpy as np
 
 from raven_wbc.controllers.base import ControlCommand, RobotState
 from raven_wbc.controllers.diagnostics import StepDiagnostics
-from raven_wbc.model import RobotModel
+from raven_wbc.core.model import RobotModel
 
 
 class JointHold:
@@ -19,7 +19,7 @@ class JointHold:
         target: joint angles to hold (one per actuated joint); default: those of the first
             state seen after :meth:`reset`.
         feedforward: constant torques added to the PD (e.g. from
-            :func:`raven_wbc.dynamics.static_torques`), N m.
+            :func:`raven_wbc.core.dynamics.static_torques`), N m.
     """
 
     def __init__(

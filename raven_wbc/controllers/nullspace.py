@@ -37,14 +37,15 @@ from collections.abc import Callable, Sequence
 import eigenpy
 import numpy as np
 
-from raven_wbc.actuators import ActuatorModel
-from raven_wbc.contact import contact_constraints, foot_force_summary
-from raven_wbc.controllers.base import ControlCommand, Reference, RobotState, as_reference
+from raven_wbc.controllers.base import ControlCommand, RobotState
 from raven_wbc.controllers.diagnostics import StepDiagnostics
-from raven_wbc.dynamics import DynamicsError, compute_terms, constrained_dynamics
+from raven_wbc.core.actuators import ActuatorModel
+from raven_wbc.core.contact import contact_constraints, foot_force_summary
+from raven_wbc.core.dynamics import DynamicsError, compute_terms, constrained_dynamics
+from raven_wbc.core.forces import ExternalForceModel, check_force_model
+from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import ConfigError, StateError
-from raven_wbc.forces import external_forces
-from raven_wbc.model import RobotModel
+from raven_wbc.references.base import Reference, as_reference
 from raven_wbc.tasks.base import Task, TaskEquation, TaskReference, check_references
 
 ReferenceSource = Reference | Callable[[float, RobotState], dict[str, TaskReference]]
@@ -139,10 +140,10 @@ class NullSpaceController:
         reference: t, state -> {task name: TaskReference}.
         damping: lambda of the damped pseudo-inverse (paper eq. 17).
         recursion: ``"printed"`` or ``"standard"``; see the module docstring.
-        throttle: the propeller schedule the controller knows (its f_ext includes thrust).
+        forces: the external forces the controller knows
+            (:class:`~raven_wbc.core.forces.ExternalForceModel`); default the robot's own.
         flight_hold: (kp, kd) of the joint hold in flight (N m/rad, N m s/rad).
         baumgarte: (kp, kd) used to evaluate the constrained dynamics of its own command.
-        aero: include aerodynamics in the model the controller uses.
         diagnostics: after computing the torques (outside ``info["step_us"]``), evaluate what
             they really do: constrained forward dynamics, contact forces, friction ratio. Off
             by default (it costs a second constrained solve per tick); the shipped
@@ -158,10 +159,9 @@ class NullSpaceController:
         *,
         damping: float = 1e-4,
         recursion: str = "printed",
-        throttle: Callable[[float], float] | None = None,
+        forces: ExternalForceModel | None = None,
         flight_hold: tuple[float, float] = (5.0, 0.1),
         baumgarte: tuple[float, float] = (400.0, 40.0),
-        aero: bool = True,
         diagnostics: bool = False,
     ) -> None:
         if not damping > 0:
@@ -173,10 +173,9 @@ class NullSpaceController:
         self.reference = as_reference(reference)
         self.damping = damping
         self.recursion = recursion
-        self.throttle = throttle or (lambda t: 0.0)
+        self.forces = check_force_model(forces, robot.nv) or robot.forces
         self.flight_hold = flight_hold
         self.baumgarte = baumgarte
-        self.aero = aero
         self.diagnostics = diagnostics
         self.actuator = ActuatorModel(robot)
         self.data = robot.model.createData()
@@ -196,7 +195,7 @@ class NullSpaceController:
         q = robot.check_configuration(state.q, limits=False)
         v = robot.check_velocity(state.v)
         terms = compute_terms(robot, data, q, v)
-        ext = external_forces(robot, data, q, float(self.throttle(t)), aero=self.aero)
+        ext = self.forces.compute(data, q, t)
         raw_refs = self.reference(t, state)
         refs = check_references(self.tasks, raw_refs)
         planned = self.reference.contact_plan(t, state)

@@ -1,6 +1,6 @@
-"""Simulation: the semi-implicit integrator with contact switching, its log and scenarios."""
+"""Simulation: the semi-implicit integrator with contact switching and its log."""
 
 from raven_wbc.sim.log import Event, SimLog
-from raven_wbc.sim.simulator import SimSettings, Simulator, constant_throttle
+from raven_wbc.sim.simulator import SimSettings, Simulator
 
-__all__ = ["Event", "SimLog", "SimSettings", "Simulator", "constant_throttle"]
+__all__ = ["Event", "SimLog", "SimSettings", "Simulator"]

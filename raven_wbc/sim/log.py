@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from raven_wbc.exceptions import SimulationError
+from raven_wbc.exceptions import SimulationError, UnknownNameError
 from raven_wbc.io import atomic_path, write_text_atomic
 
 
@@ -64,16 +64,13 @@ SERIES = (
     "spring_energy",
     "com",
     "com_velocity",
-    "thrust_world",
-    "wing_world",
-    "tail_world",
-    "throttle",
+    "point_forces",
     "generalized_external",
     "push_world",
     "torque_lower",
     "torque_upper",
     "power_legs",
-    "power_propeller",
+    "power_external",
 )
 
 
@@ -95,12 +92,13 @@ class SimLog:
         phase_codes: per foot, the index of its phase in ``phase_names`` (N, n_feet).
         kinetic_energy, potential_energy, spring_energy: (N,), J.
         com, com_velocity: centre of mass position and velocity (N, 3).
-        thrust_world, wing_world, tail_world: those forces in the world frame (N, 3).
-        throttle: (N,).
-        generalized_external: springs + thrust + aero as a generalized force (N, nv).
+        point_forces: the external-force model's named point forces in the world frame
+            (N, len(point_force_names), 3), N.
+        generalized_external: the external-force model's generalized force (N, nv).
         push_world: total unknown external force of the pushes (N, 3), N.
         torque_lower, torque_upper: the envelope at each step (N, n_act).
-        power_legs, power_propeller: electrical power (N,), W.
+        power_legs: power drawn by the actuated joints (N,), W.
+        power_external: power drawn by the external-force model's actuators (N,), W.
         events: contact events in time order.
         meta: scenario/robot description (JSON-serializable).
     """
@@ -120,18 +118,16 @@ class SimLog:
     spring_energy: np.ndarray
     com: np.ndarray
     com_velocity: np.ndarray
-    thrust_world: np.ndarray
-    wing_world: np.ndarray
-    tail_world: np.ndarray
-    throttle: np.ndarray
+    point_forces: np.ndarray
     generalized_external: np.ndarray
     push_world: np.ndarray
     torque_lower: np.ndarray
     torque_upper: np.ndarray
     power_legs: np.ndarray
-    power_propeller: np.ndarray
+    power_external: np.ndarray
     events: list[Event] = field(default_factory=list)
     phase_names: tuple[str, ...] = ()
+    point_force_names: tuple[str, ...] = ()
     meta: dict[str, Any] = field(default_factory=dict)
 
     def __len__(self) -> int:
@@ -156,6 +152,16 @@ class SimLog:
         tangential = np.hypot(forces[:, :, 0] + forces[:, :, 3], forces[:, :, 1] + forces[:, :, 4])
         return normal, tangential
 
+    def point_force(self, name: str) -> np.ndarray:
+        """The world force (N, 3) of one named point force (e.g. a propeller's), N.
+
+        Raises:
+            UnknownNameError: the force model logged no point force of that name.
+        """
+        if name not in self.point_force_names:
+            raise UnknownNameError("point force", name, self.point_force_names)
+        return self.point_forces[:, self.point_force_names.index(name)]
+
     def phases(self, foot: int = 0) -> list[str]:
         """Phase name of one foot at each logged step."""
         return [self.phase_names[c] for c in self.phase_codes[:, foot]]
@@ -168,7 +174,11 @@ class SimLog:
         rows = np.unique(np.r_[np.arange(0, len(self), every), len(self) - 1])
         arrays = {name: getattr(self, name)[rows] for name in SERIES}
         return SimLog(
-            **arrays, events=list(self.events), phase_names=self.phase_names, meta=dict(self.meta)
+            **arrays,
+            events=list(self.events),
+            phase_names=self.phase_names,
+            point_force_names=self.point_force_names,
+            meta=dict(self.meta),
         )
 
     def save(self, path: str | Path) -> Path:
@@ -186,6 +196,7 @@ class SimLog:
         meta = self.meta if every <= 1 else {**self.meta, "log_every": 1, "saved_every": every}
         arrays["meta_json"] = np.array(json.dumps(meta))
         arrays["phase_names"] = np.array(self.phase_names)
+        arrays["point_force_names"] = np.array(self.point_force_names, dtype=str)
         with atomic_path(path) as tmp, open(tmp, "wb") as stream:
             np.savez_compressed(stream, **arrays)
         return path
@@ -196,7 +207,7 @@ class SimLog:
         path = Path(path)
         if not path.is_file():
             raise SimulationError(f"log file not found: {path}")
-        required = (*SERIES, "events_json", "meta_json", "phase_names")
+        required = (*SERIES, "events_json", "meta_json", "phase_names", "point_force_names")
         try:
             with np.load(path, allow_pickle=False) as data:
                 missing = [n for n in required if n not in data]
@@ -206,9 +217,10 @@ class SimLog:
                 events = [Event(**e) for e in json.loads(str(data["events_json"]))]
                 meta = json.loads(str(data["meta_json"]))
                 names = tuple(str(s) for s in data["phase_names"])
+                points = tuple(str(s) for s in data["point_force_names"])
         except (OSError, ValueError, EOFError, KeyError, TypeError, zipfile.BadZipFile) as exc:
             raise SimulationError(f"{path} is not a readable raven_wbc log ({exc})") from exc
-        return cls(**kwargs, events=events, phase_names=names, meta=meta)
+        return cls(**kwargs, events=events, phase_names=names, point_force_names=points, meta=meta)
 
     def to_csv(self, path: str | Path) -> Path:
         """Write the main series as CSV (one row per step) atomically."""
@@ -227,9 +239,12 @@ class SimLog:
             arr = getattr(self, name)
             columns += [f"{name}_{i}" for i in range(arr.shape[1])]
             blocks.append(arr)
-        for name in ("kinetic_energy", "potential_energy", "spring_energy", "throttle"):
+        for name in ("kinetic_energy", "potential_energy", "spring_energy", "power_external"):
             columns.append(name)
             blocks.append(getattr(self, name)[:, None])
+        for k, name in enumerate(self.point_force_names):
+            columns += [f"{name}_world_{axis}" for axis in "xyz"]
+            blocks.append(self.point_forces[:, k])
         table = np.hstack(blocks)
         lines = [",".join(columns)]
         lines += [",".join(f"{x:.10g}" for x in row) for row in table]

@@ -2,7 +2,8 @@
 
 Each integration step of length ``dt``:
 
-1. M, h, Jacobians at (q, v); springs, thrust and aerodynamics;
+1. M, h, Jacobians at (q, v); the external forces (:mod:`raven_wbc.core.forces`: springs,
+   propulsion, aerodynamics, as the robot's force model has them);
 2. the held command (zero-order hold over the control period) saturated by the actuator
    envelope -- the simulator never trusts the controller to respect it;
 3. constrained dynamics with the active contact elements; an element whose reaction would
@@ -26,8 +27,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from raven_wbc.actuators import ActuatorModel
-from raven_wbc.contact import (
+from raven_wbc.controllers.base import ControlCommand, Controller, RobotState
+from raven_wbc.core.actuators import ActuatorModel
+from raven_wbc.core.contact import (
     ContactState,
     Element,
     FootContact,
@@ -37,16 +39,10 @@ from raven_wbc.contact import (
     foot_tangential_force,
     with_body_contacts,
 )
-from raven_wbc.controllers.base import ControlCommand, Controller, RobotState
-from raven_wbc.dynamics import compute_terms, impact_map, unilateral_dynamics
+from raven_wbc.core.dynamics import compute_terms, impact_map, unilateral_dynamics
+from raven_wbc.core.forces import ExternalForceModel, check_force_model
+from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import SimulationError, StateError
-from raven_wbc.forces import (
-    external_forces,
-    propeller_power,
-    spring_energy_series,
-    thrust_magnitude,
-)
-from raven_wbc.model import RavenModel, RobotModel
 from raven_wbc.sim.log import Event, SimLog
 
 WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -77,7 +73,6 @@ class SimSettings:
             ticks.
         duration: simulated time (s).
         baumgarte: (kp, kd) of the contact drift correction (1/s^2, 1/s).
-        aero: include wing and tail aerodynamics.
         friction: friction coefficient; None uses the robot's parameters.
         stop_after_takeoff: end the run once the robot has been in flight this long (s) since
             its latest lift-off; None runs the whole duration.
@@ -94,7 +89,6 @@ class SimSettings:
     control_period: float = 1e-3
     duration: float = 1.0
     baumgarte: tuple[float, float] = (400.0, 40.0)
-    aero: bool = True
     friction: float | None = None
     stop_after_takeoff: float | None = None
     log_every: int = 1
@@ -165,9 +159,6 @@ class SimSettings:
         return int(round(self.control_period / self.dt))
 
 
-ThrottleSchedule = Callable[[float], float]
-
-
 @dataclass(frozen=True)
 class ExternalPush:
     """A force on one frame that the controller does not know about: a push, a gust.
@@ -210,13 +201,6 @@ class ExternalPush:
         return np.zeros(3)
 
 
-def constant_throttle(value: float, start: float = 0.0) -> ThrottleSchedule:
-    """Throttle ``value`` from time ``start`` (s) on, 0 before."""
-    if not 0.0 <= value <= 1.0:
-        raise SimulationError(f"throttle must be in [0, 1], got {value}")
-    return lambda t: value if t >= start else 0.0
-
-
 @dataclass
 class _Buffers:
     rows: dict[str, list[np.ndarray | float]] = field(default_factory=dict)
@@ -230,15 +214,15 @@ class _Buffers:
 
 
 class Simulator:
-    """Simulate a robot with a controller and a throttle schedule.
+    """Simulate a robot with a controller.
 
     Args:
         robot: the robot model.
         settings: integrator settings.
         controller: torque controller; None applies zero torque.
-        throttle: throttle schedule t -> [0, 1]; default 0.
+        forces: the true external forces (:class:`~raven_wbc.core.forces.ExternalForceModel`);
+            default the robot's own (:attr:`RobotModel.forces`).
         actuator: actuator model (envelope used to saturate); default the robot's.
-        wind_world: uniform wind (m/s), or a function of time returning it.
         torque_disturbance: optional function t -> generalized force (nv,) added to the
             dynamics (pushes and gusts the controller does not know about).
         pushes: forces on frames the controller does not know about (:class:`ExternalPush`).
@@ -252,9 +236,8 @@ class Simulator:
         robot: RobotModel,
         settings: SimSettings | None = None,
         controller: Controller | None = None,
-        throttle: ThrottleSchedule | None = None,
+        forces: ExternalForceModel | None = None,
         actuator: ActuatorModel | None = None,
-        wind_world: np.ndarray | Callable[[float], np.ndarray] | None = None,
         torque_disturbance: Callable[[float], np.ndarray] | None = None,
         pushes: tuple[ExternalPush, ...] | list[ExternalPush] = (),
     ) -> None:
@@ -269,9 +252,8 @@ class Simulator:
                 "and reset() (raven_wbc.controllers.Controller)"
             )
         self.controller = controller
-        self.throttle = throttle or (lambda t: 0.0)
+        self.forces = check_force_model(forces, robot.nv) or robot.forces
         self.actuator = actuator or ActuatorModel(robot)
-        self.wind = wind_world
         self.disturbance = torque_disturbance
         self.pushes = tuple(pushes)
         self._push_frames = [robot.frame_id(p.frame) for p in self.pushes]
@@ -287,18 +269,6 @@ class Simulator:
         )
 
     # ------------------------------------------------------------------ helpers
-    def _wind(self, t: float) -> np.ndarray | None:
-        if self.wind is None:
-            return None
-        wind = self.wind(t) if callable(self.wind) else self.wind
-        try:
-            wind = np.asarray(wind, dtype=float)
-        except (TypeError, ValueError):
-            raise StateError("wind_world", f"is not a numeric 3-vector: {wind!r}") from None
-        if wind.shape != (3,) or not np.isfinite(wind).all():
-            raise StateError("wind_world", f"must be a finite (3,) vector, got {wind!r}")
-        return wind
-
     def _point_heights(self, state: ContactState) -> dict[tuple[int, Element], float]:
         """Height above the ground (m) of every point (needs the placements in data)."""
         oMf, feet = self.data.oMf, state.feet
@@ -526,10 +496,7 @@ class Simulator:
                     control_us.append((time.perf_counter() - tic) * 1e6)
                     tau_cmd = robot.check_torque(command.tau, name="controller tau")
             terms = compute_terms(robot, self.data, q, v)
-            throttle = float(self.throttle(t))
-            ext = external_forces(
-                robot, self.data, q, throttle, aero=s.aero, wind_world=self._wind(t)
-            )
+            ext = self.forces.compute(self.data, q, t)
             bounds = self.actuator.bounds(v)
             tau = np.minimum(np.maximum(tau_cmd, bounds.lower), bounds.upper)
             gen = sel.T @ tau + ext.total
@@ -662,10 +629,7 @@ class Simulator:
                 potential_energy=float(self.data.potential_energy),
                 com=self.data.com[0].copy(),
                 com_velocity=self.data.vcom[0].copy(),
-                thrust_world=ext.thrust_world,
-                wing_world=ext.wing_world,
-                tail_world=ext.tail_world,
-                throttle=throttle,
+                point_forces=ext.points_world,
                 generalized_external=ext.total,
                 push_world=push_world,
                 torque_lower=bounds.lower,
@@ -699,19 +663,16 @@ class Simulator:
         arrays["power_legs"] = self.actuator.electrical_power_series(
             arrays["tau_applied"], arrays["v"]
         )
-        if isinstance(robot, RavenModel):
-            arrays["spring_energy"] = spring_energy_series(robot, arrays["q"])
-            thrusts = np.array([thrust_magnitude(robot, float(x)) for x in arrays["throttle"]])
-            arrays["power_propeller"] = np.array(
-                [propeller_power(robot, f) if f > 0 else 0.0 for f in thrusts]
-            )
-        else:  # no springs, no propeller
-            arrays["spring_energy"] = np.zeros(len(arrays["t"]))
-            arrays["power_propeller"] = np.zeros(len(arrays["t"]))
+        arrays["spring_energy"] = self.forces.stored_energy_series(arrays["q"])
+        arrays["power_external"] = self.forces.power_series(arrays["t"])
+        arrays["point_forces"] = arrays["point_forces"].reshape(
+            len(arrays["t"]), len(self.forces.point_names), 3
+        )
         log = SimLog(
             **arrays,
             events=sorted(events, key=lambda e: e.time_s),
             phase_names=PHASE_NAMES,
+            point_force_names=tuple(self.forces.point_names),
             meta={
                 "robot": robot.kind,
                 "dt": s.dt,

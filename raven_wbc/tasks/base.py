@@ -12,7 +12,7 @@ task acceleration
 
 Both controllers consume the :class:`TaskEquation` ``J qddot = b`` with ``b = xddot_d - Jdot v``.
 Every ``compute_*`` method expects ``data`` to hold the kinematics of (q, v) with zero
-acceleration, as left by :func:`raven_wbc.dynamics.compute_terms`.
+acceleration, as left by :func:`raven_wbc.core.dynamics.compute_terms`.
 """
 
 from __future__ import annotations
@@ -24,8 +24,8 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
+from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import ConfigError, StateError, UnknownNameError
-from raven_wbc.model import RobotModel
 
 
 class TaskReference(NamedTuple):

@@ -7,7 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 import pinocchio as pin
 
-from raven_wbc.model import RobotModel
+from raven_wbc.core.model import RobotModel
 from raven_wbc.tasks.base import Task
 from raven_wbc.tasks.position import _axes
 

@@ -7,8 +7,8 @@ from collections.abc import Sequence
 import numpy as np
 import pinocchio as pin
 
+from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import ConfigError
-from raven_wbc.model import RobotModel
 from raven_wbc.tasks.base import Task
 
 WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED

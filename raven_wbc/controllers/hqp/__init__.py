@@ -9,7 +9,8 @@ so that every QP keeps its size across contact phases.
 
 **Hard level** (never traded against a task):
 
-* equations of motion ``M qddot - S^T tau - G^T f = f_ext - h`` (springs, thrust, aero in f_ext);
+* equations of motion ``M qddot - S^T tau - G^T f = f_ext - h`` (f_ext: the external-force
+  model's springs, propulsion, aerodynamics);
 * contact acceleration ``J_c qddot = -Jdot_c v - K_d J_c v - K_p e`` (the simulator's
   Baumgarte correction), padded force slots ``f_k = 0``;
 * torque-speed envelope ``tau_min(v) <= tau <= tau_max(v)``, at the tick's speed and on the

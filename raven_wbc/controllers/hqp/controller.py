@@ -8,9 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from raven_wbc.actuators import ActuatorModel
-from raven_wbc.contact import contact_constraints
-from raven_wbc.controllers.base import ControlCommand, Reference, RobotState, as_reference
+from raven_wbc.controllers.base import ControlCommand, RobotState
 from raven_wbc.controllers.diagnostics import StepDiagnostics
 from raven_wbc.controllers.hqp.limits import HardLimit, Limits, build_limits
 from raven_wbc.controllers.hqp.problem import ProblemWorkspace, WholeBodyProblem, check_problem
@@ -21,10 +19,13 @@ from raven_wbc.controllers.hqp.verification import (
     physical_violation,
     verify_solution,
 )
-from raven_wbc.dynamics import DynamicsTerms, compute_terms
+from raven_wbc.core.actuators import ActuatorModel
+from raven_wbc.core.contact import contact_constraints
+from raven_wbc.core.dynamics import DynamicsTerms, compute_terms
+from raven_wbc.core.forces import ExternalForceModel, check_force_model
+from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import ConfigError, QPError, UnknownNameError
-from raven_wbc.forces import external_forces
-from raven_wbc.model import RobotModel
+from raven_wbc.references.base import Reference, as_reference
 from raven_wbc.tasks.base import Task, TaskReference, check_references
 
 ReferenceSource = Reference | Callable[[float, RobotState], dict[str, TaskReference]]
@@ -56,9 +57,9 @@ class HQPController:
         weights: per-level weights for ``backend="weighted"`` (default 10^(-3k)).
         eps_abs: solver tolerance; max_iter: solver iteration cap.
         on_infeasible: ``"raise"`` or ``"relax"`` (see the package docstring).
-        throttle: the propeller schedule the controller commands (known thrust).
+        forces: the external forces the controller knows
+            (:class:`~raven_wbc.core.forces.ExternalForceModel`); default the robot's own.
         baumgarte: contact drift correction (must match the simulator's).
-        aero: include aerodynamics in the controller's model.
         friction: friction coefficient the controller assumes (default: the robot's).
         check_tolerance: largest equation-of-motion residual and inequality violation
             accepted in the final solution; beyond it :class:`QPError` is raised.
@@ -85,9 +86,8 @@ class HQPController:
         eps_abs: float = 1e-9,
         max_iter: int = 200,
         on_infeasible: str = "relax",
-        throttle: Callable[[float], float] | None = None,
+        forces: ExternalForceModel | None = None,
         baumgarte: tuple[float, float] = (400.0, 40.0),
-        aero: bool = True,
         friction: float | None = None,
         check_tolerance: float = 1e-6,
         shortcut: bool = True,
@@ -118,9 +118,8 @@ class HQPController:
             raise ConfigError(
                 f"weights: need {n_levels} values (tasks + regularization), got {len(weights_)}"
             )
-        self.throttle = throttle or (lambda t: 0.0)
+        self.forces = check_force_model(forces, robot.nv) or robot.forces
         self.baumgarte = baumgarte
-        self.aero = aero
         # The margin applies to the whole friction model the controller plans with: the
         # pyramid of sticking feet and the friction force mu f_n of sliding ones. For a sliding
         # foot the plan therefore under-estimates the friction the simulator applies, by
@@ -221,7 +220,7 @@ class HQPController:
         q = robot.check_configuration(state.q, limits=False)
         v = robot.check_velocity(state.v)
         terms = compute_terms(robot, self.data, q, v)
-        ext = external_forces(robot, self.data, q, float(self.throttle(t)), aero=self.aero)
+        ext = self.forces.compute(self.data, q, t)
         t_model = time.perf_counter()
         refs = check_references(self._tasks, self.reference(t, state))
         planned = self.reference.contact_plan(t, state)

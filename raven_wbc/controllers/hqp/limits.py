@@ -23,12 +23,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from raven_wbc.actuators import ActuatorModel
-from raven_wbc.contact import ContactConstraints
 from raven_wbc.controllers.base import RobotState
 from raven_wbc.controllers.hqp.space import DecisionSpace
+from raven_wbc.core.actuators import ActuatorModel
+from raven_wbc.core.contact import ContactConstraints
+from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import ConfigError
-from raven_wbc.model import RobotModel
 
 
 @dataclass(frozen=True)
@@ -269,7 +269,7 @@ class UnilateralContact(HardLimit):
 class FrictionPyramid(HardLimit):
     """``F f <= 0``: the (inscribed) friction pyramid of the sticking feet's forces.
 
-    ``F`` is built by :func:`~raven_wbc.contact.contact_constraints` with the friction
+    ``F`` is built by :func:`~raven_wbc.core.contact.contact_constraints` with the friction
     coefficient the controller plans with; unused rows are unbounded.
     """
 

@@ -22,11 +22,11 @@ from typing import Any
 import eigenpy
 import numpy as np
 
-from raven_wbc.contact import ContactConstraints
 from raven_wbc.controllers.base import RobotState
 from raven_wbc.controllers.hqp.limits import AffineBounds, HardLimit, LimitRows, stack_affine
 from raven_wbc.controllers.hqp.space import DecisionSpace
-from raven_wbc.dynamics import DynamicsTerms, regular_cholesky, solve_delassus
+from raven_wbc.core.contact import ContactConstraints
+from raven_wbc.core.dynamics import DynamicsTerms, regular_cholesky, solve_delassus
 from raven_wbc.exceptions import ConfigError, QPError
 from raven_wbc.tasks.base import TaskEquation
 

@@ -6,8 +6,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from raven_wbc.contact import max_constraint_rows, max_friction_rows
-from raven_wbc.model import RobotModel
+from raven_wbc.core.contact import max_constraint_rows, max_friction_rows
+from raven_wbc.core.model import RobotModel
 
 
 class DecisionSpace(NamedTuple):

@@ -1,8 +1,8 @@
 """References for any legged robot: balance (stand, reject pushes) and a vertical jump.
 
 Both are reference sources ``reference(t, state) -> {task name: TaskReference}`` for the
-controllers, like :class:`raven_wbc.references.TakeoffReference`, and provide the task names
-of :data:`LEGGED_TASKS`:
+controllers (:class:`~raven_wbc.references.base.Reference`), and provide the task names of
+:data:`LEGGED_TASKS`:
 
 ``com``, ``com_xy``, ``com_z``
     the whole-body CoM (m), all axes, horizontal, vertical;
@@ -41,10 +41,11 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from raven_wbc.contact import ContactState, FootContact
-from raven_wbc.controllers.base import Reference, RobotState
+from raven_wbc.controllers.base import RobotState
+from raven_wbc.core.contact import ContactState, FootContact
+from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import ConfigError
-from raven_wbc.model import RobotModel
+from raven_wbc.references.base import Reference
 from raven_wbc.tasks.base import TaskReference, constant_reference
 
 LEGGED_TASKS = ("com", "com_xy", "com_z", "base_orientation", "posture")

@@ -1,6 +1,6 @@
 """Rigid-body terms, constrained forward dynamics and the impact map.
 
-Equation of motion (ground-reaction sign convention, see :mod:`raven_wbc.contact`):
+Equation of motion (ground-reaction sign convention, see :mod:`raven_wbc.core.contact`):
 
 .. math::
     M(q)\\ddot q + h(q, \\dot q) = S^T \\tau + J_c^T f_c + f_{ext}, \\qquad
@@ -20,15 +20,15 @@ import eigenpy
 import numpy as np
 import pinocchio as pin
 
-from raven_wbc.contact import (
+from raven_wbc.core.contact import (
     ContactConstraints,
     ContactState,
     Element,
     contact_constraints,
     foot_tangential_force,
 )
+from raven_wbc.core.model import RobotModel, check_vector
 from raven_wbc.exceptions import DynamicsError, StateError
-from raven_wbc.model import RobotModel, check_vector
 
 KKT_TOLERANCE = 1e-9
 """Relative KKT residual above which a constrained solve raises :class:`DynamicsError`."""
@@ -241,7 +241,7 @@ def constrained_dynamics(
     Args:
         robot: the robot.
         terms: M and h at the state.
-        constraints: rows from :func:`raven_wbc.contact.contact_constraints`.
+        constraints: rows from :func:`raven_wbc.core.contact.contact_constraints`.
         generalized_force: S^T tau + f_ext (nv,).
         baumgarte: (kp, kd) drift-correction gains (1/s^2, 1/s).
 

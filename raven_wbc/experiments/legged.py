@@ -24,7 +24,7 @@ A legged scenario is a TOML file in ``sim/`` with a ``robot`` key (``sim/solo12_
     [sim]
     duration_s = 0.8
 
->>> from raven_wbc.legged import run_legged
+>>> from raven_wbc.experiments.legged import run_legged
 >>> run = run_legged("solo12_jump")             # doctest: +SKIP
 >>> run.summary.liftoff_spread_s                # doctest: +SKIP
 """
@@ -41,20 +41,20 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from raven_wbc.behaviours import BalanceReference, JumpSpec, VerticalJumpReference
 from raven_wbc.config import check_keys, get_number, read_toml
-from raven_wbc.contact import ContactState, initial_contact
 from raven_wbc.controllers.definition import ControllerDefinition, build_controller
+from raven_wbc.core.contact import ContactState, initial_contact
+from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import ConfigError, RavenError, UnknownNameError
+from raven_wbc.experiments.run import RecordingController
+from raven_wbc.experiments.summary import feet_liftoff_times, step_time_stats
 from raven_wbc.io import OutputLock, json_ready, output_folder, write_json_atomic
-from raven_wbc.model import RobotModel
+from raven_wbc.references.balance import BalanceReference, JumpSpec, VerticalJumpReference
 from raven_wbc.resources import resolve
-from raven_wbc.robots import ROBOTS, load_robot
+from raven_wbc.robots.erd import ROBOTS, load_robot
 from raven_wbc.sim.log import SimLog
 from raven_wbc.sim.scenario import parse_friction, parse_pushes, parse_settings
 from raven_wbc.sim.simulator import ExternalPush, SimSettings, Simulator
-from raven_wbc.summary import feet_liftoff_times, step_time_stats
-from raven_wbc.takeoff import RecordingController
 
 BEHAVIOURS = ("balance", "jump")
 _TOP = {"name", "description", "robot", "controller", "behaviour", "jump", "push", "contact", "sim"}
@@ -94,8 +94,8 @@ class LeggedScenario:
         """Validate a parsed scenario table."""
         if not isinstance(table.get("robot"), str):
             raise ConfigError(
-                'not a legged-robot scenario (it has no robot = "solo12" or similar): a RAVEN '
-                "take-off scenario runs with raven_wbc.takeoff (raven-wbc takeoff --scenario)",
+                'not a legged-robot scenario (it has no robot = "solo12" or similar): a '
+                "take-off scenario runs with raven-wbc takeoff --scenario",
                 source=source,
             )
         check_keys(table, _TOP, "top level", source, required=("name", "robot"))
@@ -127,7 +127,7 @@ class LeggedScenario:
         contact = table.get("contact", {})
         check_keys(contact, _CONTACT, "contact", source)
         friction = parse_friction(contact, source)
-        settings = replace(parse_settings(table.get("sim", {}), source), aero=False)
+        settings = parse_settings(table.get("sim", {}), source)
         base = ROBOTS[robot].base_frame
         pushes = parse_pushes(table.get("push", []), source, default_frame=base)
         if pushes:  # frames are checked against the model at load, not at the first run
@@ -332,7 +332,6 @@ def run_legged(
         robot,
         sc.reference(robot, q0),
         baumgarte=sc.settings.baumgarte,
-        aero=False,
         friction=sc.friction,
         initial_state=(q0, contact0),
     )
@@ -353,7 +352,7 @@ def write_legged_outputs(
 ) -> dict:
     """Write summary.json, log.npz and meshcat pages (poses, animation) as one set.
 
-    Like :func:`raven_wbc.takeoff.write_outputs`: written into a temporary folder that
+    Like :func:`raven_wbc.experiments.run.write_outputs`: written into a temporary folder that
     replaces ``out_dir``, under its lock (``lock=False`` when the caller holds it).
     """
     from raven_wbc.viz import animation_html, pose_html

@@ -33,18 +33,20 @@ was the base frame's y until 2026-12-15: a definition that still pairs it with a
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Collection
+from collections.abc import Collection
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
-from raven_wbc.contact import ContactState, FootContact
-from raven_wbc.controllers.base import Reference, RobotState
+from raven_wbc.controllers.base import RobotState
+from raven_wbc.core.contact import ContactState, FootContact
+from raven_wbc.core.forces import ExternalForceModel
+from raven_wbc.core.values import GRAVITY
 from raven_wbc.exceptions import ConfigError, UnknownNameError
-from raven_wbc.forces import external_forces, toe_spring_energy
-from raven_wbc.model import RavenModel
-from raven_wbc.params import GRAVITY
+from raven_wbc.references.base import Reference
+from raven_wbc.robots.raven.forces import toe_spring_energy
+from raven_wbc.robots.raven.model import RavenModel
 from raven_wbc.tasks.base import TaskReference, constant_reference
 
 TAKEOFF_TASKS = (
@@ -139,9 +141,8 @@ class TakeoffReference(Reference):
         robot: the robot.
         spec: the take-off specification.
         q0: the initial configuration (holds are taken relative to it).
-        throttle: the propeller schedule t -> [0, 1] (for the free-flight acceleration the
-            release unloads to); default none.
-        aero: include the wing and tail forces in that acceleration.
+        forces: the external forces the controller knows (for the free-flight acceleration
+            the release unloads to: thrust, wing and tail); default the robot's own.
         tasks: the task names to serve (a subset of :data:`TAKEOFF_TASKS`; default all).
     """
 
@@ -153,14 +154,12 @@ class TakeoffReference(Reference):
         spec: TakeoffSpec,
         q0: np.ndarray,
         *,
-        throttle: Callable[[float], float] | None = None,
-        aero: bool = True,
+        forces: ExternalForceModel | None = None,
         tasks: Collection[str] | None = None,
     ) -> None:
         self.robot = robot
         self.spec = spec
-        self.throttle = throttle or (lambda t: 0.0)
-        self.aero = aero
+        self.forces = forces if forces is not None else robot.forces
         self.data = robot.model.createData()
         pin.centerOfMass(robot.model, self.data, q0)
         self.com0 = self.data.com[0].copy()
@@ -277,8 +276,7 @@ class TakeoffReference(Reference):
         pin.forwardKinematics(model, data, state.q, state.v)
         pin.computeJointJacobians(model, data, state.q)
         pin.updateFramePlacements(model, data)
-        ext = external_forces(self.robot, data, state.q, float(self.throttle(t)), aero=self.aero)
-        force = ext.thrust_world + ext.wing_world + ext.tail_world
+        force = self.forces.compute(data, state.q, t).points_world.sum(axis=0)
         return np.array([0.0, 0.0, -GRAVITY]) + force / self.robot.total_mass
 
     # ------------------------------------------------------------------ references

@@ -24,8 +24,8 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from raven_wbc.model import RavenModel
-from raven_wbc.params import GRAVITY
+from raven_wbc.core.values import GRAVITY
+from raven_wbc.robots.raven.model import RavenModel
 
 
 class PushBound(NamedTuple):

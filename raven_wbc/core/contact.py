@@ -19,7 +19,7 @@ gives one row on the toe coordinate.
 One foot's rows are independent. With both feet of the 3D model down they are not: each leg
 moves in its own sagittal plane, so the feet's lateral spacing is rigid and a squeeze between
 them (and, at symmetric states, a yaw twist) is statically indeterminate. The dynamics
-(:func:`raven_wbc.dynamics.solve_kkt`) and the HQP both take the *minimum-norm* forces, which
+(:func:`raven_wbc.core.dynamics.solve_kkt`) and the HQP both take the *minimum-norm* forces, which
 are unique, symmetric for a symmetric robot, and linear in the torques.
 
 Forces follow the ground-reaction convention: the generalized force on the robot is
@@ -37,9 +37,9 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
+from raven_wbc.core.feet import Element, Foot, JointStop
+from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import StateError, UnknownNameError
-from raven_wbc.feet import Element, Foot, JointStop
-from raven_wbc.model import RobotModel
 
 WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -249,7 +249,7 @@ def contact_constraints(
     ``mu`` is the friction coefficient of the pyramid and of sliding feet (mu f_n).
 
     ``data`` must hold the kinematics of (q, v) with zero acceleration: call
-    :func:`raven_wbc.dynamics.compute_terms` (or ``pin.computeAllTerms`` and
+    :func:`raven_wbc.core.dynamics.compute_terms` (or ``pin.computeAllTerms`` and
     ``pin.updateFramePlacements``) first. ``cache`` (a dict the caller owns) keeps the
     friction-pyramid and normal-row indices per row layout between calls.
     """

@@ -2,12 +2,12 @@
 
 A foot has one or two ground-contact *points* (frames), each a contact :class:`Element`:
 
-* RAVEN's toe: ``JOINT_POINT`` (the toe joint) and ``TIP`` (the toe tip), plus the ``STOP`` of
-  its passive toe joint (the toe's maximum deflection, where the foot starts to pivot);
+* a toe on a passive joint: ``JOINT_POINT`` (the toe joint) and ``TIP`` (the toe tip), plus the
+  ``STOP`` of that joint (its maximum deflection, where the foot starts to pivot);
 * a point foot (solo12, bolt): one point, its ``TIP``;
 * a line foot (a biped's sole seen as its heel-toe line): ``JOINT_POINT`` = heel, ``TIP`` = toe.
 
-Contact phases (:class:`raven_wbc.contact.Phase`) are sets of these elements.
+Contact phases (:class:`raven_wbc.core.contact.Phase`) are sets of these elements.
 """
 
 from __future__ import annotations
@@ -69,7 +69,7 @@ class Foot:
     Attributes:
         name: foot name (``left``, ``FL``...).
         points: (element, frame id) of each ground-contact point, in row order.
-        stop: the foot's joint stop (RAVEN's toe), or None.
+        stop: the foot's joint stop (a passive toe's), or None.
     """
 
     name: str
@@ -88,31 +88,3 @@ class Foot:
             if e is element:
                 return fid
         raise KeyError(f"foot {self.name!r} has no {element.value} point")
-
-
-@dataclass(frozen=True, kw_only=True)
-class RavenFoot(Foot):
-    """RAVEN's foot (a leg's toe) with the indices of its leg's joints.
-
-    Attributes:
-        toe_q, toe_v: index of the toe deflection in q and v.
-        hip_q, ankle_q: indices of the hip and ankle angles in q.
-        hip_v, ankle_v: indices of the hip and ankle joints in v.
-    """
-
-    toe_q: int
-    toe_v: int
-    hip_q: int
-    ankle_q: int
-    hip_v: int
-    ankle_v: int
-
-    @property
-    def toe_joint_frame(self) -> int:
-        """Frame id of the toe joint point (first FLAT contact point)."""
-        return self.frame(Element.JOINT_POINT)
-
-    @property
-    def toe_tip_frame(self) -> int:
-        """Frame id of the toe tip (second FLAT contact point, PIVOT point)."""
-        return self.frame(Element.TIP)

@@ -1,6 +1,6 @@
 """Run a take-off scenario end to end and write its outputs.
 
->>> from raven_wbc.takeoff import run_takeoff
+>>> from raven_wbc.experiments.run import run_takeoff
 >>> run = run_takeoff("jumping_takeoff", controller="hqp")   # doctest: +SKIP
 >>> run.summary.takeoff_speed_mps                           # doctest: +SKIP
 """
@@ -14,16 +14,16 @@ from typing import Any
 
 import numpy as np
 
-from raven_wbc.contact import ContactState
 from raven_wbc.controllers.base import ControlCommand, RobotState
 from raven_wbc.controllers.definition import ControllerDefinition, build_controller
+from raven_wbc.core.contact import ContactState
 from raven_wbc.io import OutputLock, output_folder, write_json_atomic
-from raven_wbc.model import RavenModel
-from raven_wbc.references import TAKEOFF_TASKS, TakeoffReference
+from raven_wbc.robots.raven.model import RavenModel
+from raven_wbc.robots.raven.scenario import Scenario
+from raven_wbc.robots.raven.summary import TakeoffSummary, summarize
+from raven_wbc.robots.raven.takeoff import TAKEOFF_TASKS, TakeoffReference
 from raven_wbc.sim.log import SimLog
-from raven_wbc.sim.scenario import Scenario
 from raven_wbc.sim.simulator import Simulator
-from raven_wbc.summary import TakeoffSummary, summarize
 
 GAVE_WAY = 0.1
 """Task-acceleration residual (m/s^2 or rad/s^2) above which a task level gave way."""
@@ -137,12 +137,12 @@ def make_controller(
     # The reference serves the definition's tasks, and the posture the null-space cascade
     # flies with in flight.
     served = {str(task["name"]) for task in definition.tasks} | {"posture"}
+    forces = scenario.forces(robot)
     reference = TakeoffReference(
         robot,
         scenario.takeoff,
         q0,
-        throttle=scenario.throttle_schedule(),
-        aero=scenario.settings.aero,
+        forces=forces,
         tasks=sorted(served & set(TAKEOFF_TASKS)) if definition.kind != "hold" else (),
     )
     directions = {"takeoff": scenario.takeoff.direction, "takeoff_normal": scenario.takeoff.normal}
@@ -150,10 +150,9 @@ def make_controller(
         definition,
         robot,
         reference,
-        throttle=scenario.throttle_schedule(),
+        forces=forces,
         directions=directions,
         baumgarte=scenario.settings.baumgarte,
-        aero=scenario.settings.aero,
         friction=scenario.friction,
         initial_state=(q0, contact0),
     )
@@ -182,9 +181,7 @@ def run_takeoff(
         settings = replace(settings, progress=progress)
     if sc.friction is not None:
         settings = replace(settings, friction=sc.friction)
-    sim = Simulator(
-        robot, settings, controller=recorder, throttle=sc.throttle_schedule(), pushes=sc.pushes
-    )
+    sim = Simulator(robot, settings, controller=recorder, forces=sc.forces(robot), pushes=sc.pushes)
     log = sim.run(q0, v0, contact0)
     log.meta.update({"scenario": sc.name, "controller": definition.name})
     summary = summarize(
@@ -225,7 +222,7 @@ def write_outputs(
         names: dict[str, str] = {}
         names["log"] = run.log.save(tmp / "log.npz").name
         if plots:
-            from raven_wbc.plots import plot_takeoff
+            from raven_wbc.robots.raven.plots import plot_takeoff
 
             names["plot"] = plot_takeoff(run, tmp / "takeoff.png").name
         if html:

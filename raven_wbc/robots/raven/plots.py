@@ -19,7 +19,7 @@ import numpy as np  # noqa: E402
 from raven_wbc.io import atomic_path  # noqa: E402
 
 if TYPE_CHECKING:  # pragma: no cover
-    from raven_wbc.takeoff import TakeoffRun
+    from raven_wbc.experiments.run import TakeoffRun
 
 
 def _save(fig: Any, path: str | Path) -> Path:

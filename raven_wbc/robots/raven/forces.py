@@ -14,20 +14,25 @@ Functions that take ``data`` expect ``pin.computeJointJacobians`` (or ``computeA
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
+from raven_wbc.core.forces import (
+    WORLD,
+    ExternalForceModel,
+    ExternalForces,
+    point_force_to_generalized,
+)
+from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import StateError
-from raven_wbc.feet import RavenFoot
-from raven_wbc.model import RavenModel, RobotModel
-
-WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+from raven_wbc.robots.raven.model import RavenFoot, RavenModel
 
 
-class ExternalForces(NamedTuple):
-    """The non-motor generalized forces at one state, with their Cartesian parts for logs.
+class RavenForceParts(NamedTuple):
+    """RAVEN's non-motor generalized forces at one state, part by part.
 
     Attributes:
         total: sum of the generalized forces below (nv,).
@@ -106,8 +111,7 @@ def thrust_magnitude(robot: RavenModel, throttle: float) -> float:
 def _point_force_to_generalized(
     robot: RobotModel, data: pin.Data, frame_id: int, force_world: np.ndarray
 ) -> np.ndarray:
-    jac = pin.getFrameJacobian(robot.model, data, frame_id, WORLD)[:3]
-    return jac.T @ force_world
+    return point_force_to_generalized(robot.model, data, frame_id, force_world)
 
 
 def thrust_force(
@@ -214,23 +218,16 @@ def aero_forces(
     return gen, wing, tail
 
 
-def external_forces(
-    robot: RobotModel,
+def force_parts(
+    robot: RavenModel,
     data: pin.Data,
     q: np.ndarray,
     throttle: float,
     *,
     aero: bool = True,
     wind_world: np.ndarray | None = None,
-) -> ExternalForces:
-    """All non-motor generalized forces at (q, v) (``data`` holds the kinematics of q, v).
-
-    RAVEN's springs, thrust and aerodynamics; zero for any other robot (no springs, no
-    propulsion, ``throttle`` ignored).
-    """
-    if not isinstance(robot, RavenModel):
-        zero, zero3 = np.zeros(robot.nv), np.zeros(3)
-        return ExternalForces(zero, zero, zero, zero, zero3, zero3, zero3)
+) -> RavenForceParts:
+    """RAVEN's springs, thrust and aerodynamics at (q, v) (``data`` holds their kinematics)."""
     spring = spring_torques(robot, q)
     if throttle > 0.0:
         thrust, thrust_w = thrust_force(robot, data, throttle)
@@ -240,9 +237,103 @@ def external_forces(
         aero_gen, wing_w, tail_w = aero_forces(robot, data, wind_world)
     else:
         aero_gen, wing_w, tail_w = np.zeros(robot.nv), np.zeros(3), np.zeros(3)
-    return ExternalForces(
+    return RavenForceParts(
         spring + thrust + aero_gen, spring, thrust, aero_gen, thrust_w, wing_w, tail_w
     )
+
+
+ThrottleSchedule = Callable[[float], float]
+"""A propeller command as a function of time, t (s) -> throttle in [0, 1]."""
+WindSchedule = Callable[[float], np.ndarray]
+"""A uniform world-frame wind as a function of time, t (s) -> air velocity (3,), m/s."""
+
+
+def constant_throttle(value: float, start: float = 0.0) -> ThrottleSchedule:
+    """A throttle schedule: 0 before ``start`` (s), ``value`` in [0, 1] after."""
+    if not (isinstance(value, int | float) and 0.0 <= value <= 1.0):
+        raise StateError("throttle", f"{value!r} is outside [0, 1]")
+    level = float(value)
+    return lambda t: level if t >= start else 0.0
+
+
+class RavenForces(ExternalForceModel):
+    """RAVEN's external-force model: springs, propeller thrust, wing and tail aerodynamics.
+
+    Args:
+        robot: the RAVEN model.
+        throttle: the propeller command, a constant in [0, 1] or a schedule t -> [0, 1].
+        aero: include the wing and tail lift and drag.
+        wind: uniform world wind (m/s), a (3,) vector or a schedule t -> (3,); None: still air.
+
+    Point forces (logged): ``thrust``, ``wing``, ``tail`` (world, N).
+    """
+
+    point_names = ("thrust", "wing", "tail")
+
+    def __init__(
+        self,
+        robot: RavenModel,
+        *,
+        throttle: float | ThrottleSchedule = 0.0,
+        aero: bool = True,
+        wind: np.ndarray | WindSchedule | None = None,
+    ) -> None:
+        super().__init__(robot.nv)
+        self.robot = robot
+        self.throttle: ThrottleSchedule = (
+            throttle if callable(throttle) else constant_throttle(throttle)
+        )
+        self.aero = bool(aero)
+        self.wind = wind
+
+    def _wind(self, t: float) -> np.ndarray | None:
+        if self.wind is None:
+            return None
+        wind = self.wind(t) if callable(self.wind) else self.wind
+        try:
+            wind = np.asarray(wind, dtype=float)
+        except (TypeError, ValueError):
+            raise StateError("wind", f"is not a numeric 3-vector: {wind!r}") from None
+        if wind.shape != (3,) or not np.isfinite(wind).all():
+            raise StateError("wind", f"must be a finite (3,) vector, got {wind!r}")
+        return wind
+
+    def parts(self, data: pin.Data, q: np.ndarray, t: float) -> RavenForceParts:
+        """The forces at (q, v, t) part by part (:class:`RavenForceParts`)."""
+        return force_parts(
+            self.robot,
+            data,
+            q,
+            float(self.throttle(t)),
+            aero=self.aero,
+            wind_world=self._wind(t),
+        )
+
+    def compute(self, data: pin.Data, q: np.ndarray, t: float) -> ExternalForces:
+        """Springs + thrust + aerodynamics at (q, v, t) as one generalized force."""
+        p = self.parts(data, q, t)
+        return ExternalForces(
+            p.total, p.spring, np.stack((p.thrust_world, p.wing_world, p.tail_world))
+        )
+
+    def spring_torques(self, q: np.ndarray) -> np.ndarray:
+        """Ankle and toe spring torques (nv,), N m."""
+        return spring_torques(self.robot, q)
+
+    def stored_energy_series(self, configurations: np.ndarray) -> np.ndarray:
+        """Spring energy (J) of every row of ``configurations``."""
+        return spring_energy_series(self.robot, configurations)
+
+    def power_series(self, t: np.ndarray) -> np.ndarray:
+        """Propeller electrical power (W) at the times ``t``."""
+        out = np.zeros(np.asarray(t).shape[0])
+        for k, tk in enumerate(np.asarray(t, dtype=float)):
+            thrust = thrust_magnitude(self.robot, float(self.throttle(float(tk))))
+            out[k] = propeller_power(self.robot, thrust) if thrust > 0 else 0.0
+        return out
+
+    def __repr__(self) -> str:
+        return f"RavenForces(kind={self.robot.kind!r}, aero={self.aero})"
 
 
 def propeller_power(robot: RavenModel, thrust: float) -> float:

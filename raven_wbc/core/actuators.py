@@ -1,6 +1,6 @@
 """Actuators: torque-speed envelope and power of a robot's actuated joints.
 
-RAVEN (``robot.speed_droop``):
+A DC motor behind a gearbox (``robot.speed_droop``):
 
 Each actuator is a DC motor behind a gearbox of ratio ``N`` and efficiency ``eta``. Its
 torque-speed envelope at the joint is the motor's linear line through the no-load speed
@@ -11,21 +11,67 @@ torque-speed envelope at the joint is the motor's linear line through the no-loa
     \\qquad |\\tau| \\le \\tau_s,
 
 i.e. the full stall torque is available when braking, and the motoring torque falls to zero
-at the no-load speed. In the planar model each joint stands for both legs' motors, so its
-bounds are ``leg_multiplicity`` times one motor's.
+at the no-load speed. In a model whose joints lump several legs' motors
+(``leg_multiplicity``) the bounds are that many times one motor's.
 
-Other robots (no motor data, :mod:`raven_wbc.robots`): a box ``|tau| <= tau_limit`` at any
-speed below the speed limit, and the *mechanical* power ``max(tau omega, 0)`` in place of the
-electrical one.
+Without motor data: a box ``|tau| <= tau_limit`` at any speed below the speed limit.
+
+Power: a robot's :class:`PowerModel` (``robot.power_model``): :class:`MechanicalPower`
+(``max(tau omega, 0)``, the default) or :class:`DCMotorPower` (winding losses included).
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from raven_wbc.model import RavenModel, RobotModel
+if TYPE_CHECKING:
+    from raven_wbc.core.model import RobotModel
+
+
+class MechanicalPower:
+    """Mechanical power ``sum max(tau omega, 0)`` (W): no motor data, no regeneration."""
+
+    def series(self, tau: np.ndarray, omega: np.ndarray) -> np.ndarray:
+        """Power (W) of each row of joint torques ``tau`` and speeds ``omega`` (N, n_act)."""
+        return np.maximum(tau * omega, 0.0).sum(axis=1)
+
+
+@dataclass(frozen=True)
+class DCMotorPower:
+    """Electrical power of DC motors behind gearboxes (W), no regeneration.
+
+    Per motor: current I = tau_m / K_t with tau_m = tau / (n N eta) (one motor's share of a
+    joint lumping ``n`` motors), P = R I^2 + K_t omega_m I with omega_m = N omega, clipped at 0
+    (a braking motor returns nothing).
+
+    Attributes:
+        gear_ratio: N.
+        gearbox_efficiency: eta in (0, 1].
+        torque_constant: K_t (N m / A).
+        winding_resistance: R (ohm).
+        multiplicity: motors lumped into each modelled joint (n).
+    """
+
+    gear_ratio: float
+    gearbox_efficiency: float
+    torque_constant: float
+    winding_resistance: float
+    multiplicity: int = 1
+
+    def series(self, tau: np.ndarray, omega: np.ndarray) -> np.ndarray:
+        """Power (W) of each row of joint torques ``tau`` and speeds ``omega`` (N, n_act)."""
+        n = self.multiplicity
+        current = tau / n / (self.gear_ratio * self.gearbox_efficiency) / self.torque_constant
+        omega_motor = omega * self.gear_ratio
+        power = self.winding_resistance * current**2 + self.torque_constant * omega_motor * current
+        return n * np.maximum(power, 0.0).sum(axis=1)
+
+
+PowerModel = MechanicalPower | DCMotorPower
+"""How a robot's actuated joints draw power."""
 
 
 class TorqueBounds(NamedTuple):
@@ -42,7 +88,7 @@ class ActuatorModel:
         robot: the robot.
         torque_scale: multiplies the stall torque (e.g. 0.7 for "limits tightened 30 %"), one
             value or one per actuated joint; applied on top of the robot's own
-            :attr:`~raven_wbc.model.RobotModel.torque_scale` (weakened motors).
+            :attr:`~raven_wbc.core.model.RobotModel.torque_scale` (weakened motors).
     """
 
     def __init__(self, robot: RobotModel, torque_scale: float | np.ndarray = 1.0) -> None:
@@ -76,32 +122,11 @@ class ActuatorModel:
         return np.maximum(0.0, np.maximum(tau - hi, lo - tau))
 
     def electrical_power_series(self, tau: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """:meth:`electrical_power` of every row of ``tau`` (N, n_act) and ``v`` (N, nv) (W)."""
+        """Power (W) of every row of ``tau`` (N, n_act) and ``v`` (N, nv) (the robot's model)."""
         tau = np.asarray(tau, dtype=float).reshape(-1, len(self.actuated_v))
         v = np.asarray(v, dtype=float).reshape(tau.shape[0], -1)
-        if not isinstance(self.robot, RavenModel):
-            return np.maximum(tau * v[:, self.actuated_v], 0.0).sum(axis=1)
-        act = self.robot.params.actuator
-        n = self.robot.leg_multiplicity
-        tau = np.asarray(tau, dtype=float).reshape(-1, len(self.actuated_v))
-        v = np.asarray(v, dtype=float).reshape(tau.shape[0], -1)
-        current = tau / n / (act.gear_ratio * act.gearbox_efficiency) / act.torque_constant
-        omega_motor = v[:, self.actuated_v] * act.gear_ratio
-        power = act.winding_resistance * current**2 + act.torque_constant * omega_motor * current
-        return n * np.maximum(power, 0.0).sum(axis=1)
+        return self.robot.power_model.series(tau, v[:, self.actuated_v])
 
     def electrical_power(self, tau: np.ndarray, v: np.ndarray) -> float:
-        """Electrical power (W) drawn by the leg motors, no regeneration.
-
-        Per motor: current I = tau_m / K_t with tau_m = tau / (N eta) (one motor's share),
-        P = R I^2 + K_t omega_m I, clipped at 0 (a braking motor returns nothing).
-        """
-        if not isinstance(self.robot, RavenModel):
-            return float(np.maximum(tau * v[self.actuated_v], 0.0).sum())
-        act = self.robot.params.actuator
-        n = self.robot.leg_multiplicity
-        tau_motor = tau / n / (act.gear_ratio * act.gearbox_efficiency)
-        current = tau_motor / act.torque_constant
-        omega_motor = v[self.actuated_v] * act.gear_ratio
-        power = act.winding_resistance * current**2 + act.torque_constant * omega_motor * current
-        return float(n * np.sum(np.maximum(power, 0.0)))
+        """Power (W) drawn by the actuated joints at one state (:class:`PowerModel`)."""
+        return float(self.electrical_power_series(tau, v)[0])

@@ -1,0 +1,1 @@
+"""The robot-agnostic core: model, feet and contacts, dynamics, actuators, external forces."""

@@ -1,0 +1,24 @@
+"""Physical constants and the declaration of a parameter's origin (given or assumed).
+
+A robot's parameters are frozen dataclasses whose fields are declared with :func:`given` (a
+value a source gives, saying where) or :func:`assumed` (a value no source gives, with a
+one-line rationale); the assumptions document is generated from those declarations.
+"""
+
+from __future__ import annotations
+
+from dataclasses import field
+from typing import Any
+
+GRAVITY = 9.81
+"""Standard gravity (m/s^2)."""
+
+
+def given(value: Any, source: str, unit: str = "") -> Any:
+    """Declare a field whose value a source gives (``source`` says where)."""
+    return field(default=value, metadata={"origin": "paper", "note": source, "unit": unit})
+
+
+def assumed(value: Any, rationale: str, unit: str = "") -> Any:
+    """Declare a field no source gives; ``rationale`` says why this value."""
+    return field(default=value, metadata={"origin": "assumption", "note": rationale, "unit": unit})
