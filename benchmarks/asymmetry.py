@@ -24,7 +24,7 @@ except ImportError:  # run as a script: benchmarks/ is on sys.path
     import common  # type: ignore[no-redef]
 
 from raven_wbc.exceptions import RavenError
-from raven_wbc.experiments.run import run_takeoff
+from raven_wbc.experiments.run import run as run_scenario
 
 CASES = (
     ("jumping_takeoff", "hqp"),
@@ -44,7 +44,7 @@ CASES = (
 def run_case(scenario: str, controller: str) -> dict[str, Any]:
     """One closed-loop take-off and the figures of its summary."""
     try:
-        run = run_takeoff(scenario, controller)
+        run = run_scenario(scenario, controller)
     except RavenError as exc:
         return {"scenario": scenario, "controller": controller, "error": f"{exc}"}
     s = run.summary
@@ -52,16 +52,16 @@ def run_case(scenario: str, controller: str) -> dict[str, Any]:
     return {
         "scenario": scenario,
         "controller": controller,
-        "took_off": s.took_off,
-        "takeoff_time_s": s.takeoff_time_s,
-        "takeoff_speed_mps": s.takeoff_speed_mps,
-        "pitch_rate_radps": s.takeoff_pitch_rate_radps,
-        "roll_rate_radps": s.takeoff_roll_rate_radps,
-        "yaw_rate_radps": s.takeoff_yaw_rate_radps,
-        "first_foot_off": s.first_foot_off,
-        "feet_liftoff_s": s.feet_liftoff_s,
+        "took_off": s.metrics.took_off,
+        "takeoff_time_s": s.metrics.takeoff_time_s,
+        "takeoff_speed_mps": s.metrics.takeoff_speed_mps,
+        "pitch_rate_radps": s.metrics.takeoff_pitch_rate_radps,
+        "roll_rate_radps": s.metrics.takeoff_roll_rate_radps,
+        "yaw_rate_radps": s.metrics.takeoff_yaw_rate_radps,
+        "first_foot_off": s.metrics.first_foot_off,
+        "feet_liftoff_s": s.metrics.feet_liftoff_s,
         "torque_limit_excess_Nm": s.torque_limit_excess_Nm,
-        "joint_limit_excess_deg": s.joint_limit_excess_deg,
+        "joint_limit_excess_deg": s.metrics.joint_limit_excess_deg,
         "max_friction_ratio": s.max_friction_ratio,
         "slip_events": s.slip_events,
         "relaxed_ticks": d.get("relaxed_ticks"),

@@ -30,12 +30,12 @@ from raven_wbc.core.contact import ContactState, contact_constraints, foot_force
 from raven_wbc.core.dynamics import compute_terms, constrained_dynamics
 from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import RavenError
-from raven_wbc.experiments.run import make_controller
+from raven_wbc.experiments.run import build as make_controller
 from raven_wbc.io import write_json_atomic
 from raven_wbc.robots.raven.forces import force_parts
 from raven_wbc.robots.raven.model import load_raven
 from raven_wbc.robots.raven.params import RavenParams
-from raven_wbc.robots.raven.scenario import Scenario
+from raven_wbc.experiments.scenario import Scenario
 from raven_wbc.robots.raven.summary import TakeoffSummary, summarize
 from raven_wbc.sim import Simulator
 from raven_wbc.sim.log import SimLog
@@ -696,9 +696,9 @@ def simulate(
     told (``scenario.friction``). The run starts from the nominal initial state (the paper's
     pose).
     """
-    nominal = scenario.robot()
-    q0, v0, contact0 = scenario.initial_state(nominal)
-    sim_robot = load_raven(scenario.model, sim_params) if sim_params is not None else nominal
+    nominal = scenario.setup.build(None)
+    q0, v0, contact0 = scenario.setup.initial_state(nominal)
+    sim_robot = load_raven(scenario.setup.model, sim_params) if sim_params is not None else nominal
     controller = build(spec, scenario, nominal, q0, contact0)
     recorder = BenchRecorder(
         controller, nominal, noise=noise, seed=seed, record_states=record_states, evaluate=evaluate
@@ -711,7 +711,7 @@ def simulate(
         sim_robot,
         settings,
         controller=recorder,
-        throttle=scenario.throttle_schedule(),
+        throttle=scenario.setup.throttle_schedule(),
         actuator=ActuatorModel(sim_robot, torque_scale=torque_scale),
     )
     tic = time.perf_counter()
@@ -730,6 +730,6 @@ def simulate(
             scenario=scenario.name,
             controller=spec.label,
             diagnostics=recorder.diagnostics(),
-            commanded_direction_deg=scenario.takeoff.angle_deg,
+            commanded_direction_deg=scenario.spec.angle_deg,
         )
     return BenchRun(spec.label, summary, recorder, log, error, wall)

@@ -32,7 +32,7 @@ except ImportError:  # run as a script: benchmarks/ is on sys.path
     import common  # type: ignore[no-redef]
 
 from raven_wbc.controllers.definition import build_task
-from raven_wbc.robots.raven.scenario import Scenario
+from raven_wbc.experiments.scenario import Scenario
 from raven_wbc.robots.raven.takeoff import TakeoffReference
 
 CONTROLLERS = (
@@ -66,11 +66,11 @@ def short(error: str | None, width: int = 44) -> str:
 
 def evaluator(scenario: Scenario) -> tuple[list, TakeoffReference]:
     """The common tasks and their own reference object (same state machine as a run's)."""
-    robot = scenario.robot()
-    q0, _, _ = scenario.initial_state(robot)
-    directions = {"takeoff": scenario.takeoff.direction, "takeoff_normal": scenario.takeoff.normal}
+    robot = scenario.setup.build(None)
+    q0, _, _ = scenario.setup.initial_state(robot)
+    directions = {"takeoff": scenario.spec.direction, "takeoff_normal": scenario.spec.normal}
     tasks = [build_task(spec, robot, directions) for spec in COMMON_TASKS]
-    return tasks, TakeoffReference(robot, scenario.takeoff, q0)
+    return tasks, TakeoffReference(robot, scenario.spec, q0)
 
 
 def analyse(label: str, runs: list[common.BenchRun], scenario: Scenario) -> dict[str, Any]:
@@ -84,10 +84,10 @@ def analyse(label: str, runs: list[common.BenchRun], scenario: Scenario) -> dict
         "error": first.error,
         "runs": len(runs),
     }
-    t_off = first.summary.takeoff_time_s if first.summary else None
+    t_off = first.summary.metrics.takeoff_time_s if first.summary else None
     push_walls, all_walls, internal = [], [], []
     for run in runs:
-        t_run = run.summary.takeoff_time_s if run.summary else None
+        t_run = run.summary.metrics.takeoff_time_s if run.summary else None
         push_walls += [k.wall_us for k in run.recorder.push_off(t_run)]
         internal += [
             k.info_step_us for k in run.recorder.push_off(t_run) if k.info_step_us is not None
@@ -159,26 +159,26 @@ def analyse(label: str, runs: list[common.BenchRun], scenario: Scenario) -> dict
         "relaxed_ticks": diag.get("relaxed_ticks"),
         "max_hard_violation": diag.get("max_hard_violation"),
         "failed_level_ticks": diag.get("failed_level_ticks"),
-        "joint_limit_excess_deg": s.joint_limit_excess_deg,
+        "joint_limit_excess_deg": s.metrics.joint_limit_excess_deg,
         "notes": "torque excess: commanded vs the simulator's envelope, per motor, up to "
         "take-off (summary); commanded forces: HQP its f, null-space the forces "
         "its torques produce under the contact (its own diagnostics)",
     }
-    target = scenario.takeoff.speed
-    speeds = [r.summary.takeoff_speed_mps for r in runs if r.summary is not None]
+    target = scenario.spec.speed
+    speeds = [r.summary.metrics.takeoff_speed_mps for r in runs if r.summary is not None]
     entry["outcome_identical_across_repeats"] = bool(
         len(speeds) == len(runs) and max(speeds) - min(speeds) <= 1e-9
     )
     entry["takeoff"] = {
-        "took_off": s.took_off,
-        "time_s": s.takeoff_time_s,
-        "speed_mps": s.takeoff_speed_mps,
+        "took_off": s.metrics.took_off,
+        "time_s": s.metrics.takeoff_time_s,
+        "speed_mps": s.metrics.takeoff_speed_mps,
         "target_speed_mps": target,
-        "speed_error_mps": s.takeoff_speed_mps - target,
-        "speed_error_rel": (s.takeoff_speed_mps - target) / target,
-        "pitch_deg": s.takeoff_pitch_deg,
-        "pitch_rate_radps": s.takeoff_pitch_rate_radps,
-        "velocity_mps": s.takeoff_velocity_mps,
+        "speed_error_mps": s.metrics.takeoff_speed_mps - target,
+        "speed_error_rel": (s.metrics.takeoff_speed_mps - target) / target,
+        "pitch_deg": s.metrics.takeoff_pitch_deg,
+        "pitch_rate_radps": s.metrics.takeoff_pitch_rate_radps,
+        "velocity_mps": s.metrics.takeoff_velocity_mps,
     }
     return entry
 
@@ -333,7 +333,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             rows,
             title=f"Table 1c: consistency gap (push-off), violations (commanded; mu = {mu}), "
             f"HQP ticks with relaxed hard constraints / a lower level kept at the levels above, "
-            f"take-off (target {scenario.takeoff.speed} m/s)",
+            f"take-off (target {scenario.spec.speed} m/s)",
         )
     )
     payload = {

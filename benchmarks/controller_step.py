@@ -32,7 +32,7 @@ try:
 except ImportError:  # run as a script: benchmarks/ is on sys.path
     import common  # type: ignore[no-redef]
 
-from raven_wbc.robots.raven.scenario import Scenario
+from raven_wbc.experiments.scenario import Scenario
 
 CONTROLLERS = (
     "hqp_proxqp",
@@ -137,8 +137,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     scenario = Scenario.load(args.scenario)
     states, rec_run = record_states(scenario)
     n_ticks = len(states)
-    robot = scenario.robot()
-    q0, _, contact0 = scenario.initial_state(robot)
+    robot = scenario.setup.build(None)
+    q0, _, contact0 = scenario.setup.initial_state(robot)
     controllers = {
         name: common.build(common.controller_spec(name), scenario, robot, q0, contact0)
         for name in CONTROLLERS
@@ -343,8 +343,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "passes": passes,
         "quick": args.quick,
         "recording_run": {
-            "takeoff_speed_mps": rec_run.summary.takeoff_speed_mps,
-            "takeoff_time_s": rec_run.summary.takeoff_time_s,
+            "takeoff_speed_mps": rec_run.summary.metrics.takeoff_speed_mps,
+            "takeoff_time_s": rec_run.summary.metrics.takeoff_time_s,
         },
         "notes": [
             "nullspace and nullspace_printed are timed as shipped (diagnostic constrained "

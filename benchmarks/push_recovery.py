@@ -19,7 +19,8 @@ try:
 except ImportError:  # run as a script: benchmarks/ is on sys.path
     import common  # type: ignore[no-redef]
 
-from raven_wbc.experiments.legged import LeggedScenario, run_legged
+from raven_wbc.experiments.run import run as run_scenario
+from raven_wbc.experiments.scenario import Scenario as LeggedScenario
 from raven_wbc.sim.simulator import ExternalPush
 
 FORCES = (40.0, 60.0, 80.0, 100.0, 120.0, 150.0)
@@ -29,20 +30,20 @@ def run_case(scenario: LeggedScenario, force: float) -> dict[str, Any]:
     """One push of ``force`` N (0.1 s, +y, pelvis) and its outcome."""
     base = scenario.pushes[0]
     push = ExternalPush(base.frame, (0.0, force, 0.0), base.start, base.duration)
-    run = run_legged(replace(scenario, pushes=(push,)))
+    run = run_scenario(replace(scenario, pushes=(push,)))
     s = run.summary
     return {
         "force_N": force,
         "impulse_Ns": force * base.duration,
-        "max_com_deviation_m": s.max_com_deviation_m,
-        "final_com_error_m": s.final_com_error_m,
-        "final_com_speed_mps": s.final_com_speed_mps,
+        "max_com_deviation_m": s.metrics.max_com_deviation_m,
+        "final_com_error_m": s.metrics.final_com_error_m,
+        "final_com_speed_mps": s.metrics.final_com_speed_mps,
         "max_base_tilt_deg": s.max_base_tilt_deg,
         "liftoffs": len(run.log.events_of("liftoff")),
         "slip_events": s.slip_events,
         "relaxed_ticks": s.relaxed_ticks,
         "torque_limit_excess_Nm": s.torque_limit_excess_Nm,
-        "recovered": s.final_com_error_m < 0.01 and s.final_com_speed_mps < 0.05,
+        "recovered": s.metrics.final_com_error_m < 0.01 and s.metrics.final_com_speed_mps < 0.05,
     }
 
 

@@ -49,7 +49,7 @@ from raven_wbc.robots.raven.forces import thrust_force  # noqa: E402
 from raven_wbc.robots.raven.model import load_raven  # noqa: E402
 from raven_wbc.robots.raven.params import RavenParams  # noqa: E402
 from raven_wbc.robots.raven.push_bound import push_friction_bound  # noqa: E402
-from raven_wbc.robots.raven.scenario import Scenario  # noqa: E402
+from raven_wbc.experiments.scenario import Scenario  # noqa: E402
 
 CONTROLLERS = ("hqp_proxqp", "nullspace")
 SPEED_TOL = 0.05
@@ -126,16 +126,16 @@ def run_case(job: tuple[str, dict[str, Any], str, bool]) -> dict[str, Any]:
     ratio = diag.get("commanded_max_friction_ratio")
     if ratio is not None and ratio > mu + TOL:
         violations.append("friction")
-    target = scenario.takeoff.speed
-    speed_ok = s.took_off and abs(s.takeoff_speed_mps - target) <= SPEED_TOL * target
-    pitch_ok = s.took_off and abs(s.takeoff_pitch_rate_radps) <= PITCH_RATE_TOL
+    target = scenario.spec.speed
+    speed_ok = s.metrics.took_off and abs(s.metrics.takeoff_speed_mps - target) <= SPEED_TOL * target
+    pitch_ok = s.metrics.took_off and abs(s.metrics.takeoff_pitch_rate_radps) <= PITCH_RATE_TOL
     record.update(
-        took_off=s.took_off,
-        takeoff_speed_mps=s.takeoff_speed_mps,
-        takeoff_direction_deg=s.takeoff_direction_deg,
-        speed_error_rel=(s.takeoff_speed_mps - target) / target,
-        pitch_rate_radps=s.takeoff_pitch_rate_radps,
-        pitch_deg=s.takeoff_pitch_deg,
+        took_off=s.metrics.took_off,
+        takeoff_speed_mps=s.metrics.takeoff_speed_mps,
+        takeoff_direction_deg=s.metrics.takeoff_direction_deg,
+        speed_error_rel=(s.metrics.takeoff_speed_mps - target) / target,
+        pitch_rate_radps=s.metrics.takeoff_pitch_rate_radps,
+        pitch_deg=s.metrics.takeoff_pitch_deg,
         torque_excess_Nm=s.torque_limit_excess_Nm,
         commanded_torque_excess_Nm=diag.get("commanded_torque_excess_Nm"),
         commanded_min_normal_force_N=min_fn,
@@ -147,7 +147,7 @@ def run_case(job: tuple[str, dict[str, Any], str, bool]) -> dict[str, Any]:
         relaxed_ticks=diag.get("relaxed_ticks"),
         first_relaxed_t_s=diag.get("first_relaxed_t_s"),
         failed_level_ticks=diag.get("failed_level_ticks"),
-        takeoff_time_s=s.takeoff_time_s,
+        takeoff_time_s=s.metrics.takeoff_time_s,
         violations=violations,
         violated=bool(violations),
         success=bool(speed_ok and not violations),
@@ -163,13 +163,13 @@ def reachability(scenario: Scenario, params: RavenParams, case: dict[str, Any]) 
     the simulated robot (its mass and CoM) with this case's thrust: if the least friction ratio
     a push needs exceeds the case's mu, no controller can succeed.
     """
-    robot = load_raven(scenario.model, params)
-    q0, _, _ = scenario.initial_state(robot)
+    robot = load_raven(scenario.setup.model, params)
+    q0, _, _ = scenario.setup.initial_state(robot)
     data = robot.model.createData()
     pin.framesForwardKinematics(robot.model, data, q0)
     thrust = thrust_force(robot, data, THROTTLE_ON)[1] if case["thrust"] else np.zeros(3)
     bound = push_friction_bound(
-        robot, q0, scenario.takeoff.direction, scenario.takeoff.speed, thrust
+        robot, q0, scenario.spec.direction, scenario.spec.speed, thrust
     )
     return {
         "needed_friction_ratio": bound.friction_ratio,

@@ -38,9 +38,9 @@ from raven_wbc.controllers.definition import ControllerDefinition, build_control
 from raven_wbc.core.contact import initial_contact, max_constraint_rows
 from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import RavenError
-from raven_wbc.experiments.run import make_controller
+from raven_wbc.experiments.run import build as make_controller
 from raven_wbc.robots.raven.model import load_raven
-from raven_wbc.robots.raven.scenario import Scenario
+from raven_wbc.experiments.scenario import Scenario
 from raven_wbc.sim import SimSettings, Simulator
 from raven_wbc.tasks.base import constant_reference
 
@@ -149,8 +149,8 @@ def levels_scaling(passes: int, progress: common.Progress) -> dict[str, Any]:
     if rec.error:
         raise SystemExit(f"recording run failed: {rec.error}")
     states = rec.recorder.states
-    robot = scenario.robot()
-    q0, _, contact0 = scenario.initial_state(robot)
+    robot = scenario.setup.build(None)
+    q0, _, contact0 = scenario.setup.initial_state(robot)
     base = ControllerDefinition.load("hqp")
     out: dict[str, Any] = {
         "model": "planar",
@@ -306,7 +306,7 @@ def takeoff_case(name: str, repeats: int, progress: common.Progress) -> dict[str
         return {"scenario": name, "error": f"{type(exc).__name__}: {exc}"}
     walls: list[float] = []
     push: list[float] = []
-    entry: dict[str, Any] = {"scenario": name, "model": scenario.model}
+    entry: dict[str, Any] = {"scenario": name, "model": scenario.setup.model}
     for _ in range(repeats):
         spec = common.ControllerSpec(
             scenario.controller, ControllerDefinition.load(scenario.controller)
@@ -314,19 +314,19 @@ def takeoff_case(name: str, repeats: int, progress: common.Progress) -> dict[str
         run = common.simulate(scenario, spec)
         progress.update(1, name)
         walls += [k.wall_us for k in run.recorder.ticks]
-        t_off = run.summary.takeoff_time_s if run.summary else None
+        t_off = run.summary.metrics.takeoff_time_s if run.summary else None
         push += [k.wall_us for k in run.recorder.push_off(t_off)]
         entry["error"] = run.error
         if run.summary is not None:
             s = run.summary
             entry["outcome"] = {
-                "took_off": s.took_off,
-                "takeoff_speed_mps": s.takeoff_speed_mps,
-                "takeoff_pitch_rate_radps": s.takeoff_pitch_rate_radps,
+                "took_off": s.metrics.took_off,
+                "takeoff_speed_mps": s.metrics.takeoff_speed_mps,
+                "takeoff_pitch_rate_radps": s.metrics.takeoff_pitch_rate_radps,
                 "failed_level_ticks": s.controller_diagnostics.get("failed_level_ticks"),
                 "relaxed_ticks": s.controller_diagnostics.get("relaxed_ticks"),
             }
-    robot = scenario.robot()
+    robot = scenario.setup.build(None)
     entry.update(nv=robot.nv, motors=len(robot.actuated_v))
     entry["step_us"] = common.stats(walls)
     entry["step_us_push_off"] = common.stats(push)
@@ -347,7 +347,8 @@ def legged_case(name: str, repeats: int, progress: common.Progress) -> dict[str,
     """Closed-loop runs of a legged scenario with its HQP on ProxQP and on DAQP-native,
     alternated run by run: step times, their ratio, and the ProxQP run's outcome."""
     from raven_wbc.controllers.definition import ControllerDefinition
-    from raven_wbc.experiments.legged import LeggedScenario, run_legged
+    from raven_wbc.experiments.run import run as run_scenario
+from raven_wbc.experiments.scenario import Scenario as LeggedScenario
 
     steps: dict[str, list[float]] = {"proxqp": [], "daqp-native": []}
     entry: dict[str, Any] = {"scenario": name}
@@ -356,7 +357,7 @@ def legged_case(name: str, repeats: int, progress: common.Progress) -> dict[str,
         order = ("proxqp", "daqp-native") if k % 2 == 0 else ("daqp-native", "proxqp")
         for backend in order:
             try:
-                run = run_legged(name, dataclasses.replace(definition, backend=backend))
+                run = run_scenario(name, dataclasses.replace(definition, backend=backend))
             except RavenError as exc:
                 progress.update(1, "error")
                 entry.setdefault("error", f"{backend}: {type(exc).__name__}: {exc}")
@@ -372,8 +373,8 @@ def legged_case(name: str, repeats: int, progress: common.Progress) -> dict[str,
                 nv=run.robot.nv,
                 motors=len(run.robot.actuated_v),
                 outcome={
-                    "liftoff_spread_s": s.liftoff_spread_s,
-                    "max_com_deviation_m": s.max_com_deviation_m,
+                    "liftoff_spread_s": s.metrics.liftoff_spread_s,
+                    "max_com_deviation_m": s.metrics.max_com_deviation_m,
                     "max_friction_ratio": s.max_friction_ratio,
                     "torque_limit_excess_Nm": s.torque_limit_excess_Nm,
                     "relaxed_ticks": s.relaxed_ticks,

@@ -47,11 +47,11 @@ from common import format_table, jsonable, machine_info, now_iso  # noqa: E402
 from raven_wbc import initial_contact  # noqa: E402
 from raven_wbc.controllers import JointHold  # noqa: E402
 from raven_wbc.core.dynamics import static_torques  # noqa: E402
-from raven_wbc.experiments.run import make_controller  # noqa: E402
+from raven_wbc.experiments.run import build as make_controller  # noqa: E402
 from raven_wbc.io import write_json_atomic  # noqa: E402
 from raven_wbc.robots.raven.forces import spring_torques  # noqa: E402
 from raven_wbc.robots.raven.model import load_raven  # noqa: E402
-from raven_wbc.robots.raven.scenario import Scenario  # noqa: E402
+from raven_wbc.experiments.scenario import Scenario  # noqa: E402
 from raven_wbc.sim import SimSettings, Simulator  # noqa: E402
 
 RESULT = Path(__file__).resolve().parent / "results" / "sim_speed.json"
@@ -72,10 +72,10 @@ def passive_drop_case(duration: float) -> Case:
             duration=duration,
         )
         sc = dataclasses.replace(sc, settings=settings)
-        robot = sc.robot()
-        q0, v0, contact0 = sc.initial_state(robot)
+        robot = sc.setup.build(None)
+        q0, v0, contact0 = sc.setup.initial_state(robot)
         _, controller = make_controller(sc, robot, "hold", q0, contact0)
-        sim = Simulator(robot, settings, controller=controller, throttle=sc.throttle_schedule())
+        sim = Simulator(robot, settings, controller=controller, throttle=sc.setup.throttle_schedule())
         return sim, (q0, v0, contact0)
 
     return build
@@ -111,14 +111,14 @@ def hqp_takeoff_case(duration: float) -> Case:
         if sc.friction is not None:
             settings = dataclasses.replace(settings, friction=sc.friction)
         sc = dataclasses.replace(sc, settings=settings)
-        robot = sc.robot()
-        q0, v0, contact0 = sc.initial_state(robot)
+        robot = sc.setup.build(None)
+        q0, v0, contact0 = sc.setup.initial_state(robot)
         _, controller = make_controller(sc, robot, None, q0, contact0)
         sim = Simulator(
             robot,
             settings,
             controller=controller,
-            throttle=sc.throttle_schedule(),
+            throttle=sc.setup.throttle_schedule(),
             pushes=sc.pushes,
         )
         return sim, (q0, v0, contact0)

@@ -1,7 +1,9 @@
 """The ``raven-wbc`` command: a thin layer over :mod:`raven_wbc.experiments.run`.
 
-Subcommands: ``takeoff``, ``poses``, ``compare``, ``demo``, ``info`` (RAVEN) and ``legged``
-(example-robot-data robots, :mod:`raven_wbc.experiments.legged`).
+Subcommands: ``run NAME_OR_PATH`` runs any scenario (any robot, any behaviour) and writes its
+outputs; ``takeoff`` (``--scenario``, default the jumping take-off) and ``legged`` are aliases
+of it; ``poses`` (chosen instants), ``compare`` (scenarios x controllers), ``demo`` (the
+jumping take-off with the HQP and the null-space cascade) and ``info`` (a robot's model).
 
 Errors: every argument is checked before any simulation (the output folder is a writable
 folder and is locked against a concurrent run, ``--at`` instants are known names or finite
@@ -22,11 +24,12 @@ from pathlib import Path
 
 from raven_wbc.exceptions import ConfigError, RavenError
 
-SUMMARY_ROWS = (
+METRIC_ROWS = (
     ("took_off", "took off", "{}"),
     ("takeoff_time_s", "take-off time (s)", "{:.4f}"),
     ("takeoff_speed_mps", "take-off speed (m/s)", "{:.3f}"),
     ("takeoff_velocity_mps", "CoM velocity [vx, vz] (m/s)", "{}"),
+    ("takeoff_com_velocity_mps", "CoM velocity at take-off (m/s)", "{}"),
     ("takeoff_direction_deg", "direction achieved (deg)", "{:.2f}"),
     ("commanded_direction_deg", "direction commanded (deg)", "{}"),
     ("push_com_travel_m", "CoM travel to take-off (m)", "{:.4f}"),
@@ -35,7 +38,13 @@ SUMMARY_ROWS = (
     ("takeoff_roll_rate_radps", "roll rate at take-off (rad/s)", "{:.3f}"),
     ("takeoff_yaw_rate_radps", "yaw rate at take-off (rad/s)", "{:.3f}"),
     ("first_foot_off", "first foot off", "{}"),
+    ("feet_liftoff_s", "feet lift-off (s)", "{}"),
+    ("liftoff_spread_s", "lift-off spread (s)", "{:.2e}"),
     ("takeoff_height_m", "CoM height gain (m)", "{:.4f}"),
+    ("apex_height_gain_m", "CoM apex gain (m)", "{:.4f}"),
+    ("landed", "landed", "{}"),
+    ("max_com_deviation_m", "max horizontal CoM deviation (m)", "{:.4f}"),
+    ("final_com_error_m", "final horizontal CoM error (m)", "{:.2e}"),
     ("torque_limit_excess_Nm", "torque envelope excess (N m)", "{:.4f}"),
     ("joint_limit_excess_deg", "joint limit excess (deg)", "{:.3f}"),
     ("min_normal_force_N", "min normal force (N)", "{:.3f}"),
@@ -44,6 +53,17 @@ SUMMARY_ROWS = (
     ("energy_in_J", "energy in (J)", "{:.3f}"),
     ("efficiency", "efficiency", "{:.4f}"),
 )
+"""Rows of a behaviour's metrics that :func:`print_summary` shows, when the section has them."""
+GENERIC_ROWS = (
+    ("fell", "fell", "{}"),
+    ("max_base_tilt_deg", "max base roll/pitch (deg)", "{:.3f}"),
+    ("min_base_height_m", "min base height (m)", "{:.4f}"),
+    ("max_friction_ratio", "max |f_t|/f_n (whole run)", "{:.3f}"),
+    ("torque_limit_excess_Nm", "torque excess (whole run, N m)", "{:.4f}"),
+    ("slip_events", "slip events", "{}"),
+    ("relaxed_ticks", "relaxed ticks", "{}"),
+)
+"""Rows of the generic metrics :func:`print_summary` shows."""
 
 
 def _fmt(fmt: str, value: object) -> str:
@@ -51,15 +71,27 @@ def _fmt(fmt: str, value: object) -> str:
         return "-"
     if isinstance(value, list):
         return "[" + ", ".join(f"{v:.3f}" for v in value) + "]"
+    if isinstance(value, dict):
+        return ", ".join(f"{k} {_fmt('{:.4f}', v)}" for k, v in value.items())
     return fmt.format(value)
 
 
 def print_summary(summary: dict, stream=None) -> None:  # noqa: ANN001
     """A short table of one run's summary (on ``stream``, default stdout)."""
     stream = sys.stdout if stream is None else stream
-    print(f"{summary['scenario']} / {summary['controller']}", file=stream)
-    for key, label, fmt in SUMMARY_ROWS:
+    print(
+        f"{summary['scenario']} / {summary['controller']} ({summary['robot']}, "
+        f"{summary['behaviour']})",
+        file=stream,
+    )
+    metrics = summary.get("metrics") or {}
+    for key, label, fmt in METRIC_ROWS:
+        if key in metrics:
+            print(f"  {label:34s} {_fmt(fmt, metrics[key])}", file=stream)
+    for key, label, fmt in GENERIC_ROWS:
         print(f"  {label:34s} {_fmt(fmt, summary.get(key))}", file=stream)
+    if summary.get("fall_reason"):
+        print(f"  {'fall':34s} {summary['fall_reason']}", file=stream)
     steps = summary.get("control_step_us", {})
     print(
         f"  {'control step (us) min/median/p95':34s} "
@@ -91,9 +123,9 @@ def print_summary(summary: dict, stream=None) -> None:  # noqa: ANN001
 
 
 def _run(scenario: str, controller: str | None, quiet: bool):  # noqa: ANN202
-    from raven_wbc.experiments.run import run_takeoff
+    from raven_wbc.experiments.run import run
 
-    return run_takeoff(scenario, controller, progress=not quiet)
+    return run(scenario, controller, progress=not quiet)
 
 
 def _out_folder(args: argparse.Namespace, default: str) -> Path:
@@ -107,7 +139,7 @@ def _out_folder(args: argparse.Namespace, default: str) -> Path:
 
 
 def _load_scenario(name: str):  # noqa: ANN202
-    from raven_wbc.robots.raven.scenario import Scenario
+    from raven_wbc.experiments.scenario import Scenario
 
     return Scenario.load(name)
 
@@ -119,8 +151,8 @@ def _check_controller(name: str | None) -> None:
         ControllerDefinition.load(name)
 
 
-def cmd_takeoff(args: argparse.Namespace) -> int:
-    """Simulate, print the summary, write the outputs."""
+def cmd_run(args: argparse.Namespace) -> int:
+    """Simulate any scenario, print its summary, write its outputs."""
     from raven_wbc.experiments.run import write_outputs
 
     sc = _load_scenario(args.scenario)
@@ -182,7 +214,7 @@ def cmd_poses(args: argparse.Namespace) -> int:
         if isinstance(w, str):
             if w not in instants:
                 raise RavenError(
-                    f"--at: the run has no {w!r} instant (it did not take off); it has "
+                    f"--at: the run has no {w!r} instant (it did not take off or fly); it has "
                     f"{', '.join(instants)}"
                 )
             chosen[w] = run.log.q[instants[w]]
@@ -212,7 +244,7 @@ def _names(text: str, what: str) -> list[str]:
 def cmd_compare(args: argparse.Namespace) -> int:
     """Run scenarios x controllers and tabulate them."""
     from raven_wbc.io import output_folder, write_json_atomic
-    from raven_wbc.robots.raven.plots import plot_compare
+    from raven_wbc.plots import plot_compare
 
     scenarios = _names(args.scenarios, "scenarios")
     controllers = _names(args.controllers, "controllers")
@@ -225,10 +257,11 @@ def cmd_compare(args: argparse.Namespace) -> int:
     rows = []
     for sc in scenarios:
         for ctrl in controllers:
-            rows.append(
-                _run(sc, None if ctrl == "scenario" else ctrl, args.quiet).summary.to_dict()
-            )
-    rows.sort(key=lambda r: -(r["takeoff_speed_mps"] or 0.0))
+            summary = _run(sc, None if ctrl == "scenario" else ctrl, args.quiet).summary
+            row = summary.to_dict()
+            rows.append({"scenario": row["scenario"], "controller": row["controller"]})
+            rows[-1].update(row["metrics"] or {})
+    rows.sort(key=lambda r: -(r.get("takeoff_speed_mps") or 0.0))
     header = (
         f"{'scenario':18s} {'controller':18s} {'took off':8s} {'speed':>7s} {'time':>7s} "
         f"{'accel':>7s} {'E_out':>7s} {'E_in':>8s} {'eff.':>7s}"
@@ -236,11 +269,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
     print(header)
     for r in rows:
         print(
-            f"{r['scenario']:18s} {r['controller']:18s} {str(r['took_off']):8s} "
-            f"{_fmt('{:7.3f}', r['takeoff_speed_mps'])} {_fmt('{:7.3f}', r['takeoff_time_s'])} "
-            f"{_fmt('{:7.2f}', r['average_acceleration_mps2'])} "
-            f"{_fmt('{:7.3f}', r['energy_out_J'])} {_fmt('{:8.3f}', r['energy_in_J'])} "
-            f"{_fmt('{:7.4f}', r['efficiency'])}"
+            f"{r['scenario']:18s} {r['controller']:18s} {str(r.get('took_off')):8s} "
+            f"{_fmt('{:7.3f}', r.get('takeoff_speed_mps'))} "
+            f"{_fmt('{:7.3f}', r.get('takeoff_time_s'))} "
+            f"{_fmt('{:7.2f}', r.get('average_acceleration_mps2'))} "
+            f"{_fmt('{:7.3f}', r.get('energy_out_J'))} {_fmt('{:8.3f}', r.get('energy_in_J'))} "
+            f"{_fmt('{:7.4f}', r.get('efficiency'))}"
         )
     with output_folder(out) as tmp:
         write_json_atomic(tmp / "compare.json", rows)
@@ -275,10 +309,10 @@ def cmd_info(args: argparse.Namespace) -> int:
     import pinocchio as pin
 
     from raven_wbc.core.dynamics import compute_terms
-    from raven_wbc.robots.raven.model import load_raven
-    from raven_wbc.robots.raven.params import parameter_table
+    from raven_wbc.robots.registry import robot_plugin
 
-    robot = load_raven(args.model)
+    setup = robot_plugin(args.robot).parse(args.robot, {"robot": args.robot})
+    robot = setup.build(None)
     data = robot.model.createData()
     terms = compute_terms(robot, data, robot.q0, np.zeros(robot.nv))
     print(robot)
@@ -292,53 +326,8 @@ def cmd_info(args: argparse.Namespace) -> int:
     frames = sorted({f.name for f in robot.model.frames if f.type != pin.FrameType.JOINT})
     print("frames:", ", ".join(frames))
     if args.parameters:
-        for row in parameter_table(robot.params):
+        for row in robot.parameters():
             print(f"  {row.origin:10s} {row.name:36s} {row.value!r} {row.unit}")
-    return 0
-
-
-LEGGED_ROWS = (
-    ("feet_liftoff_s", "feet lift-off (s)", "{}"),
-    ("liftoff_spread_s", "lift-off spread (s)", "{:.2e}"),
-    ("takeoff_com_velocity_mps", "CoM velocity at take-off (m/s)", "{}"),
-    ("apex_height_gain_m", "CoM apex gain (m)", "{:.4f}"),
-    ("landed", "landed", "{}"),
-    ("max_com_deviation_m", "max horizontal CoM deviation (m)", "{:.4f}"),
-    ("final_com_error_m", "final horizontal CoM error (m)", "{:.2e}"),
-    ("max_base_tilt_deg", "max base roll/pitch (deg)", "{:.3f}"),
-    ("max_friction_ratio", "max |f_t|/f_n", "{:.3f}"),
-    ("min_normal_force_N", "min foot normal force (N)", "{:.3f}"),
-    ("torque_limit_excess_Nm", "torque limit excess (N m)", "{:.4f}"),
-    ("slip_events", "slip events", "{}"),
-    ("relaxed_ticks", "relaxed ticks", "{}"),
-)
-
-
-def cmd_legged(args: argparse.Namespace) -> int:
-    """Simulate a legged-robot scenario, print its summary, write its outputs."""
-    from raven_wbc.experiments.legged import LeggedScenario, run_legged, write_legged_outputs
-
-    sc = LeggedScenario.load(args.scenario)
-    _check_controller(args.controller)
-    out = _out_folder(args, f"out/{sc.name}")
-    run = run_legged(args.scenario, args.controller, progress=not args.quiet)
-    paths = write_legged_outputs(run, out, html=not args.no_html, lock=False)
-    summary = run.summary.to_dict()
-    print(f"{summary['scenario']} / {summary['controller']} ({summary['robot']})")
-    for key, label, fmt in LEGGED_ROWS:
-        value = summary.get(key)
-        if isinstance(value, dict):
-            text = ", ".join(f"{k} {_fmt('{:.4f}', v)}" for k, v in value.items())
-        else:
-            text = _fmt(fmt, value)
-        print(f"  {label:34s} {text}")
-    steps = summary["control_step_us"]
-    print(
-        f"  {'control step (us) min/median/p95':34s} {_fmt('{:.0f}', steps['min'])} / "
-        f"{_fmt('{:.0f}', steps['median'])} / {_fmt('{:.0f}', steps['p95'])}"
-    )
-    for kind, path in paths.items():
-        print(f"  wrote {kind:10s} {path}")
     return 0
 
 
@@ -347,8 +336,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="raven-wbc",
         description=(
-            "Whole-body control of RAVEN's jumping take-off: simulate scenarios with the HQP or "
-            "the paper's null-space cascade, summarize, plot and visualize."
+            "Whole-body control of legged robots that jump into flight: simulate scenarios "
+            "with the strict-priority HQP or the null-space cascade, summarize, plot and "
+            "visualize."
         ),
     )
     parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
@@ -370,11 +360,22 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--out", default=None, help="output folder")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
 
-    p = sub.add_parser("takeoff", help="simulate a scenario and write summary, log, plots, HTML")
+    def outputs(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--no-html", action="store_true", help="skip the meshcat pages")
+        p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+        p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("run", help="simulate any scenario and write summary, log, plots, HTML")
+    p.add_argument("scenario", help="shipped scenario name (sim/*.toml) or a TOML path")
+    p.add_argument(
+        "--controller", default=None, help="controller definition (default: the scenario's)"
+    )
+    p.add_argument("--out", default=None, help="output folder (default: out/<scenario>)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    outputs(p)
+    p = sub.add_parser("takeoff", help="alias of run, with --scenario (default jumping_takeoff)")
     common(p)
-    p.add_argument("--no-html", action="store_true", help="skip the meshcat pages")
-    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
-    p.set_defaults(func=cmd_takeoff)
+    outputs(p)
     p = sub.add_parser("poses", help="meshcat static HTML of chosen instants and an animation")
     common(p)
     p.add_argument(
@@ -398,19 +399,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out", help="output folder (default: out)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_demo)
-    p = sub.add_parser(
-        "legged", help="simulate a legged-robot scenario (solo12_jump, talos_legs_push, ...)"
-    )
-    p.add_argument("scenario", help="legged scenario name (sim/*.toml with robot = ...) or path")
+    p = sub.add_parser("legged", help="alias of run (solo12_jump, talos_legs_push, ...)")
+    p.add_argument("scenario", help="scenario name (sim/*.toml) or path")
     p.add_argument(
         "--controller", default=None, help="controller definition (default: the scenario's)"
     )
     p.add_argument("--out", default=None, help="output folder (default: out/<scenario>)")
-    p.add_argument("--no-html", action="store_true", help="skip the meshcat pages")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=cmd_legged)
-    p = sub.add_parser("info", help="model summary")
-    p.add_argument("--model", default="planar", choices=["planar", "3d"])
+    outputs(p)
+    p = sub.add_parser("info", help="a robot's model summary")
+    p.add_argument("robot", help="a robot's name (as a scenario names it)")
     p.add_argument("--parameters", action="store_true", help="also list every parameter")
     p.set_defaults(func=cmd_info)
     return parser

@@ -38,8 +38,14 @@ class UnknownNameError(RavenError, KeyError):
 class FrameNotFoundError(UnknownNameError):
     """A frame name is not in the model."""
 
-    def __init__(self, name: str, valid: Iterable[str]) -> None:
+    def __init__(self, name: str, valid: Iterable[str], *, context: str = "") -> None:
         super().__init__("frame", name, valid)
+        self.context = context
+        if context:  # where the name came from, e.g. a controller definition's task
+            self.args = (f"{context}: {self.args[0]}",)
+
+    def __str__(self) -> str:
+        return str(self.args[0])
 
 
 class ModelError(RavenError):

@@ -38,7 +38,7 @@ def test_bad_input_exits_nonzero_with_one_line(argv, message, capsys, tmp_path):
 
 def test_bad_scenario_file_is_a_config_error(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
-    bad.write_text('name = "x"\nunknown_key = 3\n')
+    bad.write_text('name = "x"\nrobot = "raven_planar"\nbehaviour = "takeoff"\nunknown_key = 3\n')
     code = main(["takeoff", "--scenario", str(bad), "--out", str(tmp_path), "--quiet"])
     assert code == 2
     assert "unknown key" in capsys.readouterr().err
@@ -75,7 +75,7 @@ def test_takeoff_writes_summary_log_plot(tmp_path, capsys):
 
 
 def test_info_prints_model_summary(capsys):
-    assert main(["info"]) == 0
+    assert main(["info", "raven_planar"]) == 0
     out = capsys.readouterr().out
     assert "total mass 0.6000 kg" in out
     assert "toe_tip" in out
@@ -83,10 +83,22 @@ def test_info_prints_model_summary(capsys):
 
 def test_console_script_is_installed():
     exe = subprocess.run(
-        [sys.executable, "-m", "raven_wbc.cli", "info", "--model", "3d"],
+        [sys.executable, "-m", "raven_wbc.cli", "info", "raven_3d"],
         capture_output=True,
         text=True,
         check=False,
     )
     assert exe.returncode == 0, exe.stderr
     assert "nv=12" in exe.stdout
+
+
+def test_run_runs_any_robot_and_behaviour(tmp_path, capsys):
+    """One verb for every scenario: a legged robot's balance through ``run``."""
+    out = tmp_path / "stand"
+    assert main(["run", "solo12_stand", "--out", str(out), "--no-html", "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "solo12_stand / hqp_legged (solo12, balance)" in text
+    assert "fell" in text and (out / "summary.json").is_file()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["behaviour"] == "balance" and summary["fell"] is False
+    assert summary["metrics"]["max_com_deviation_m"] < 1e-3

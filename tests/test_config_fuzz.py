@@ -12,8 +12,8 @@ import pytest
 from raven_wbc.config import read_toml
 from raven_wbc.controllers.definition import ControllerDefinition
 from raven_wbc.exceptions import RavenError
-from raven_wbc.experiments.legged import LeggedScenario
-from raven_wbc.robots.raven.scenario import Scenario
+from raven_wbc.experiments.scenario import Scenario as LeggedScenario
+from raven_wbc.experiments.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 WRONG = ("x", ["x"], True, {"k": 1}, -1e300, [1.0, "x"])
@@ -56,8 +56,8 @@ def load_scenario(table: dict, source: str) -> None:
         LeggedScenario.from_dict(table, source=source)
         return
     sc = Scenario.from_dict(table, source=source)
-    robot = sc.robot()
-    sc.initial_state(robot)
+    robot = sc.setup.build(None)
+    sc.setup.initial_state(robot)
 
 
 @pytest.mark.parametrize(("file", "path"), cases("sim"))

@@ -8,16 +8,16 @@ import pytest
 from raven_wbc.controllers import StepDiagnostics
 from raven_wbc.controllers.base import RobotState
 from raven_wbc.controllers.definition import ControllerDefinition
-from raven_wbc.experiments.run import make_controller
+from raven_wbc.experiments.run import build as make_controller
 from raven_wbc.robots.raven.model import load_raven
-from raven_wbc.robots.raven.scenario import Scenario
+from raven_wbc.experiments.scenario import Scenario
 
 
 @pytest.fixture(scope="module")
 def commands():
     sc = Scenario.load("jumping_takeoff")
-    robot = sc.robot()
-    q0, v0, contact0 = sc.initial_state(robot)
+    robot = sc.setup.build(None)
+    q0, v0, contact0 = sc.setup.initial_state(robot)
     state = RobotState(q0, v0, contact0)
     out = {}
     for name in ("hqp", "nullspace", "hold"):
@@ -59,7 +59,7 @@ def test_the_record_reads_like_the_former_dict():
 def test_a_verified_hqp_fills_the_residuals():
     robot = load_raven("planar")
     sc = Scenario.load("jumping_takeoff")
-    q0, v0, contact0 = sc.initial_state(robot)
+    q0, v0, contact0 = sc.setup.initial_state(robot)
     _, ctrl = make_controller(sc, robot, "hqp", q0, contact0, verify=True)
     info = ctrl.compute(RobotState(q0, v0, contact0), 0.0).info
     assert info.eom_residual <= 1e-8 and info.contact_residual <= 1e-8

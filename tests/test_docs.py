@@ -9,7 +9,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_assumptions_document_is_current():
     text = (ROOT / "docs" / "ASSUMPTIONS.md").read_text()
-    assert text == assumptions_document(), "run: python -m raven_wbc.robots.raven.params"
+    assert text == assumptions_document(), "run: python -m raven_wbc.robots.raven.assumptions"
 
 
 def test_readme_quick_start_is_two_commands():

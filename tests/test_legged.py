@@ -21,21 +21,17 @@ import pinocchio as pin
 import pytest
 import umsgpack
 
-import raven_wbc.experiments.legged as legged
+import raven_wbc.experiments.run as pipeline
 from raven_wbc.controllers.definition import ControllerDefinition
 from raven_wbc.core.contact import contact_constraints
 from raven_wbc.core.dynamics import compute_terms
 from raven_wbc.exceptions import ConfigError, RavenError
-from raven_wbc.experiments.legged import (
-    LeggedRun,
-    LeggedScenario,
-    is_legged_scenario,
-    run_legged,
-    write_legged_outputs,
-)
-from raven_wbc.experiments.run import RecordingController
+from raven_wbc.experiments.run import RecordingController, write_outputs
+from raven_wbc.experiments.run import Run as LeggedRun
+from raven_wbc.experiments.run import run as run_scenario
+from raven_wbc.experiments.scenario import Scenario
+from raven_wbc.experiments.scenario import Scenario as LeggedScenario
 from raven_wbc.io import RUN_MARKER
-from raven_wbc.robots.raven.scenario import Scenario
 from raven_wbc.sim.log import SimLog
 
 G = 9.81
@@ -70,8 +66,8 @@ class CommandRecorder(RecordingController):
 
 def simulate(name: str) -> LeggedRun:
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(legged, "RecordingController", CommandRecorder)
-        return run_legged(name, verify=True)
+        mp.setattr(pipeline, "RecordingController", CommandRecorder)
+        return run_scenario(name, verify=True)
 
 
 @pytest.fixture(scope="module")
@@ -117,7 +113,7 @@ def foot_position(run: LeggedRun, q: np.ndarray, foot: int) -> np.ndarray:
 
 # ---------------------------------------------------------------------- solo12 jump
 def test_jump_all_feet_leave_together(jump: LeggedRun) -> None:
-    log, s = jump.log, jump.summary
+    log, s = jump.log, jump.summary.metrics
     assert s.takeoff_time_s is not None and 0.15 < s.takeoff_time_s < 0.4
     # recomputed from the events: each foot's lift-off into FLIGHT before the take-off
     offs = {
@@ -139,16 +135,16 @@ def test_jump_all_feet_leave_together(jump: LeggedRun) -> None:
 
 
 def test_jump_take_off_speed(jump: LeggedRun) -> None:
-    s = jump.summary
+    s = jump.summary.metrics
     v = np.asarray(s.takeoff_com_velocity_mps)
-    assert v[2] == pytest.approx(jump.scenario.jump.speed, rel=0.05)
+    assert v[2] == pytest.approx(jump.scenario.spec.speed, rel=0.05)
     assert np.hypot(v[0], v[1]) < 0.01  # straight up
     i = int(np.searchsorted(jump.log.t, s.takeoff_time_s))
     np.testing.assert_allclose(jump.log.com_velocity[i], v, atol=1e-12)
 
 
 def test_jump_flight_is_ballistic(jump: LeggedRun) -> None:
-    log, s = jump.log, jump.summary
+    log, s = jump.log, jump.summary.metrics
     t_off = s.takeoff_time_s
     t_down = min(e.time_s for e in log.events_of("touchdown"))
     i, j = int(np.searchsorted(log.t, t_off)) + 1, int(np.searchsorted(log.t, t_down)) - 1
@@ -171,7 +167,7 @@ def test_jump_flight_is_ballistic(jump: LeggedRun) -> None:
     assert log.t[k_apex] - t_off == pytest.approx(vz / G, rel=0.15)
     assert s.apex_height_gain_m == pytest.approx(log.com[k_apex, 2] - log.com[0, 2], abs=1e-12)
     # the gain includes the push's rise: at least h, well below h + 2 v^2 / (2 g)
-    h = jump.scenario.jump.push_height
+    h = jump.scenario.spec.push_height
     assert h < s.apex_height_gain_m < h + 2 * vz**2 / (2 * G)
 
 
@@ -179,7 +175,7 @@ def flight_com_acceleration_error(run: LeggedRun) -> float:
     """Largest |a_z + g| of the CoM (finite differences of the log) between take-off and the
     first touchdown (or the end)."""
     log = run.log
-    i = int(np.searchsorted(log.t, run.summary.takeoff_time_s)) + 1
+    i = int(np.searchsorted(log.t, run.summary.metrics.takeoff_time_s)) + 1
     downs = [e.time_s for e in log.events_of("touchdown")]
     j = int(np.searchsorted(log.t, min(downs))) - 1 if downs else len(log) - 1
     acc = np.diff(log.com_velocity[i : j + 1, 2]) / dt_of(run)
@@ -191,26 +187,28 @@ def test_jump_flight_error_is_first_order_in_dt(jump: LeggedRun) -> None:
     full = flight_com_acceleration_error(jump)
     t_down = min(e.time_s for e in jump.log.events_of("touchdown"))
     settings = jump.scenario.settings
-    half = run_legged(
+    half = run_scenario(
         replace(
             jump.scenario,
             settings=replace(settings, dt=settings.dt / 2, duration=t_down - 0.005),
         )
     )
-    assert half.summary.takeoff_time_s == pytest.approx(jump.summary.takeoff_time_s, abs=2e-3)
+    assert half.summary.metrics.takeoff_time_s == pytest.approx(
+        jump.summary.metrics.takeoff_time_s, abs=2e-3
+    )
     ratio = flight_com_acceleration_error(half) / full
     assert 0.4 < ratio < 0.6
 
 
 def test_jump_lands(jump: LeggedRun) -> None:
-    log, s = jump.log, jump.summary
+    log, s, summary = jump.log, jump.summary.metrics, jump.summary
     assert s.landed
     downs = [e for e in log.events_of("touchdown") if e.time_s > s.takeoff_time_s]
     assert {e.foot for e in downs} == {"FL", "FR", "HL", "HR"}
     assert on_ground(jump)[-1].all()
     assert s.final_com_speed_mps < 0.05
-    assert s.slip_events == 0
-    assert s.relaxed_ticks == 0
+    assert summary.slip_events == 0
+    assert summary.relaxed_ticks == 0
     phases = [i["test_phase"] for _, i in jump.ticks]
     firsts = [p for k, p in enumerate(phases) if k == 0 or phases[k - 1] != p]
     assert firsts == ["STAND", "PUSH", "RELEASE", "FLIGHT", "LANDING"]
@@ -225,7 +223,7 @@ def test_jump_release_plans_no_force(jump: LeggedRun) -> None:
 
 # ---------------------------------------------------------------------- solo12 stand
 def test_stand_is_still_and_shares_the_weight(stand: LeggedRun) -> None:
-    log, s = stand.log, stand.summary
+    log, s, summary = stand.log, stand.summary.metrics, stand.summary
     assert s.max_com_deviation_m < 1e-9
     assert np.abs(log.com - log.com[0]).max() < 1e-9
     assert s.final_com_speed_mps < 1e-6
@@ -234,33 +232,33 @@ def test_stand_is_still_and_shares_the_weight(stand: LeggedRun) -> None:
     normal = forces_by_foot(stand)[:, :, 5]  # a point foot's one point is its tip
     np.testing.assert_allclose(normal.sum(axis=1), weight, rtol=1e-6)
     np.testing.assert_allclose(normal, weight / 4, rtol=0.01)
-    assert s.min_normal_force_N == pytest.approx(normal.min(), rel=1e-12)
-    assert s.min_normal_force_N == pytest.approx(weight / 4, rel=0.01)
-    assert 0.1 < s.max_friction_ratio < 0.72  # splayed legs push outwards, inside the cone
+    assert summary.min_normal_force_N == pytest.approx(normal.min(), rel=1e-12)
+    assert summary.min_normal_force_N == pytest.approx(weight / 4, rel=0.01)
+    assert 0.1 < summary.max_friction_ratio < 0.72  # splayed legs push outwards, inside the cone
 
 
 # ---------------------------------------------------------------------- talos push
 def test_talos_recovers_from_the_push(talos: LeggedRun) -> None:
-    log, s = talos.log, talos.summary
+    log, s, summary = talos.log, talos.summary.metrics, talos.summary
     assert s.final_com_error_m < 1e-3
     assert 1e-3 < s.max_com_deviation_m < 0.02  # the push is felt, and rejected
     k = int(np.argmax(np.linalg.norm(log.com[:, :2] - log.com[0, :2], axis=1)))
     assert log.com[k, 1] > log.com[0, 1]  # displaced along the push (+y)
     assert log.t[k] > 0.2
     assert s.final_com_speed_mps < 1e-3
-    assert s.max_base_tilt_deg < 5.0
-    assert s.relaxed_ticks == 0
+    assert summary.max_base_tilt_deg < 5.0
+    assert summary.relaxed_ticks == 0
 
 
 def test_talos_feet_never_leave(talos: LeggedRun) -> None:
-    log, s = talos.log, talos.summary
+    log, s, summary = talos.log, talos.summary.metrics, talos.summary
     assert not log.events_of("liftoff") and not log.events_of("takeoff")
     assert s.takeoff_time_s is None
     flat = log.phase_names.index("FLAT")
     assert (log.phase_codes == flat).all()
-    assert s.min_normal_force_N >= 10.0  # per foot
-    assert s.max_friction_ratio <= 0.8 * (1 + 1e-9)  # a sliding foot sits on the cone
-    assert s.slip_events <= 5
+    assert summary.min_normal_force_N >= 10.0  # per foot
+    assert summary.max_friction_ratio <= 0.8 * (1 + 1e-9)  # a sliding foot sits on the cone
+    assert summary.slip_events <= 5
 
 
 def test_talos_feet_stay_in_place(talos: LeggedRun) -> None:
@@ -385,8 +383,8 @@ def test_lateral_momentum_over_the_whole_run(talos: LeggedRun) -> None:
 
 
 # ---------------------------------------------------------------------- outputs
-def test_write_legged_outputs(jump: LeggedRun, tmp_path: Path) -> None:
-    paths = write_legged_outputs(jump, tmp_path / "out")
+def test_write_outputs(jump: LeggedRun, tmp_path: Path) -> None:
+    paths = write_outputs(jump, tmp_path / "out")
     out = tmp_path / "out"
     assert sorted(p.name for p in out.iterdir()) == [
         RUN_MARKER,
@@ -403,7 +401,7 @@ def test_write_legged_outputs(jump: LeggedRun, tmp_path: Path) -> None:
     }
     summary = json.loads((out / "summary.json").read_text())
     assert summary == json.loads(json.dumps(jump.summary.to_dict()))
-    assert summary["landed"] is True and summary["robot"] == "solo12"
+    assert summary["metrics"]["landed"] is True and summary["robot"] == "solo12"
     loaded = SimLog.load(out / "log.npz")
     np.testing.assert_array_equal(loaded.q, jump.log.q)
     np.testing.assert_array_equal(loaded.contact_forces, jump.log.contact_forces)
@@ -442,10 +440,11 @@ def mesh_bytes(geometry: dict) -> bytes:
 
 
 def test_write_legged_outputs_without_html(talos: LeggedRun, tmp_path: Path) -> None:
-    write_legged_outputs(talos, tmp_path, html=False)
+    write_outputs(talos, tmp_path, html=False)
     assert sorted(p.name for p in tmp_path.iterdir()) == [RUN_MARKER, "log.npz", "summary.json"]
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["takeoff_time_s"] is None and summary["liftoff_spread_s"] is None
+    assert summary["metrics"]["takeoff_time_s"] is None
+    assert summary["metrics"]["liftoff_spread_s"] is None
     assert summary["min_normal_force_N"] >= 10.0
 
 
@@ -464,11 +463,11 @@ def test_write_legged_outputs_failure_leaves_the_previous_run(
     out.mkdir()
     (out / "summary.json").write_text('{"old": true}')
     with pytest.raises(RuntimeError, match="viewer down"):
-        write_legged_outputs(stand, out)
+        write_outputs(stand, out)
     assert sorted(p.name for p in out.iterdir()) == ["summary.json"]
     assert json.loads((out / "summary.json").read_text()) == {"old": True}
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no .part folder, no lock
-    paths = write_legged_outputs(stand, out, html=False)  # and the next write succeeds
+    paths = write_outputs(stand, out, html=False)  # and the next write succeeds
     assert sorted(p.name for p in out.iterdir()) == [RUN_MARKER, "log.npz", "summary.json"]
     SimLog.load(paths["log"])
 
@@ -476,8 +475,8 @@ def test_write_legged_outputs_failure_leaves_the_previous_run(
 # ---------------------------------------------------------------------- scenario files
 def test_shipped_scenarios_load() -> None:
     for name in SHIPPED:
-        assert is_legged_scenario(name)
         sc = LeggedScenario.load(name)
+        assert sc.behaviour in ("balance", "jump")
         assert sc.name == name and sc.source and sc.source.endswith(f"{name}.toml")
     push = LeggedScenario.load("talos_legs_push")
     assert push.controller == "hqp_talos" and push.behaviour == "balance"
@@ -491,9 +490,9 @@ def test_shipped_scenarios_load() -> None:
     )
     jump = LeggedScenario.load("solo12_jump")
     assert jump.behaviour == "jump" and jump.robot == "solo12"
-    assert (jump.jump.stand, jump.jump.speed, jump.jump.push_height) == (0.1, 0.6, 0.05)
-    assert not is_legged_scenario("jumping_takeoff")
-    assert not is_legged_scenario("passive_stand")
+    assert (jump.spec.stand, jump.spec.speed, jump.spec.push_height) == (0.1, 0.6, 0.05)
+    assert Scenario.load("jumping_takeoff").behaviour == "takeoff"
+    assert Scenario.load("passive_stand").robot == "raven_planar"
 
 
 BASE = """\
@@ -551,17 +550,20 @@ def test_push_on_an_unknown_frame_names_the_file(tmp_path: Path) -> None:
     message = str(err.value)
     assert str(path) in message and "pelvis" in message and "base_link" in message
     with pytest.raises(ConfigError, match="pelvis"):
-        run_legged(path)
+        run_scenario(path)
 
 
-def test_raven_scenario_loader_rejects_legged_files(tmp_path: Path) -> None:
-    for name in ("solo12_jump", str(write(tmp_path, BASE))):
-        with pytest.raises(ConfigError, match="legged") as err:
-            Scenario.load(name)
-        assert isinstance(err.value, RavenError)
-    # and the legged loader rejects a RAVEN scenario
-    with pytest.raises(ConfigError):
-        LeggedScenario.load("jumping_takeoff")
+def test_the_takeoff_behaviour_needs_its_robot(tmp_path: Path) -> None:
+    """One schema for every robot: a behaviour the robot cannot perform is refused at load."""
+    path = write(tmp_path, BASE.replace('behaviour = "jump"', 'behaviour = "takeoff"'))
+    path.write_text(
+        path.read_text().replace(
+            "[jump]\nstand_s = 0.1\nspeed_mps = 0.6\npush_height_m = 0.05\n", ""
+        )
+    )
+    with pytest.raises(ConfigError, match="cannot perform") as err:
+        Scenario.load(path)
+    assert isinstance(err.value, RavenError) and err.value.source == str(path)
 
 
 def test_jump_table_needs_the_jump_behaviour(tmp_path: Path) -> None:
@@ -570,6 +572,10 @@ def test_jump_table_needs_the_jump_behaviour(tmp_path: Path) -> None:
         LeggedScenario.load(path)
 
 
-def test_a_raven_scenario_is_not_a_legged_one() -> None:
-    with pytest.raises(ConfigError, match="not a legged-robot scenario"):
-        LeggedScenario.load("jumping_takeoff_3d")
+def test_a_planar_robot_cannot_balance(tmp_path: Path) -> None:
+    text = BASE.replace('robot = "solo12"', 'robot = "raven_planar"').replace(
+        'behaviour = "jump"', 'behaviour = "balance"'
+    )
+    text = text.replace("[jump]\nstand_s = 0.1\nspeed_mps = 0.6\npush_height_m = 0.05\n", "")
+    with pytest.raises(ConfigError, match="free-flyer"):
+        Scenario.load(write(tmp_path, text))

@@ -105,10 +105,11 @@ def test_interrupting_a_real_run_while_writing_keeps_the_old_run(tmp_path, monke
     """A take-off's outputs interrupted after its log is written: the folder is still the
     previous run's (its summary and log), never the new log beside the old summary."""
     import raven_wbc.robots.raven.plots
-    from raven_wbc.experiments.run import run_takeoff, write_outputs
+    from raven_wbc.experiments.run import run as run_scenario
+    from raven_wbc.experiments.run import write_outputs
     from raven_wbc.sim.log import SimLog
 
-    run = run_takeoff("passive_drop", "hold")
+    run = run_scenario("passive_drop", "hold")
     out = tmp_path / "run"
     first = write_outputs(run, out, html=False)
     before = {p.name: p.read_bytes() for p in out.iterdir()}

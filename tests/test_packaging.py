@@ -69,7 +69,7 @@ def test_installed_package_finds_its_files_outside_the_checkout(installed, tmp_p
     code = (
         "import raven_wbc, raven_wbc.resources as r; "
         f"assert raven_wbc.__file__.startswith({str(target)!r}), raven_wbc.__file__; "
-        "from raven_wbc.robots.raven.scenario import Scenario; "
+        "from raven_wbc.experiments.scenario import Scenario; "
         "from raven_wbc.controllers.definition import ControllerDefinition; "
         "print(Scenario.load('jumping_takeoff').name, ControllerDefinition.load('hqp').name, "
         "r.shipped_file('urdf', 'raven').name)"

@@ -63,13 +63,13 @@ def test_bound_is_the_point_mass_ground_force_ratio(robot):
 def test_the_hqp_never_plans_beyond_the_bound(robot):
     """Any push reaching 2.5 m/s needs at least the bound at some instant: the HQP's
     simulated 30 deg take-off with thrust uses at least that much friction."""
-    from raven_wbc.experiments.run import run_takeoff
+    from raven_wbc.experiments.run import run as run_scenario
 
-    run = run_takeoff("jumping_takeoff")
+    run = run_scenario("jumping_takeoff")
     data = robot.model.createData()
     pin.framesForwardKinematics(robot.model, data, robot.q0)
     bound = push_friction_bound(
         robot, robot.q0, direction(30.0), 2.5, thrust_force(robot, data, 0.9)[1]
     )
-    assert run.summary.takeoff_speed_mps == pytest.approx(2.5, rel=0.02)
+    assert run.summary.metrics.takeoff_speed_mps == pytest.approx(2.5, rel=0.02)
     assert run.summary.max_friction_ratio >= bound.friction_ratio

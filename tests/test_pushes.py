@@ -37,7 +37,7 @@ from raven_wbc.exceptions import (
 )
 from raven_wbc.resources import resolve
 from raven_wbc.robots.raven.model import RavenModel, load_raven
-from raven_wbc.robots.raven.scenario import Scenario
+from raven_wbc.experiments.scenario import Scenario
 from raven_wbc.sim.scenario import parse_pushes
 from raven_wbc.sim.simulator import ExternalPush, SimSettings, Simulator
 

@@ -280,7 +280,9 @@ def test_robot_assumptions_list_the_solo12_values() -> None:
     assert "solo12.friction_coefficient" in rows
     assert "talos_legs.torque_limit" not in rows  # talos keeps ERD's limits
     assert all(note for _, _, note in rows.values())
-    assert set(ROBOTS) == {"solo12", "talos_legs"}
+    assert rows["bolt.torque_limit"][:2] == (2.7, "N m")  # ERD's are placeholders there too
+    assert "anymal.torque_limit" not in rows and "go1.torque_limit" not in rows  # real ones
+    assert set(ROBOTS) == {"anymal", "bolt", "go1", "solo12", "talos_legs"}
 
 
 # ---------------------------------------------------------------------- dynamics
@@ -439,14 +441,18 @@ def test_unknown_robot_name_lists_the_valid_ones() -> None:
     with pytest.raises(UnknownNameError) as err:
         load_robot("atlas")
     assert isinstance(err.value, RavenError)
-    assert err.value.valid == ["solo12", "talos_legs"]
+    assert err.value.valid == ["anymal", "bolt", "go1", "solo12", "talos_legs"]
     message = str(err.value)
     assert "atlas" in message and "solo12" in message and "talos_legs" in message
 
 
-@pytest.mark.parametrize("count", [0, 3])
-def test_foot_needs_one_or_two_points(count: int) -> None:
-    with pytest.raises(ModelError, match=f"foot 'left' has {count} contact points"):
+@pytest.mark.parametrize(
+    ("count", "why"), [(0, "foot 'left' has no contact point"), (3, "its contact points coincide")]
+)
+def test_foot_needs_a_point_and_distinct_sole_points(count: int, why: str) -> None:
+    """A foot has at least one point; three or more (a sole, tests/test_contact_sole.py) must
+    be distinct points of one body."""
+    with pytest.raises(ModelError, match=why):
         legged_robot(
             toy_biped(), {"left": ["left_foot"] * count, "right": ["right_foot"]}, name="toy"
         )

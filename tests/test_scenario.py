@@ -13,10 +13,9 @@ import pytest
 from raven_wbc import ConfigError, Phase, RavenError
 from raven_wbc.core.actuators import ActuatorModel
 from raven_wbc.core.contact import Element
-from raven_wbc.experiments.legged import is_legged_scenario
-from raven_wbc.experiments.run import run_takeoff
+from raven_wbc.experiments.run import run as run_scenario
 from raven_wbc.resources import shipped_file, shipped_names
-from raven_wbc.robots.raven.scenario import Scenario
+from raven_wbc.experiments.scenario import Scenario
 from raven_wbc.sim import SimSettings
 from raven_wbc.sim.log import SERIES
 
@@ -35,7 +34,7 @@ WALL_CLOCK_META = {"wall_time_s", "control_step_us"}
 
 
 # --------------------------------------------------------------------------- loading
-RAVEN_SCENARIOS = [n for n in shipped_names("sim") if not is_legged_scenario(n)]
+RAVEN_SCENARIOS = [n for n in shipped_names("sim") if Scenario.load(n).behaviour == "takeoff"]
 
 
 @pytest.mark.parametrize("name", RAVEN_SCENARIOS)
@@ -44,18 +43,18 @@ def test_every_shipped_scenario_loads_with_a_consistent_initial_state(name):
     assert sc.name == name and sc.source == str(shipped_file("sim", name))
     assert isinstance(sc.settings, SimSettings)
     assert sc.settings.control_period >= sc.settings.dt
-    assert 0.0 <= sc.throttle <= 1.0
-    robot = sc.robot()
-    assert robot.kind == sc.model
-    q0, v0, contact0 = sc.initial_state(robot)
+    assert 0.0 <= sc.setup.throttle <= 1.0
+    robot = sc.setup.build(None)
+    assert robot.kind == sc.setup.model
+    q0, v0, contact0 = sc.setup.initial_state(robot)
     robot.check_configuration(q0)
     assert np.array_equal(v0, np.zeros(robot.nv))
-    assert contact0.phases == (Phase.from_name(sc.initial_phase),) * len(robot.feet)
+    assert contact0.phases == (Phase.from_name(sc.setup.initial_phase),) * len(robot.feet)
     data = robot.model.createData()
     pin.framesForwardKinematics(robot.model, data, q0)
-    heights = sc.feet_ground_heights(len(robot.feet))
+    heights = sc.setup.feet_ground_heights(len(robot.feet))
     for foot, fc, ground in zip(robot.feet, contact0.feet, heights, strict=True):
-        lift = sc.initial_height + ground
+        lift = sc.setup.initial_height + ground
         assert fc.ground_height == ground
         for element, fid in (
             (Element.JOINT_POINT, foot.toe_joint_frame),
@@ -67,16 +66,17 @@ def test_every_shipped_scenario_loads_with_a_consistent_initial_state(name):
                 np.testing.assert_allclose(
                     fc.anchors[element], data.oMf[fid].translation, atol=1e-12
                 )
-    schedule = sc.throttle_schedule()
-    assert schedule(sc.thrust_start) == sc.throttle
-    if sc.thrust_start > 0:
+    schedule = sc.setup.throttle_schedule()
+    assert schedule(sc.setup.thrust_start) == sc.setup.throttle
+    if sc.setup.thrust_start > 0:
         assert schedule(0.0) == 0.0
 
 
 BASE = """\
 name = "case"
 description = "a scenario written by the tests"
-model = "planar"
+robot = "raven_planar"
+behaviour = "takeoff"
 controller = "hold"
 
 [initial]
@@ -176,7 +176,7 @@ def test_missing_scenario_file_and_name_raise(tmp_path):
 
 MORE_BAD_SCENARIOS = {
     "unknown phase": ({'phase = "FLIGHT"': 'phase = "HOVER"'}, "HOVER"),
-    "unknown model kind": ({'model = "planar"': 'model = "4d"'}, "4d"),
+    "unknown robot": ({'robot = "raven_planar"': 'robot = "raven_4d"'}, "raven_4d.*raven_planar"),
     "aero is a string": ({"aero = true": 'aero = "false"'}, "aero"),
     "[sim] is not a table": (
         {SIM_TABLE: "", 'controller = "hold"\n': 'controller = "hold"\nsim = 5\n'},
@@ -239,10 +239,10 @@ def test_scenario_overrides_are_applied(tmp_path):
         }
     )
     sc = load_text(tmp_path, text + "\n[contact]\nfriction = 0.5\nground_height = 0.1\n")
-    assert sc.settings.dt == 5e-4 and sc.aero is False
-    assert sc.friction == 0.5 and sc.ground_height == 0.1
-    robot = sc.robot()
-    q0, _, contact0 = sc.initial_state(robot)
+    assert sc.settings.dt == 5e-4 and sc.setup.aero is False
+    assert sc.friction == 0.5 and sc.setup.ground_height == 0.1
+    robot = sc.setup.build(None)
+    q0, _, contact0 = sc.setup.initial_state(robot)
     assert q0[2] == pytest.approx(math.radians(20.0))
     data = robot.model.createData()
     pin.framesForwardKinematics(robot.model, data, q0)
@@ -258,7 +258,7 @@ def test_scenario_overrides_are_applied(tmp_path):
 @pytest.fixture(scope="module")
 def drop():
     """The shipped passive drop (1 s, dt 2.5e-4, aero on) with the hold controller."""
-    return run_takeoff("passive_drop", "hold")
+    return run_scenario("passive_drop", "hold")
 
 
 def heights(robot, log, element):
@@ -388,7 +388,7 @@ def test_hold_controller_holds_the_joints_in_flight(drop):
 def test_two_runs_of_a_scenario_are_bit_identical():
     base = Scenario.load("passive_drop")
     sc = dataclasses.replace(base, settings=dataclasses.replace(base.settings, duration=0.3))
-    first, second = run_takeoff(sc, "hold"), run_takeoff(sc, "hold")
+    first, second = run_scenario(sc, "hold"), run_scenario(sc, "hold")
     a, b = first.log, second.log
     assert len(a) == round(0.3 / sc.settings.dt) + 1
     assert a.events_of("touchdown")  # it reaches the ground
@@ -402,7 +402,8 @@ def test_two_runs_of_a_scenario_are_bit_identical():
 
 
 def test_a_lateral_com_offset_on_the_planar_model_is_refused(tmp_path):
-    text = scenario_text() + "\n[robot]\nbody_com_offset_m = [0.0, 0.005, 0.0]\n"
+    text = scenario_text(**{'robot = "raven_planar"\n': ""})
+    text += '\n[robot]\nname = "raven_planar"\nbody_com_offset_m = [0.0, 0.005, 0.0]\n'
     with pytest.raises(ConfigError, match="lateral .y. component.*planar"):
         load_text(tmp_path, text)
 

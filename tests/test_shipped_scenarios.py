@@ -8,8 +8,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from raven_wbc.experiments.legged import run_legged
-from raven_wbc.experiments.run import run_takeoff
+from raven_wbc.experiments.run import run as run_scenario
+from raven_wbc.experiments.run import run as run_scenario
 from raven_wbc.resources import shipped_names
 from raven_wbc.robots.raven.model import BODY_CONTACTS
 
@@ -46,7 +46,7 @@ def test_the_shipped_scenarios_are_all_covered():
 
 @pytest.mark.parametrize(("scenario", "controller"), CASES, ids=lambda x: str(x))
 def test_raven_scenario_stays_physical(scenario, controller):
-    run = run_takeoff(scenario, controller, verify=True)
+    run = run_scenario(scenario, controller, verify=True)
     robot, log = run.robot, run.log
     assert joint_limit_excess(robot, log.q) < 1e-9
     heights = [lowest(robot, q, BODY_POINTS) for q in log.q[::4]]
@@ -56,7 +56,7 @@ def test_raven_scenario_stays_physical(scenario, controller):
 
 @pytest.mark.parametrize("scenario", LEGGED)
 def test_legged_scenario_keeps_its_joints_within_limits(scenario):
-    run = run_legged(scenario, verify=True)
+    run = run_scenario(scenario, verify=True)
     assert joint_limit_excess(run.robot, run.log.q) < 1e-9
     base = [lowest(run.robot, q, (run.robot.base_frame,)) for q in run.log.q[::10]]
     assert min(base) > 0.0

@@ -12,7 +12,7 @@ import pytest
 from raven_wbc import StateError
 from raven_wbc.controllers import ZeroTorque
 from raven_wbc.core.contact import initial_contact, with_body_contacts
-from raven_wbc.experiments.run import run_takeoff
+from raven_wbc.experiments.run import run as run_scenario
 from raven_wbc.robots.raven.model import BODY_CONTACTS, load_raven
 from raven_wbc.sim.simulator import SimSettings, Simulator
 
@@ -64,16 +64,16 @@ def test_a_body_dropped_flat_rests_on_its_tail_and_nose(robot):
 
 
 def test_the_standing_take_off_starts_on_its_toes_and_tail():
-    from raven_wbc.robots.raven.scenario import Scenario
+    from raven_wbc.experiments.scenario import Scenario
 
     scenario = Scenario.load("standing_takeoff")
-    robot = scenario.robot()
-    q0, _, contact0 = scenario.initial_state(robot)
+    robot = scenario.setup.build(None)
+    q0, _, contact0 = scenario.setup.initial_state(robot)
     state = with_body_contacts(robot, contact0, q0)
     resting = [g.name for g, fc in zip(robot.contact_groups, state.feet, strict=True) if fc.active]
     assert resting == ["leg", "tail_tip"]
-    run = run_takeoff(scenario)
-    assert run.summary.took_off  # the thrust lifts it off its toes and tail
+    run = run_scenario(scenario)
+    assert run.summary.metrics.took_off  # the thrust lifts it off its toes and tail
 
 
 def test_a_point_under_the_ground_is_an_impossible_start(robot):

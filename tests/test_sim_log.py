@@ -149,12 +149,12 @@ def test_csv_write_is_atomic(log, tmp_path, monkeypatch):
 def test_a_thinned_log_is_not_thinned_again_when_saved_again(tmp_path):
     import dataclasses
 
-    from raven_wbc.experiments.run import run_takeoff
-    from raven_wbc.robots.raven.scenario import Scenario
+    from raven_wbc.experiments.run import run as run_scenario
+    from raven_wbc.experiments.scenario import Scenario
 
     sc = Scenario.load("passive_drop")
     sc = dataclasses.replace(sc, settings=dataclasses.replace(sc.settings, log_every=10))
-    log = run_takeoff(sc, "hold").log
+    log = run_scenario(sc, "hold").log
     first = SimLog.load(log.save(tmp_path / "a.npz"))
     second = SimLog.load(first.save(tmp_path / "b.npz"))
     assert len(second) == len(first) == pytest.approx(len(log) / 10, abs=2)

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from raven_wbc.core.values import GRAVITY
-from raven_wbc.experiments.run import run_takeoff, write_outputs
+from raven_wbc.experiments.run import run as run_scenario
+from raven_wbc.experiments.run import write_outputs
 from raven_wbc.experiments.summary import takeoff_instant
 from raven_wbc.io import atomic_path, write_json_atomic
 
@@ -36,26 +37,31 @@ REQUIRED_KEYS = {
 
 @pytest.fixture(scope="module")
 def hqp_run():
-    return run_takeoff("jumping_takeoff", "hqp", verify=True)
+    return run_scenario("jumping_takeoff", "hqp", verify=True)
 
 
 @pytest.fixture(scope="module")
 def nullspace_run():
-    return run_takeoff("jumping_takeoff", "nullspace")
+    return run_scenario("jumping_takeoff", "nullspace")
 
 
 def test_summary_has_the_documented_keys_and_consistent_units(hqp_run):
     s = hqp_run.summary.to_dict()
-    assert REQUIRED_KEYS <= set(s)
+    assert REQUIRED_KEYS <= set(s) | set(s["metrics"]), REQUIRED_KEYS - set(s) - set(s["metrics"])
     json.dumps(s)  # JSON-ready
-    assert isinstance(s["took_off"], bool)
-    vx, vz = s["takeoff_velocity_mps"]
-    assert s["takeoff_speed_mps"] == pytest.approx(math.hypot(vx, vz))
+    assert isinstance(s["metrics"]["took_off"], bool)
+    vx, vz = s["metrics"]["takeoff_velocity_mps"]
+    assert s["metrics"]["takeoff_speed_mps"] == pytest.approx(math.hypot(vx, vz))
     m = hqp_run.robot.total_mass
-    expected = 0.5 * m * s["takeoff_speed_mps"] ** 2 + m * GRAVITY * s["takeoff_height_m"]
-    assert s["energy_out_J"] == pytest.approx(expected)
-    assert s["efficiency"] == pytest.approx(s["energy_out_J"] / s["energy_in_J"])
-    assert set(s["max_joint_speed_degps"]) == {"hip", "ankle"}
+    expected = (
+        0.5 * m * s["metrics"]["takeoff_speed_mps"] ** 2
+        + m * GRAVITY * s["metrics"]["takeoff_height_m"]
+    )
+    assert s["metrics"]["energy_out_J"] == pytest.approx(expected)
+    assert s["metrics"]["efficiency"] == pytest.approx(
+        s["metrics"]["energy_out_J"] / s["metrics"]["energy_in_J"]
+    )
+    assert set(s["metrics"]["max_joint_speed_degps"]) == {"hip", "ankle"}
     assert set(s["control_step_us"]) == {"min", "median", "p95"}
     kinds = {e["kind"] for e in s["events"]}
     assert "takeoff" in kinds and "liftoff" in kinds
@@ -63,28 +69,28 @@ def test_summary_has_the_documented_keys_and_consistent_units(hqp_run):
 
 def test_takeoff_state_matches_the_log(hqp_run):
     log, s = hqp_run.log, hqp_run.summary
-    assert s.took_off
-    i = int(np.searchsorted(log.t, s.takeoff_time_s))
+    assert s.metrics.took_off
+    i = int(np.searchsorted(log.t, s.metrics.takeoff_time_s))
     # The CoM velocity at the take-off instant lies between the logged neighbours.
     lo = np.minimum(log.com_velocity[i - 1], log.com_velocity[i])
     hi = np.maximum(log.com_velocity[i - 1], log.com_velocity[i])
-    v = np.array([s.takeoff_velocity_mps[0], 0.0, s.takeoff_velocity_mps[1]])
+    v = np.array([s.metrics.takeoff_velocity_mps[0], 0.0, s.metrics.takeoff_velocity_mps[1]])
     assert np.all(v >= lo - 1e-12) and np.all(v <= hi + 1e-12)
     # After the take-off instant no foot touches the ground for at least 20 ms.
-    later = [e.time_s for e in log.events_of("touchdown") if e.time_s > s.takeoff_time_s]
-    assert not later or min(later) - s.takeoff_time_s >= 0.02
+    later = [e.time_s for e in log.events_of("touchdown") if e.time_s > s.metrics.takeoff_time_s]
+    assert not later or min(later) - s.metrics.takeoff_time_s >= 0.02
 
 
 def test_hqp_takeoff_respects_every_limit(hqp_run):
     s = hqp_run.summary
     robot = hqp_run.robot
-    assert s.took_off
-    assert abs(s.takeoff_pitch_rate_radps) <= 0.1
+    assert s.metrics.took_off
+    assert abs(s.metrics.takeoff_pitch_rate_radps) <= 0.1
     assert s.torque_limit_excess_Nm == pytest.approx(0.0, abs=1e-9)
     assert s.min_normal_force_N >= 0.0
     assert s.max_friction_ratio <= s.friction_coefficient + 1e-9
     limit = math.degrees(robot.params.actuator.joint_speed_limit)
-    assert max(s.max_joint_speed_degps.values()) <= limit
+    assert max(s.metrics.max_joint_speed_degps.values()) <= limit
     diag = s.controller_diagnostics
     assert diag["max_eom_residual"] <= 1e-8
     assert diag["relaxed_ticks"] == 0
@@ -93,15 +99,15 @@ def test_hqp_takeoff_respects_every_limit(hqp_run):
 def test_hqp_takeoff_speed_within_two_percent_of_commanded(hqp_run):
     """From the paper's crouch the push reaches the commanded 2.5 m/s within every limit."""
     s = hqp_run.summary
-    assert s.takeoff_speed_mps == pytest.approx(2.5, rel=0.02)
-    assert abs(s.takeoff_pitch_rate_radps) <= 0.05
+    assert s.metrics.takeoff_speed_mps == pytest.approx(2.5, rel=0.02)
+    assert abs(s.metrics.takeoff_pitch_rate_radps) <= 0.05
     assert s.torque_limit_excess_Nm == pytest.approx(0.0, abs=1e-9)
-    assert s.joint_limit_excess_deg == pytest.approx(0.0, abs=1e-9)
-    lift = min(v for v in s.feet_liftoff_s.values() if v is not None)
+    assert s.metrics.joint_limit_excess_deg == pytest.approx(0.0, abs=1e-9)
+    lift = min(v for v in s.metrics.feet_liftoff_s.values() if v is not None)
     assert not [e for e in hqp_run.log.events_of("slip") if e.time_s < lift]
-    assert s.commanded_direction_deg == pytest.approx(30.0)
-    assert abs(s.takeoff_direction_deg - s.commanded_direction_deg) < 5.0
-    assert s.push_com_travel_m > 0.15
+    assert s.metrics.commanded_direction_deg == pytest.approx(30.0)
+    assert abs(s.metrics.takeoff_direction_deg - s.metrics.commanded_direction_deg) < 5.0
+    assert s.metrics.push_com_travel_m > 0.15
 
 
 def test_nullspace_runs_and_reports_what_it_violates(nullspace_run):
@@ -150,9 +156,9 @@ def test_a_run_that_does_not_take_off_reports_no_takeoff_quantities():
     """The shipped passive drop starts in the air and lands: no take-off, no speed, no
     efficiency, and the summary says why (it used to report a take-off at the last
     bounce and an efficiency of -0.18)."""
-    s = run_takeoff("passive_drop", "hold").summary.to_dict()
-    assert s["took_off"] is False
-    assert "started in the air" in s["no_takeoff_reason"]
+    s = run_scenario("passive_drop", "hold").summary.to_dict()
+    assert s["metrics"]["took_off"] is False
+    assert "started in the air" in s["metrics"]["no_takeoff_reason"]
     for key in (
         "takeoff_time_s",
         "takeoff_speed_mps",
@@ -163,8 +169,9 @@ def test_a_run_that_does_not_take_off_reports_no_takeoff_quantities():
         "efficiency",
         "average_acceleration_mps2",
     ):
-        assert s[key] is None, key
-    assert s["energy_in_J"] >= 0.0 and s["min_normal_force_N"] > 0.0  # whole-run figures
+        assert s["metrics"][key] is None, key
+    m = s["metrics"]
+    assert m["energy_in_J"] >= 0.0 and m["min_normal_force_N"] > 0.0  # whole-run figures
 
 
 def test_write_outputs_writes_every_file(hqp_run, tmp_path):
@@ -173,7 +180,9 @@ def test_write_outputs_writes_every_file(hqp_run, tmp_path):
     for path in paths.values():
         assert path.is_file() and path.stat().st_size > 100
     data = json.loads((tmp_path / "o" / "summary.json").read_text())
-    assert data["takeoff_speed_mps"] == pytest.approx(hqp_run.summary.takeoff_speed_mps)
+    assert data["metrics"]["takeoff_speed_mps"] == pytest.approx(
+        hqp_run.summary.metrics.takeoff_speed_mps
+    )
     assert not list((tmp_path / "o").glob("*.part"))
 
 
@@ -218,13 +227,13 @@ def test_log_every_thins_the_file_not_the_summary(hqp_run, tmp_path):
     normal force and the friction ratio of the thinned log) and saves one row in ten."""
     from dataclasses import replace
 
-    from raven_wbc.robots.raven.scenario import Scenario
+    from raven_wbc.experiments.scenario import Scenario
     from raven_wbc.sim.log import SimLog
 
     sc = Scenario.load("jumping_takeoff")
     thinned = replace(sc, settings=replace(sc.settings, log_every=10))
-    run = run_takeoff(thinned, "hqp")
-    a, b = hqp_run.summary, run.summary
+    run = run_scenario(thinned, "hqp")
+    a, b = hqp_run.summary.metrics, run.summary.metrics
     for key in ("min_normal_force_N", "max_friction_ratio", "takeoff_speed_mps", "energy_in_J"):
         assert getattr(b, key) == pytest.approx(getattr(a, key), rel=1e-9, abs=1e-12), key
     path = write_outputs(run, tmp_path / "thin", html=False, plots=False)["log"]

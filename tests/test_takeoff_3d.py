@@ -29,12 +29,13 @@ from raven_wbc.controllers.definition import ControllerDefinition
 from raven_wbc.core.contact import Phase, initial_contact
 from raven_wbc.core.dynamics import compute_terms, unilateral_dynamics
 from raven_wbc.exceptions import ConfigError, RavenError
-from raven_wbc.experiments.run import make_controller, run_takeoff
+from raven_wbc.experiments.run import build as make_controller
+from raven_wbc.experiments.run import run as run_scenario
 from raven_wbc.experiments.summary import first_foot_off
 from raven_wbc.resources import resolve
 from raven_wbc.robots.raven.forces import force_parts
 from raven_wbc.robots.raven.model import load_raven
-from raven_wbc.robots.raven.scenario import Scenario
+from raven_wbc.experiments.scenario import Scenario
 
 FLIGHT_PHASES = ("FLIGHT", "FLIGHT_STOP")
 NEW_KEYS = {
@@ -76,27 +77,27 @@ ASYMMETRIC_BOUNDS = {
 # ----------------------------------------------------------------------------- runs
 @pytest.fixture(scope="module")
 def planar_run():
-    return run_takeoff("jumping_takeoff", "hqp", verify=True)
+    return run_scenario("jumping_takeoff", "hqp", verify=True)
 
 
 @pytest.fixture(scope="module")
 def sym_run():
-    return run_takeoff("jumping_takeoff_3d", verify=True)  # the scenario's default: hqp_3d
+    return run_scenario("jumping_takeoff_3d", verify=True)  # the scenario's default: hqp_3d
 
 
 @pytest.fixture(scope="module")
 def asym_runs():
-    return {name: run_takeoff(name, "hqp_3d", verify=True) for name in ASYMMETRIC_BOUNDS}
+    return {name: run_scenario(name, "hqp_3d", verify=True) for name in ASYMMETRIC_BOUNDS}
 
 
 @pytest.fixture(scope="module")
 def weak_run():
-    return run_takeoff("jumping_takeoff_3d_weak_leg", "hqp_3d", verify=True)
+    return run_scenario("jumping_takeoff_3d_weak_leg", "hqp_3d", verify=True)
 
 
 @pytest.fixture(scope="module")
 def cascade_run():
-    return run_takeoff("jumping_takeoff_3d", "nullspace_3d")
+    return run_scenario("jumping_takeoff_3d", "nullspace_3d")
 
 
 # ----------------------------------------------------------------------------- symmetric
@@ -105,7 +106,7 @@ def test_default_controller_of_the_3d_scenarios_is_hqp_3d(sym_run):
     assert sym_run.robot.kind == "3d"
     for name in (*ASYMMETRIC_BOUNDS, "jumping_takeoff_3d_weak_leg"):
         sc = Scenario.load(name)
-        assert (sc.model, sc.controller) == ("3d", "hqp_3d"), name
+        assert (sc.setup.model, sc.controller) == ("3d", "hqp_3d"), name
 
 
 def test_symmetric_3d_takeoff_matches_the_planar_one(sym_run):
@@ -120,38 +121,38 @@ def test_symmetric_3d_takeoff_matches_the_planar_one(sym_run):
     inscribed = replace(
         definition.limits, friction_scale=definition.limits.friction_scale * math.cos(math.pi / 8)
     )
-    planar = run_takeoff("jumping_takeoff", replace(definition, limits=inscribed)).summary
+    planar = run_scenario("jumping_takeoff", replace(definition, limits=inscribed)).summary.metrics
     s = sym_run.summary
-    assert planar.took_off and s.took_off
-    assert s.takeoff_speed_mps == pytest.approx(planar.takeoff_speed_mps, rel=5e-3), (
-        s.takeoff_speed_mps,
+    assert planar.took_off and s.metrics.took_off
+    assert s.metrics.takeoff_speed_mps == pytest.approx(planar.takeoff_speed_mps, rel=5e-3), (
+        s.metrics.takeoff_speed_mps,
         planar.takeoff_speed_mps,
     )
-    assert abs(s.takeoff_pitch_rate_radps - planar.takeoff_pitch_rate_radps) < 1e-3
-    assert s.takeoff_pitch_deg == pytest.approx(planar.takeoff_pitch_deg, abs=0.05)
-    assert s.takeoff_time_s == pytest.approx(planar.takeoff_time_s, abs=1e-3)
+    assert abs(s.metrics.takeoff_pitch_rate_radps - planar.takeoff_pitch_rate_radps) < 1e-3
+    assert s.metrics.takeoff_pitch_deg == pytest.approx(planar.takeoff_pitch_deg, abs=0.05)
+    assert s.metrics.takeoff_time_s == pytest.approx(planar.takeoff_time_s, abs=1e-3)
     assert planar.takeoff_speed_mps > 2.0  # a real jump happened
 
 
 def test_the_3d_pyramid_is_what_separates_hqp_and_hqp_3d(planar_run, sym_run):
     """With their own friction models they differ by about 1 %: not a model mismatch."""
-    p, s = planar_run.summary, sym_run.summary
-    assert s.takeoff_speed_mps == pytest.approx(p.takeoff_speed_mps, rel=0.02)
+    p, s = planar_run.summary.metrics, sym_run.summary
+    assert s.metrics.takeoff_speed_mps == pytest.approx(p.takeoff_speed_mps, rel=0.02)
 
 
 def test_symmetric_3d_takeoff_has_no_roll_or_yaw(sym_run):
     s = sym_run.summary
     # simultaneous slips switch both feet together (mirror-symmetric friction), so the
     # symmetric run stays symmetric; the asymmetric runs give 1e-2 and more
-    assert abs(s.takeoff_roll_rate_radps) < 1e-6, s.takeoff_roll_rate_radps
-    assert abs(s.takeoff_yaw_rate_radps) < 1e-6, s.takeoff_yaw_rate_radps
-    assert abs(s.takeoff_roll_deg) < 1e-4
-    assert s.first_foot_off == "both"
-    left, right = s.feet_liftoff_s["left"], s.feet_liftoff_s["right"]
+    assert abs(s.metrics.takeoff_roll_rate_radps) < 1e-6, s.metrics.takeoff_roll_rate_radps
+    assert abs(s.metrics.takeoff_yaw_rate_radps) < 1e-6, s.metrics.takeoff_yaw_rate_radps
+    assert abs(s.metrics.takeoff_roll_deg) < 1e-4
+    assert s.metrics.first_foot_off == "both"
+    left, right = s.metrics.feet_liftoff_s["left"], s.metrics.feet_liftoff_s["right"]
     assert abs(left - right) < 1e-3
     assert s.torque_limit_excess_Nm == pytest.approx(0.0, abs=1e-9)
     # lateral CoM velocity stays zero
-    i = int(np.searchsorted(sym_run.log.t, s.takeoff_time_s))
+    i = int(np.searchsorted(sym_run.log.t, s.metrics.takeoff_time_s))
     assert np.abs(sym_run.log.com_velocity[: i + 1, 1]).max() < 1e-6
 
 
@@ -179,7 +180,9 @@ def test_simultaneous_slip_of_mirrored_feet_gives_mirrored_friction(sym_run):
     state = initial_contact(robot, q, Phase.TIP)
     data = robot.model.createData()
     terms = compute_terms(robot, data, q, v)
-    ext = force_parts(robot, data, q, sym_run.scenario.throttle_schedule()(log.t[i]), aero=True)
+    ext = force_parts(
+        robot, data, q, sym_run.scenario.setup.throttle_schedule()(log.t[i]), aero=True
+    )
     gen = robot.selection.T @ tau + ext.total
     _, new_state, _ = unilateral_dynamics(
         robot, data, q, v, terms, state, gen, baumgarte=(400.0, 40.0), mu=robot.friction_coefficient
@@ -191,12 +194,12 @@ def test_simultaneous_slip_of_mirrored_feet_gives_mirrored_friction(sym_run):
 
 def test_planar_summary_has_no_roll_and_one_leg(planar_run):
     s = planar_run.summary
-    assert s.takeoff_roll_rate_radps == 0.0
-    assert s.takeoff_yaw_rate_radps == 0.0
-    assert s.takeoff_roll_deg == 0.0
-    assert set(s.feet_liftoff_s) == {"leg"}
-    assert s.first_foot_off == "leg"
-    assert s.feet_liftoff_s["leg"] == pytest.approx(s.takeoff_time_s, abs=1e-12)
+    assert s.metrics.takeoff_roll_rate_radps == 0.0
+    assert s.metrics.takeoff_yaw_rate_radps == 0.0
+    assert s.metrics.takeoff_roll_deg == 0.0
+    assert set(s.metrics.feet_liftoff_s) == {"leg"}
+    assert s.metrics.first_foot_off == "leg"
+    assert s.metrics.feet_liftoff_s["leg"] == pytest.approx(s.metrics.takeoff_time_s, abs=1e-12)
 
 
 # ----------------------------------------------------------------------------- asymmetric
@@ -204,18 +207,27 @@ def test_planar_summary_has_no_roll_and_one_leg(planar_run):
 def test_asymmetric_takeoffs_keep_roll_and_yaw_small(asym_runs, name):
     s = asym_runs[name].summary
     roll_bound, yaw_bound = ASYMMETRIC_BOUNDS[name]
-    assert s.took_off, name
-    assert abs(s.takeoff_roll_rate_radps) < roll_bound, (name, s.takeoff_roll_rate_radps)
-    assert abs(s.takeoff_yaw_rate_radps) < yaw_bound, (name, s.takeoff_yaw_rate_radps)
+    assert s.metrics.took_off, name
+    assert abs(s.metrics.takeoff_roll_rate_radps) < roll_bound, (
+        name,
+        s.metrics.takeoff_roll_rate_radps,
+    )
+    assert abs(s.metrics.takeoff_yaw_rate_radps) < yaw_bound, (
+        name,
+        s.metrics.takeoff_yaw_rate_radps,
+    )
     assert s.torque_limit_excess_Nm == pytest.approx(0.0, abs=1e-9), name
-    assert math.isfinite(s.takeoff_speed_mps) and s.takeoff_speed_mps > 0.3, name
+    assert math.isfinite(s.metrics.takeoff_speed_mps) and s.metrics.takeoff_speed_mps > 0.3, name
 
 
 def test_asymmetries_do_break_the_symmetry(asym_runs):
     """Guard: each asymmetric run really differs from the symmetric one laterally."""
     for name, run in asym_runs.items():
         s = run.summary
-        assert abs(s.takeoff_roll_rate_radps) > 1e-4 or abs(s.takeoff_yaw_rate_radps) > 1e-4, name
+        assert (
+            abs(s.metrics.takeoff_roll_rate_radps) > 1e-4
+            or abs(s.metrics.takeoff_yaw_rate_radps) > 1e-4
+        ), name
         assert np.abs(run.log.com_velocity[:, 1]).max() > 1e-4, name
 
 
@@ -227,12 +239,12 @@ def test_asymmetries_do_break_the_symmetry(asym_runs):
 )
 def test_step_left_foot_leaves_first(asym_runs):
     s = asym_runs["jumping_takeoff_3d_step"].summary
-    assert s.first_foot_off == "left"
-    left, right = s.feet_liftoff_s["left"], s.feet_liftoff_s["right"]
-    assert left < right - 0.05, s.feet_liftoff_s  # measured 0.039 s and 0.134 s
-    assert right == pytest.approx(s.takeoff_time_s, abs=1e-12)
-    assert 0.1 < s.takeoff_time_s < 0.2
-    assert s.takeoff_roll_deg > 3.0  # still rolled towards the right, left side up
+    assert s.metrics.first_foot_off == "left"
+    left, right = s.metrics.feet_liftoff_s["left"], s.metrics.feet_liftoff_s["right"]
+    assert left < right - 0.05, s.metrics.feet_liftoff_s  # measured 0.039 s and 0.134 s
+    assert right == pytest.approx(s.metrics.takeoff_time_s, abs=1e-12)
+    assert 0.1 < s.metrics.takeoff_time_s < 0.2
+    assert s.metrics.takeoff_roll_deg > 3.0  # still rolled towards the right, left side up
 
 
 def test_gust_is_logged_and_unknown_to_the_controller(asym_runs):
@@ -276,14 +288,14 @@ def test_weak_leg_commands_stay_within_the_weakened_stall_torque(weak_run):
         assert np.abs(log.tau_applied[:, i]).max() <= 0.7 * robot.torque_limit[i] + 1e-12
         assert peak > 0.0
     s = weak_run.summary
-    assert s.took_off
+    assert s.metrics.took_off
     assert s.torque_limit_excess_Nm == pytest.approx(0.0, abs=1e-9)
 
 
 def test_weak_leg_controller_plans_with_the_weakened_envelope():
     sc = Scenario.load("jumping_takeoff_3d_weak_leg")
-    robot = sc.robot()
-    q0, _, contact0 = sc.initial_state(robot)
+    robot = sc.setup.build(None)
+    q0, _, contact0 = sc.setup.initial_state(robot)
     _, controller = make_controller(sc, robot, None, q0, contact0)
     names = robot.actuated_names
     stall = controller.actuator.stall_torque
@@ -318,22 +330,23 @@ def test_nullspace_cascade_pitches_far_more_than_the_hqp(sym_run, cascade_run):
 def test_summary_has_the_new_and_old_keys(sym_run, asym_runs, cascade_run):
     for run in (sym_run, cascade_run, *asym_runs.values()):
         d = run.summary.to_dict()
-        assert NEW_KEYS | OLD_KEYS <= set(d), NEW_KEYS | OLD_KEYS - set(d)
+        keys = set(d) | set(d["metrics"])
+        assert NEW_KEYS | OLD_KEYS <= keys, NEW_KEYS | OLD_KEYS - keys
         json.dumps(d)
-        assert set(d["feet_liftoff_s"]) == {"left", "right"}
-        assert d["first_foot_off"] in ("left", "right", "both")
-        assert set(d["max_abs_torque_Nm"]) == set(run.robot.actuated_names)
-        vx, vz = d["takeoff_velocity_mps"]
-        assert d["takeoff_speed_mps"] == pytest.approx(math.hypot(vx, vz))
+        assert set(d["metrics"]["feet_liftoff_s"]) == {"left", "right"}
+        assert d["metrics"]["first_foot_off"] in ("left", "right", "both")
+        assert set(d["metrics"]["max_abs_torque_Nm"]) == set(run.robot.actuated_names)
+        vx, vz = d["metrics"]["takeoff_velocity_mps"]
+        assert d["metrics"]["takeoff_speed_mps"] == pytest.approx(math.hypot(vx, vz))
 
 
 def _check_liftoffs(run):
     s, log = run.summary, run.log
-    t_off = s.takeoff_time_s
+    t_off = s.metrics.takeoff_time_s
     assert t_off is not None
     takeoff_events = [e.time_s for e in log.events_of("takeoff")]
     assert any(abs(t - t_off) < 1e-12 for t in takeoff_events)
-    for foot, t_foot in s.feet_liftoff_s.items():
+    for foot, t_foot in s.metrics.feet_liftoff_s.items():
         assert t_foot is not None and t_foot <= t_off + 1e-12, (foot, t_foot)
         matching = [
             e
@@ -360,13 +373,13 @@ def _check_liftoffs(run):
         ]
         assert not touch, (foot, touch)
     # the last foot to leave is the take-off instant
-    assert max(s.feet_liftoff_s.values()) == pytest.approx(t_off, abs=1e-12)
-    assert s.first_foot_off == first_foot_off(s.feet_liftoff_s)
-    times = sorted(s.feet_liftoff_s.values())
+    assert max(s.metrics.feet_liftoff_s.values()) == pytest.approx(t_off, abs=1e-12)
+    assert s.metrics.first_foot_off == first_foot_off(s.metrics.feet_liftoff_s)
+    times = sorted(s.metrics.feet_liftoff_s.values())
     if times[1] - times[0] < 1e-3:
-        assert s.first_foot_off == "both"
+        assert s.metrics.first_foot_off == "both"
     else:
-        assert s.feet_liftoff_s[s.first_foot_off] == times[0]
+        assert s.metrics.feet_liftoff_s[s.metrics.first_foot_off] == times[0]
 
 
 def test_feet_liftoff_times_agree_with_the_log_events(sym_run, asym_runs, weak_run):
@@ -378,7 +391,7 @@ def test_step_bounce_does_not_count_as_takeoff(asym_runs):
     """The step run has a short bounce of the right toe: the summary skips it."""
     run = asym_runs["jumping_takeoff_3d_step"]
     takeoffs = [e.time_s for e in run.log.events_of("takeoff")]
-    assert run.summary.takeoff_time_s == max(takeoffs)
+    assert run.summary.metrics.takeoff_time_s == max(takeoffs)
 
 
 def test_first_foot_off_rule():
@@ -397,8 +410,8 @@ def base_table() -> dict:
 
 def test_body_com_offset_shifts_the_com_by_its_mass_share():
     sc = Scenario.load("jumping_takeoff_3d_com_offset")
-    assert sc.body_com_offset == (0.0, 0.005, 0.0)
-    robot, nominal = sc.robot(), load_raven("3d")
+    assert sc.setup.body_com_offset == (0.0, 0.005, 0.0)
+    robot, nominal = sc.setup.build(None), load_raven("3d")
     np.testing.assert_array_equal(robot.q0, nominal.q0)
     assert robot.total_mass == pytest.approx(nominal.total_mass, rel=1e-15)
     body_mass = robot.params.body.mass
@@ -411,7 +424,7 @@ def test_body_com_offset_shifts_the_com_by_its_mass_share():
         com = pin.centerOfMass(robot.model, robot.model.createData(), q)
         com0 = pin.centerOfMass(nominal.model, nominal.model.createData(), q)
         rot = pin.Quaternion(q[3:7] / np.linalg.norm(q[3:7])).toRotationMatrix()
-        shift = rot @ np.array(sc.body_com_offset) * body_mass / robot.total_mass
+        shift = rot @ np.array(sc.setup.body_com_offset) * body_mass / robot.total_mass
         np.testing.assert_allclose(com - com0, shift, atol=1e-15)
     assert np.linalg.norm(shift) > 1e-3  # 4.2 mm: not trivially zero
     # the body_com frame moved with it
@@ -422,15 +435,15 @@ def test_body_com_offset_shifts_the_com_by_its_mass_share():
     rot0 = d0.oMf[nominal.frame_id("base")].rotation
     np.testing.assert_allclose(
         d.oMf[fid].translation - d0.oMf[fid].translation,
-        rot0 @ np.array(sc.body_com_offset),
+        rot0 @ np.array(sc.setup.body_com_offset),
         atol=1e-15,
     )
 
 
 def test_torque_scale_is_applied_to_the_model():
     sc = Scenario.load("jumping_takeoff_3d_weak_leg")
-    assert dict(sc.torque_scale) == {"left_hip": 0.7, "left_ankle": 0.7}
-    robot = sc.robot()
+    assert dict(sc.setup.torque_scale) == {"left_hip": 0.7, "left_ankle": 0.7}
+    robot = sc.setup.build(None)
     names = robot.actuated_names
     assert robot.torque_scale[names.index("left_hip")] == 0.7
     assert robot.torque_scale[names.index("right_hip")] == 1.0
@@ -441,7 +454,7 @@ def test_torque_scale_is_applied_to_the_model():
 
 def test_torque_scale_with_unknown_joint_lists_the_valid_joints():
     table = base_table()
-    table["robot"] = {"torque_scale": {"left_knee": 0.5}}
+    table["robot"] = {"name": "raven_3d", "torque_scale": {"left_knee": 0.5}}
     with pytest.raises(ConfigError, match="left_knee") as info:
         Scenario.from_dict(table, source="case.toml")
     for joint in ("left_hip", "left_ankle", "right_hip", "right_ankle"):
@@ -449,7 +462,9 @@ def test_torque_scale_with_unknown_joint_lists_the_valid_joints():
     assert info.value.source == "case.toml"
     # a 3D joint name is unknown to the planar model
     table = base_table()
-    table.update(model="planar", controller="hqp", robot={"torque_scale": {"left_hip": 0.5}})
+    table.update(
+        controller="hqp", robot={"name": "raven_planar", "torque_scale": {"left_hip": 0.5}}
+    )
     with pytest.raises(ConfigError, match="hip"):
         Scenario.from_dict(table)
 
@@ -457,15 +472,17 @@ def test_torque_scale_with_unknown_joint_lists_the_valid_joints():
 @pytest.mark.parametrize("value", [0.0, -0.5, 1.5, math.nan, "weak"])
 def test_torque_scale_outside_unit_interval_raises(value):
     table = base_table()
-    table["robot"] = {"torque_scale": {"left_hip": value}}
+    table["robot"] = {"name": "raven_3d", "torque_scale": {"left_hip": value}}
     with pytest.raises(ConfigError, match=r"\(0, 1\]"):
         Scenario.from_dict(table, source="case.toml")
 
 
 def test_torque_scale_of_one_is_accepted():
     table = base_table()
-    table["robot"] = {"torque_scale": {"right_ankle": 1.0}}
-    np.testing.assert_array_equal(Scenario.from_dict(table).robot().torque_scale, np.ones(4))
+    table["robot"] = {"name": "raven_3d", "torque_scale": {"right_ankle": 1.0}}
+    np.testing.assert_array_equal(
+        Scenario.from_dict(table).setup.build(None).torque_scale, np.ones(4)
+    )
 
 
 @pytest.mark.parametrize(
@@ -480,7 +497,7 @@ def test_torque_scale_of_one_is_accepted():
 )
 def test_bad_robot_tables_raise_config_error(robot_table, word):
     table = base_table()
-    table["robot"] = robot_table
+    table["robot"] = {"name": "raven_3d", **robot_table}
     with pytest.raises(ConfigError, match=word):
         Scenario.from_dict(table, source="case.toml")
 
@@ -497,26 +514,26 @@ def test_ground_height_list_of_wrong_length_or_type_raises(ground):
 
 def test_ground_height_list_has_one_entry_per_foot_in_the_planar_model():
     table = base_table()
-    table.update(model="planar", controller="hqp", contact={"ground_height": [0.0, 0.01]})
+    table.update(robot="raven_planar", controller="hqp", contact={"ground_height": [0.0, 0.01]})
     with pytest.raises(ConfigError, match="ground_height"):
         Scenario.from_dict(table)
     table["contact"] = {"ground_height": [0.01]}
-    assert Scenario.from_dict(table).feet_ground_heights(1) == (0.01,)
+    assert Scenario.from_dict(table).setup.feet_ground_heights(1) == (0.01,)
 
 
 def test_feet_ground_heights():
-    assert Scenario.load("jumping_takeoff_3d_step").feet_ground_heights(2) == (0.01, 0.0)
-    assert Scenario.load("jumping_takeoff_3d").feet_ground_heights(2) == (0.0, 0.0)
+    assert Scenario.load("jumping_takeoff_3d_step").setup.feet_ground_heights(2) == (0.01, 0.0)
+    assert Scenario.load("jumping_takeoff_3d").setup.feet_ground_heights(2) == (0.0, 0.0)
     table = base_table()
     table["contact"] = {"ground_height": 0.02}
-    assert Scenario.from_dict(table).feet_ground_heights(2) == (0.02, 0.02)
+    assert Scenario.from_dict(table).setup.feet_ground_heights(2) == (0.02, 0.02)
 
 
 def test_step_initial_state_stands_flat_on_both_grounds():
     sc = Scenario.load("jumping_takeoff_3d_step")
-    robot = sc.robot()
-    heights = sc.feet_ground_heights(len(robot.feet))
-    q0, v0, contact0 = sc.initial_state(robot)
+    robot = sc.setup.build(None)
+    heights = sc.setup.feet_ground_heights(len(robot.feet))
+    q0, v0, contact0 = sc.setup.initial_state(robot)
     np.testing.assert_array_equal(v0, 0.0)
     data = robot.model.createData()
     pin.framesForwardKinematics(robot.model, data, q0)
@@ -550,9 +567,9 @@ def test_step_initial_state_sums_initial_height():
     table["initial"]["height"] = 0.05
     table["initial"]["phase"] = "FLIGHT"
     sc = Scenario.from_dict(table)
-    robot = sc.robot()
-    q_air, _, contact = sc.initial_state(robot)
-    q_ground, _, _ = Scenario.load("jumping_takeoff_3d_step").initial_state(robot)
+    robot = sc.setup.build(None)
+    q_air, _, contact = sc.setup.initial_state(robot)
+    q_ground, _, _ = Scenario.load("jumping_takeoff_3d_step").setup.initial_state(robot)
     assert q_air[2] == pytest.approx(q_ground[2] + 0.05, abs=1e-12)
     assert all(fc.phase is Phase.FLIGHT for fc in contact.feet)
 
@@ -561,25 +578,25 @@ def test_shipped_3d_scenarios_load():
     for name in ("jumping_takeoff_3d", *ASYMMETRIC_BOUNDS, "jumping_takeoff_3d_weak_leg"):
         sc = Scenario.load(name)
         assert sc.name == name
-        robot = sc.robot()
-        q0, _, contact0 = sc.initial_state(robot)
+        robot = sc.setup.build(None)
+        q0, _, contact0 = sc.setup.initial_state(robot)
         assert len(contact0.feet) == 2
         robot.check_configuration(q0)
 
 
 def test_parsing_errors_are_raven_errors():
     table = base_table()
-    table["robot"] = {"torque_scale": {"tail": 0.5}}
+    table["robot"] = {"name": "raven_3d", "torque_scale": {"tail": 0.5}}
     with pytest.raises(RavenError):
         Scenario.from_dict(table)
 
 
 def test_a_step_too_high_for_the_legs_is_a_config_error():
     """No roll within +-0.5 rad stands both feet on grounds 0.3 m apart in height."""
-    from raven_wbc.robots.raven.scenario import Scenario
+    from raven_wbc.experiments.scenario import Scenario
 
     table = copy.deepcopy(read_toml(resolve("sim", "jumping_takeoff_3d")))
     table["contact"] = {"ground_height": [0.3, 0.0]}
     scenario = Scenario.from_dict(table, source="step.toml")
     with pytest.raises(ConfigError, match="ground_height"):
-        scenario.initial_state(scenario.robot())
+        scenario.setup.initial_state(scenario.setup.build(None))

@@ -52,7 +52,7 @@ from raven_wbc.core.contact import ContactState
 from raven_wbc.core.dynamics import static_torques
 from raven_wbc.core.forces import ExternalForceModel
 from raven_wbc.core.model import RobotModel
-from raven_wbc.exceptions import ConfigError, UnknownNameError
+from raven_wbc.exceptions import ConfigError, FrameNotFoundError, UnknownNameError
 from raven_wbc.resources import resolve
 from raven_wbc.tasks import (
     AngularMomentumTask,
@@ -339,11 +339,10 @@ def build_task(
             return ComTask(name, kp=kp, kd=kd, direction=direction)
         return ComTask(name, spec.get("axes", "xz"), kp, kd)
     if kind == "frame_position":
-        robot.frame_id(spec.get("frame", ""))  # validate early
-        return FramePositionTask(name, spec["frame"], spec.get("axes", "xz"), kp, kd)
+        frame = resolve_frame(robot, spec.get("frame", ""), name)
+        return FramePositionTask(name, frame, spec.get("axes", "xz"), kp, kd)
     if kind == "orientation":
-        frame = spec.get("frame", "base")
-        robot.frame_id(frame)
+        frame = resolve_frame(robot, spec.get("frame", BASE), name)
         return OrientationTask(name, frame, spec.get("angles", ["roll", "yaw"]), kp, kd)
     if kind == "posture":
         joints = spec.get("joints", "actuated")
@@ -357,6 +356,32 @@ def build_task(
                 raise UnknownNameError("posture joint", str(joint), valid)
         return PostureTask(name, joints, kp, kd)
     return AngularMomentumTask(name, spec.get("axes", "y"), kd=kd)
+
+
+BASE = "@base"
+"""A task's ``frame = "@base"`` is the robot's base frame, whatever its name."""
+
+
+def resolve_frame(robot: RobotModel, frame: str, task: str) -> str:
+    """The frame a task names: ``@base`` is the robot's base frame, else the name itself.
+
+    Raises:
+        FrameNotFoundError: the robot has no such frame; the message names the task, the
+            symbolic ``@base`` and the robot's frames.
+    """
+    name = robot.base_frame if frame == BASE else frame
+    try:
+        robot.frame_id(name)
+    except FrameNotFoundError as exc:
+        raise FrameNotFoundError(
+            name,
+            exc.valid,
+            context=(
+                f"controller task {task!r} names a frame robot {robot.name!r} does not have "
+                f'(use "{BASE}" for its base frame {robot.base_frame!r})'
+            ),
+        ) from None
+    return name
 
 
 def build_controller(

@@ -123,8 +123,8 @@ class ActuatorModel:
 
     def electrical_power_series(self, tau: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Power (W) of every row of ``tau`` (N, n_act) and ``v`` (N, nv) (the robot's model)."""
-        tau = np.asarray(tau, dtype=float).reshape(-1, len(self.actuated_v))
-        v = np.asarray(v, dtype=float).reshape(tau.shape[0], -1)
+        v = np.asarray(v, dtype=float).reshape(-1, self.robot.nv)
+        tau = np.asarray(tau, dtype=float).reshape(v.shape[0], len(self.actuated_v))
         return self.robot.power_model.series(tau, v[:, self.actuated_v])
 
     def electrical_power(self, tau: np.ndarray, v: np.ndarray) -> float:

@@ -1,20 +1,38 @@
 """Foot contacts: elements, phases, constraint rows, normal/tangential split, friction pyramid.
 
-Each foot has three unilateral *contact elements*:
+Each foot has unilateral *contact elements* (:mod:`raven_wbc.core.feet`):
 
 * ``JOINT_POINT``: the toe joint point touching the ground;
 * ``TIP``: the toe tip touching the ground;
-* ``STOP``: the toe deflection at its stop (``q_toe = toe_stop``), the stop pushing it back.
+* ``STOP``: the toe deflection at its stop (``q_toe = toe_stop``), the stop pushing it back;
+* on a foot of three or more points (a flat sole's corners), one :class:`SolePoint` per point.
 
 A foot's *phase* is the set of its active elements; the paper's three are FLAT = {joint point,
 tip}, PIVOT = {tip, stop} and FLIGHT = {}. Other sets (TIP, HEEL, ...) occur in passive runs
-and at touchdown and are named too (:class:`Phase`).
+and at touchdown and are named too (:class:`Phase`). A many-point foot's phase is FLAT (all
+its points), FLIGHT (none) or ``POINTS_<i>_<j>...`` (the active points' indices), with
+``_STOP`` appended while its stop is engaged (:func:`phase_name`).
 
 Each active set gives its constraint rows: a point gives its x (y in 3D) and z rows, except
 that with both points of a rigid toe on the ground the tip gives only its z (and y) row -- its
 x row would repeat the joint point's (in 3D the tip drops the horizontal world axis closest
 to the heel-toe line: x for a foot pointing forward, y for one turned sideways). The stop
 gives one row on the toe coordinate.
+
+A many-point foot is rigid: its active points give at most six independent rows, never
+3 N dependent ones. One active point gives x, y, z; collinear active points (an edge of the
+sole) give the rows of a line foot on the segment's two end points (5 rows); three or more
+non-collinear ones give the rows of a *support triangle* of them (:attr:`FootContact.support`):
+its first point x, y, z, the second z and the horizontal axis across the first two, the third
+z -- six rows that hold the sole. The other active points carry no row: their force is zero
+in this split, one of the many splits of the sole's load among its points (statically
+indeterminate). Unilaterality is the sole's, not each row's: a *support row* per edge of the
+convex hull of the active points (:attr:`ContactConstraints.support`, ``support @ f >= 0``)
+keeps the centre of pressure inside that polygon; the simulator moves the triangle to one
+containing the centre of pressure when a triangle point would pull
+(:func:`support_switches`) and releases the point farthest inside an edge the load would
+tip over (:func:`support_reactions`). So every logged point force is a push, and the foot's
+total force and centre of pressure are the exact ones.
 
 One foot's rows are independent. With both feet of the 3D model down they are not: each leg
 moves in its own sagittal plane, so the feet's lateral spacing is rigid and a squeeze between
@@ -29,6 +47,7 @@ stop's reaction (>= 0).
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 from enum import Enum
@@ -37,7 +56,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from raven_wbc.core.feet import Element, Foot, JointStop
+from raven_wbc.core.feet import ContactElement, Element, Foot, JointStop, SolePoint
 from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import StateError, UnknownNameError
 
@@ -93,6 +112,64 @@ _PHASE_ELEMENTS = {
     Phase.FLIGHT_STOP: frozenset({S_}),
 }
 _ELEMENTS_PHASE = {v: k for k, v in _PHASE_ELEMENTS.items()}
+POINTS_PREFIX = "POINTS_"
+"""Prefix of a many-point foot's partial phases: ``POINTS_0_2`` = points 0 and 2 down."""
+
+
+def phase_name(active: frozenset[ContactElement]) -> str:
+    """The name of a foot's active set: a :class:`Phase`'s, or a many-point foot's.
+
+    A many-point foot's set reads ``FLAT`` (all its points), ``FLIGHT`` (none: a
+    :class:`Phase` name) or ``POINTS_<i>_<j>...`` (the active points' indices in order),
+    each with ``_STOP`` appended while the foot's stop is engaged.
+    """
+    points = sorted(e for e in active if isinstance(e, SolePoint))
+    if not points:
+        return Phase.of(frozenset(e for e in active if isinstance(e, Element))).value
+    suffix = "_STOP" if S_ in active else ""
+    if len(points) == points[0].count:
+        return "FLAT" + suffix
+    return POINTS_PREFIX + "_".join(str(p.index) for p in points) + suffix
+
+
+def phase_elements(foot: Foot, phase: str | Phase) -> frozenset[ContactElement]:
+    """The active set of ``foot`` that a phase name says (the inverse of :func:`phase_name`).
+
+    Raises:
+        UnknownNameError: not a phase of this foot; the message lists the valid ones.
+    """
+    if not foot.many_points:
+        ph = Phase.from_name(phase)
+        missing = ph.elements - foot.elements
+        if missing:
+            raise UnknownNameError(
+                f"phase of foot {foot.name!r} (it has no {sorted(e.value for e in missing)})",
+                ph.value,
+                [p.value for p in Phase if p.elements <= foot.elements],
+            )
+        return frozenset(ph.elements)
+    n = len(foot.points)
+    name = str(phase.value if isinstance(phase, Phase) else phase).upper()
+    stop = name.endswith("_STOP")
+    base = name[: -len("_STOP")] if stop else name
+    valid = ["FLAT", "FLIGHT", f"{POINTS_PREFIX}<i>_<j>... (point indices 0 .. {n - 1})"]
+    if foot.stop is not None:
+        valid += ["FLAT_STOP", "FLIGHT_STOP", f"{POINTS_PREFIX}<i>..._STOP"]
+    indices: list[int] | None = None
+    if base == "FLAT":
+        indices = list(range(n))
+    elif base == "FLIGHT":
+        indices = []
+    elif base.startswith(POINTS_PREFIX):
+        parts = base[len(POINTS_PREFIX) :].split("_")
+        if all(p.isdigit() for p in parts):
+            indices = sorted({int(p) for p in parts})
+            if not indices or indices[-1] >= n:
+                indices = None
+    if indices is None or (stop and foot.stop is None):
+        raise UnknownNameError(f"phase of foot {foot.name!r} ({n} points)", str(name), valid)
+    elements: set[ContactElement] = {SolePoint(k, n) for k in indices}
+    return frozenset(elements | ({S_} if stop else set()))
 
 
 @dataclass(frozen=True)
@@ -107,12 +184,16 @@ class FootContact:
         friction_direction: None while the foot sticks; while it slides, the unit world
             direction (3,) of the friction force (opposite the sliding velocity). A sliding
             foot has no tangential rows: each normal force f_n comes with mu f_n along it.
+        support: a many-point foot's support triangle (three of its active points, the
+            carriers of its rows); empty, or not a valid triangle of the active points,
+            for the default one (the largest). Kept while its points stay active.
     """
 
-    active: frozenset[Element] = frozenset()
-    anchors: dict[Element, np.ndarray] = field(default_factory=dict)
+    active: frozenset[ContactElement] = frozenset()
+    anchors: dict[ContactElement, np.ndarray] = field(default_factory=dict)
     ground_height: float = 0.0
     friction_direction: np.ndarray | None = None
+    support: tuple[SolePoint, ...] = ()
 
     @property
     def sliding(self) -> bool:
@@ -120,22 +201,45 @@ class FootContact:
         return self.friction_direction is not None
 
     @property
+    def touching(self) -> bool:
+        """True if a point of this foot touches the ground (its stop alone does not)."""
+        return any(e is not S_ for e in self.active)
+
+    @property
     def phase(self) -> Phase:
-        """The named phase of this foot."""
-        return Phase.of(self.active)
+        """The named phase of this foot.
+
+        Raises:
+            StateError: a many-point foot on some of its points (``POINTS_...``), which is no
+                :class:`Phase`: use :attr:`phase_name`.
+        """
+        try:
+            return Phase(self.phase_name)
+        except ValueError:
+            raise StateError(
+                "phase", f"{self.phase_name} is not a named Phase: use FootContact.phase_name"
+            ) from None
+
+    @property
+    def phase_name(self) -> str:
+        """The name of this foot's phase (:func:`phase_name`): ``FLAT``, ``POINTS_0_2``..."""
+        return phase_name(self.active)
 
     def with_active(
-        self, active: frozenset[Element], anchors: dict[Element, np.ndarray]
+        self, active: frozenset[ContactElement], anchors: dict[ContactElement, np.ndarray]
     ) -> FootContact:
         """A copy with another active set; anchors kept for elements still active."""
         kept = {e: p for e, p in self.anchors.items() if e in active}
         kept.update({e: p for e, p in anchors.items() if e in active})
-        direction = self.friction_direction if active & {Element.JOINT_POINT, Element.TIP} else None
-        return FootContact(frozenset(active), kept, self.ground_height, direction)
+        direction = self.friction_direction if any(e is not S_ for e in active) else None
+        support = self.support if all(p in active for p in self.support) else ()
+        return FootContact(frozenset(active), kept, self.ground_height, direction, support)
 
-    def sticking(self, anchors: dict[Element, np.ndarray]) -> FootContact:
+    def sticking(self, anchors: dict[ContactElement, np.ndarray]) -> FootContact:
         """A copy that sticks, its points anchored at ``anchors``."""
-        return FootContact(self.active, {**self.anchors, **anchors}, self.ground_height, None)
+        return FootContact(
+            self.active, {**self.anchors, **anchors}, self.ground_height, None, self.support
+        )
 
     def sliding_along(self, friction_direction: np.ndarray) -> FootContact:
         """A copy that slides, friction force along the unit vector ``friction_direction``."""
@@ -144,6 +248,13 @@ class FootContact:
             self.anchors,
             self.ground_height,
             np.asarray(friction_direction, dtype=float),
+            self.support,
+        )
+
+    def supported_by(self, support: tuple[SolePoint, ...]) -> FootContact:
+        """A copy whose rows are carried by the support triangle ``support``."""
+        return FootContact(
+            self.active, self.anchors, self.ground_height, self.friction_direction, support
         )
 
 
@@ -173,21 +284,43 @@ class ContactState(NamedTuple):
 
     @property
     def phases(self) -> tuple[Phase, ...]:
-        """Phase of each foot."""
+        """Phase of each foot (see :attr:`phase_names` for many-point feet)."""
         return tuple(f.phase for f in self.feet)
+
+    @property
+    def phase_names(self) -> tuple[str, ...]:
+        """Phase name of each foot (:func:`phase_name`)."""
+        return tuple(f.phase_name for f in self.feet)
 
     @property
     def in_contact(self) -> bool:
         """True if any point of any foot touches the ground."""
-        return any(f.active & {J_, T_} for f in self.feet)
+        return any(f.touching for f in self.feet)
 
 
 class RowKind(NamedTuple):
     """What one constraint row is: foot index, element, and axis (``x``, ``y``, ``z``, ``stop``)."""
 
     foot: int
-    element: Element
+    element: ContactElement
     axis: str
+
+
+class SupportKind(NamedTuple):
+    """What one support row is: a many-point foot's hull edge.
+
+    Attributes:
+        foot: the foot's index.
+        edge: the indices of the edge's two points (counter-clockwise in the sole's plane).
+        farthest: the active point farthest inside the edge: the first to lift when the load
+            would tip the sole over the edge.
+        active: the indices of the foot's active points (the polygon's).
+    """
+
+    foot: int
+    edge: tuple[int, int]
+    farthest: SolePoint
+    active: tuple[int, ...]
 
 
 class ContactConstraints(NamedTuple):
@@ -204,6 +337,13 @@ class ContactConstraints(NamedTuple):
         force_map: G (m, nv); the generalized contact force is G^T f. Equal to the Jacobian
             except on the normal rows of sliding feet, where it adds mu times the friction
             direction's rows.
+        support: S (k, m), the support rows of the many-point feet on three or more
+            non-collinear points: ``S f >= f_min`` says that the sole's load can be split
+            among its active points with each pushing at least ``f_min`` (N); row e is the
+            load's normal force weighted by its depth inside hull edge e, divided by the
+            active points' summed depth inside that edge. Their triangle's z rows are not
+            in ``normal_rows``. None (no rows) from code written before many-point feet.
+        support_kinds: the :class:`SupportKind` of each support row.
     """
 
     jacobian: np.ndarray
@@ -214,11 +354,18 @@ class ContactConstraints(NamedTuple):
     normal_rows: np.ndarray
     friction: np.ndarray
     force_map: np.ndarray
+    support: np.ndarray | None = None
+    support_kinds: tuple[SupportKind, ...] = ()
 
     @property
     def size(self) -> int:
         """Number of rows."""
         return len(self.kinds)
+
+    @property
+    def layout(self) -> tuple:
+        """A key of the rows' layout: the row kinds, and the support polygons if any."""
+        return (self.kinds, self.support_kinds) if self.support_kinds else self.kinds
 
     def desired_acceleration(self, kp: float, kd: float) -> np.ndarray:
         """Right-hand side of J qddot = rhs with Baumgarte stabilization (gains in 1/s^2, 1/s).
@@ -251,7 +398,8 @@ def contact_constraints(
     ``data`` must hold the kinematics of (q, v) with zero acceleration: call
     :func:`raven_wbc.core.dynamics.compute_terms` (or ``pin.computeAllTerms`` and
     ``pin.updateFramePlacements``) first. ``cache`` (a dict the caller owns) keeps the
-    friction-pyramid and normal-row indices per row layout between calls.
+    friction-pyramid and normal-row indices per row layout between calls, and the support
+    polygons of many-point feet per active set.
     """
     mu = robot.friction_coefficient if mu is None else mu
     blocks: list[np.ndarray] = []
@@ -261,14 +409,30 @@ def contact_constraints(
     kinds: list[RowKind] = []
     planar = robot.kind == "planar"
     model = robot.model
+    polygons: list[tuple[int, SolePolygon, tuple[int, ...]]] = []
     for i, (foot, fc) in enumerate(zip(_groups(robot, state), state.feet, strict=True)):
         sliding = fc.friction_direction is not None
-        for element, fid in foot.points:
+        rows: tuple[tuple[ContactElement, int], ...] = foot.points
+        carriers: tuple[int, ...] = ()
+        if foot.many_points:
+            rows, carriers, polygon = _sole_rows(foot, fc, cache, i)
+            if polygon is not None:
+                polygons.append((i, polygon, carriers))
+        for rank, (element, fid) in enumerate(rows):
             if element not in fc.active:
                 continue
             sel: _Selection
             if sliding:
                 sel = _Z  # a sliding foot has no tangential rows
+            elif carriers:
+                # A sole: its first carrier x, y, z; the second z and the axis across the line
+                # from the first; the third z (the sole's six rows).
+                if rank == 0:
+                    sel = _XYZ
+                elif rank == 1:
+                    sel = _across(data, rows[0][1], fid)
+                else:
+                    sel = _Z
             elif element is T_ and J_ in fc.active:
                 # The tip's motion along the heel-toe line repeats the joint point's: drop the
                 # world axis closest to that line (x for a foot pointing forward).
@@ -307,6 +471,7 @@ def contact_constraints(
             np.zeros(0, dtype=int),
             np.zeros((0, 0)),
             empty,
+            np.zeros((0, 0)),
         )
     jacobian = np.concatenate(blocks)
     # Without a sliding foot G = J: the same array, so that callers can test ``is``.
@@ -317,18 +482,34 @@ def contact_constraints(
     )
     drift_v = np.concatenate(drift)
     err_v = np.concatenate(err)
-    key = (tuple(kinds), mu)
+    key = (tuple(kinds), mu, tuple((i, poly.active) for i, poly, _ in polygons))
     cached = cache.get(key) if cache is not None else None
     if cached is None:
+        soles = {i for i, _, _ in polygons}
         normal = np.array(
-            [k for k, r in enumerate(kinds) if r.axis in ("z", "stop", "limit")], dtype=int
+            [
+                k
+                for k, r in enumerate(kinds)
+                if r.axis in ("z", "stop", "limit") and not (r.foot in soles and r.axis == "z")
+            ],
+            dtype=int,
         )
         pyramid = friction_pyramid(kinds, mu, len(state.feet))
-        cached = (key[0], normal, pyramid)
+        support, support_kinds = _support_rows(key[0], polygons)
+        cached = (key[0], normal, pyramid, support, support_kinds)
         if cache is not None:
             cache[key] = cached
     return ContactConstraints(
-        jacobian, drift_v, jacobian @ v, err_v, cached[0], cached[1], cached[2], force_map
+        jacobian,
+        drift_v,
+        jacobian @ v,
+        err_v,
+        cached[0],
+        cached[1],
+        cached[2],
+        force_map,
+        cached[3],
+        cached[4],
     )
 
 
@@ -376,7 +557,7 @@ def with_body_contacts(robot: RobotModel, state: ContactState, q: np.ndarray) ->
             if element in fc.active and z > GROUND_TOLERANCE:
                 raise StateError(
                     "q0",
-                    f"foot {foot.name!r} {element.value} is in contact ({fc.phase.value}) but "
+                    f"foot {foot.name!r} {element.value} is in contact ({fc.phase_name}) but "
                     f"{z:.4g} m above its ground: use phase FLIGHT or height 0",
                 )
     if len(state.feet) == len(robot.contact_groups):
@@ -403,7 +584,7 @@ def with_body_contacts(robot: RobotModel, state: ContactState, q: np.ndarray) ->
 
 def feet_in_contact(robot: RobotModel, state: ContactState) -> bool:
     """True if a foot (not the body) touches the ground."""
-    return any(f.active & {J_, T_} for f in state.feet[: len(robot.feet)])
+    return any(f.touching for f in state.feet[: len(robot.feet)])
 
 
 def _append_stop(
@@ -428,6 +609,218 @@ def _line_selection(data: pin.Data, foot: Foot) -> _Selection:
     """Rows of a two-point foot's second point: z and the horizontal world axis across the line."""
     line = data.oMf[foot.frame(T_)].translation - data.oMf[foot.frame(J_)].translation
     return _YZ if abs(line[0]) >= abs(line[1]) else _XZ
+
+
+def _across(data: pin.Data, first: int, second: int) -> _Selection:
+    """Rows of a sole's second carrier: z and the horizontal world axis across the line."""
+    line = data.oMf[second].translation - data.oMf[first].translation
+    return _YZ if abs(line[0]) >= abs(line[1]) else _XZ
+
+
+# ------------------------------------------------------------------ many-point feet (soles)
+COLLINEAR_TOLERANCE = 1e-6
+"""Distance (m) from their line below which a sole's active points count as collinear."""
+
+
+class SolePolygon(NamedTuple):
+    """The support polygon of a many-point foot's active points (in the sole's plane).
+
+    Attributes:
+        active: the active points' indices, ascending.
+        carriers: the default carriers of the rows: the one point, the segment's two end
+            points (collinear points), or the largest triangle.
+        collinear: the active points lie on one line (or are one point): no polygon.
+        edges: the convex hull's edges (k, 2) as point indices, counter-clockwise.
+        depth: (k, n_active) each active point's distance (m) inside each edge.
+    """
+
+    active: tuple[int, ...]
+    carriers: tuple[int, ...]
+    collinear: bool
+    edges: tuple[tuple[int, int], ...]
+    depth: np.ndarray
+
+
+def sole_polygon(foot: Foot, active: tuple[int, ...]) -> SolePolygon:
+    """The support polygon of the points ``active`` (indices) of a many-point foot."""
+    coords = np.asarray(foot.sole, dtype=float)[list(active)]
+    n = len(active)
+    if n == 1:
+        return SolePolygon(active, active, True, (), np.zeros((0, 1)))
+    centred = coords - coords.mean(axis=0)
+    _, _, vt = np.linalg.svd(centred)
+    along = centred @ vt[0]
+    if n == 2 or float(np.abs(centred @ vt[1]).max()) < COLLINEAR_TOLERANCE:
+        ends = tuple(sorted((active[int(np.argmin(along))], active[int(np.argmax(along))])))
+        return SolePolygon(active, ends, True, (), np.zeros((0, n)))
+    hull = _convex_hull(coords)
+    edges = tuple((active[a], active[b]) for a, b in zip(hull, hull[1:] + hull[:1], strict=True))
+    depth = np.zeros((len(hull), n))
+    for k, (a, b) in enumerate(zip(hull, hull[1:] + hull[:1], strict=True)):
+        d = coords[b] - coords[a]
+        inward = np.array([-d[1], d[0]]) / math.hypot(d[0], d[1])
+        depth[k] = (coords - coords[a]) @ inward
+    best = max(itertools.combinations(range(n), 3), key=lambda t: round(_area(coords[list(t)]), 12))
+    return SolePolygon(active, tuple(active[j] for j in best), False, edges, depth)
+
+
+def _area(tri: np.ndarray) -> float:
+    """Area (m^2) of a triangle (3, 2)."""
+    u, w = tri[1] - tri[0], tri[2] - tri[0]
+    return 0.5 * abs(float(u[0] * w[1] - u[1] * w[0]))
+
+
+def _convex_hull(points: np.ndarray) -> list[int]:
+    """Indices of the convex hull's vertices (counter-clockwise, no collinear ones)."""
+    order = sorted(range(len(points)), key=lambda k: (points[k][0], points[k][1]))
+
+    def cross(o: int, a: int, b: int) -> float:
+        u, w = points[a] - points[o], points[b] - points[o]
+        return float(u[0] * w[1] - u[1] * w[0])
+
+    lower: list[int] = []
+    upper: list[int] = []
+    for k in order:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], k) <= 1e-15:
+            lower.pop()
+        lower.append(k)
+    for k in reversed(order):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], k) <= 1e-15:
+            upper.pop()
+        upper.append(k)
+    return lower[:-1] + upper[:-1]
+
+
+def _sole_rows(
+    foot: Foot, fc: FootContact, cache: dict | None, index: int
+) -> tuple[tuple[tuple[ContactElement, int], ...], tuple[int, ...], SolePolygon | None]:
+    """A many-point foot's row carriers: (element, frame) in row order, their indices, polygon.
+
+    The polygon is None while the active points are collinear (their rows are a line
+    foot's, each z row a unilateral normal force).
+    """
+    active = tuple(sorted(e.index for e in fc.active if isinstance(e, SolePoint)))
+    if not active:
+        return (), (), None
+    key = ("sole", index, active)
+    polygon = cache.get(key) if cache is not None else None
+    if polygon is None:
+        polygon = sole_polygon(foot, active)
+        if cache is not None:
+            cache[key] = polygon
+    carriers = polygon.carriers
+    chosen = tuple(p.index for p in fc.support)
+    if (
+        not polygon.collinear
+        and len(chosen) == 3
+        and set(chosen) <= set(active)
+        and _area(np.asarray(foot.sole, dtype=float)[list(chosen)]) > COLLINEAR_TOLERANCE**2
+    ):
+        carriers = chosen
+    rows = tuple(foot.points[k] for k in carriers)
+    return rows, (carriers if len(carriers) > 1 else ()), (None if polygon.collinear else polygon)
+
+
+def _support_rows(
+    kinds: tuple[RowKind, ...], polygons: list[tuple[int, SolePolygon, tuple[int, ...]]]
+) -> tuple[np.ndarray, tuple[SupportKind, ...]]:
+    """The support rows S (k, m) of the soles on a polygon, and their kinds.
+
+    Row e of a sole: sum over its carriers' normal forces of their depth inside hull edge e,
+    divided by the summed depth of all its active points (so that S f >= f_min says that a
+    split with every active point pushing at least f_min exists).
+    """
+    rows: list[np.ndarray] = []
+    out: list[SupportKind] = []
+    for i, polygon, carriers in polygons:
+        columns = {
+            k.element.index: r
+            for r, k in enumerate(kinds)
+            if k.foot == i and k.axis == "z" and isinstance(k.element, SolePoint)
+        }
+        count = next(k.element.count for k in kinds if isinstance(k.element, SolePoint))
+        for e, edge in enumerate(polygon.edges):
+            depth = polygon.depth[e]
+            row = np.zeros(len(kinds))
+            for j, point in enumerate(polygon.active):
+                if point in columns:
+                    row[columns[point]] = depth[j]
+            rows.append(row / float(depth.sum()))
+            farthest = SolePoint(polygon.active[int(np.argmax(depth))], count)
+            out.append(SupportKind(i, edge, farthest, polygon.active))
+        assert set(columns) == set(carriers)
+    return np.array(rows).reshape(len(rows), len(kinds)), tuple(out)
+
+
+def support_reactions(
+    cons: ContactConstraints, forces: np.ndarray
+) -> dict[tuple[int, ContactElement], float]:
+    """For each sole on a polygon, its most violated support row's value (N) at ``forces``.
+
+    Keyed by (foot, the point to release if the value is negative: the active point farthest
+    inside that edge, which the load would tip the sole away from).
+    """
+    worst: dict[int, tuple[float, SolePoint]] = {}
+    if cons.support is None or not cons.support_kinds:
+        return {}
+    for value, kind in zip(cons.support @ forces, cons.support_kinds, strict=True):
+        if kind.foot not in worst or float(value) < worst[kind.foot][0]:
+            worst[kind.foot] = (float(value), kind.farthest)
+    return {(foot, point): value for foot, (value, point) in worst.items()}
+
+
+def support_switches(
+    robot: RobotModel,
+    cons: ContactConstraints,
+    forces: np.ndarray,
+    state: ContactState,
+    tolerance: float = 1e-9,
+) -> dict[int, tuple[SolePoint, ...]]:
+    """Soles whose support triangle should move: {foot: the triangle containing the CoP}.
+
+    A sole whose load is inside its polygon but outside its triangle has a pulling triangle
+    point; the triangle of its active points that contains the centre of pressure best
+    (largest smallest barycentric coordinate) carries the same load with every force >= 0.
+    """
+    out: dict[int, tuple[SolePoint, ...]] = {}
+    groups = _groups(robot, state)
+    for foot_index in sorted({k.foot for k in cons.support_kinds}):
+        rows = [
+            (r, k.element)
+            for r, k in enumerate(cons.kinds)
+            if k.foot == foot_index and k.axis == "z" and isinstance(k.element, SolePoint)
+        ]
+        normals = np.array([forces[r] for r, _ in rows])
+        total = float(normals.sum())
+        if total <= tolerance or normals.min() >= -tolerance - 1e-9 * total:
+            continue
+        foot = groups[foot_index]
+        coords = np.asarray(foot.sole, dtype=float)
+        points = [e for _, e in rows if isinstance(e, SolePoint)]
+        cop = normals @ coords[[p.index for p in points]] / total
+        active = next(k.active for k in cons.support_kinds if k.foot == foot_index)
+        current = _barycentric_margin(coords[[p.index for p in points]], cop)
+        best, margin = None, current
+        for tri in itertools.combinations(active, 3):
+            if _area(coords[list(tri)]) <= COLLINEAR_TOLERANCE**2:
+                continue
+            m = _barycentric_margin(coords[list(tri)], cop)
+            if m > margin + 1e-12:
+                best, margin = tri, m
+        if best is not None and margin >= -1e-9:
+            n = len(foot.points)
+            out[foot_index] = tuple(SolePoint(k, n) for k in best)
+    return out
+
+
+def _barycentric_margin(tri: np.ndarray, point: np.ndarray) -> float:
+    """The smallest barycentric coordinate of ``point`` in the triangle ``tri`` (3, 2)."""
+    u, w = tri[1] - tri[0], tri[2] - tri[0]
+    det = float(u[0] * w[1] - u[1] * w[0])
+    d = point - tri[0]
+    b1 = float(d[0] * w[1] - d[1] * w[0]) / det
+    b2 = float(u[0] * d[1] - u[1] * d[0]) / det
+    return min(1.0 - b1 - b2, b1, b2)
 
 
 # Row selections as slices (cheaper than fancy indexing) and the axes they keep.
@@ -527,9 +920,15 @@ def initial_contact(
     phase: str | Phase = Phase.FLAT,
     ground_height: float | tuple[float, ...] = 0.0,
 ) -> ContactState:
-    """Contact state with every foot in ``phase``, anchored where the points are at ``q``."""
+    """Contact state with every foot in ``phase``, anchored where the points are at ``q``.
+
+    ``phase`` is a :class:`Phase` name; a many-point foot takes ``FLAT``, ``FLIGHT`` or
+    ``POINTS_<i>_<j>...`` (:func:`phase_elements`).
+
+    Raises:
+        UnknownNameError: a phase that some foot does not have (the message lists its own).
+    """
     q = robot.check_configuration(q, limits=False)
-    phase = Phase.from_name(phase)
     data = robot.model.createData()
     pin.framesForwardKinematics(robot.model, data, q)
     heights = (
@@ -537,19 +936,9 @@ def initial_contact(
     )
     feet = []
     for foot, h in zip(robot.feet, heights, strict=True):
-        missing = phase.elements - foot.elements
-        if missing:
-            raise UnknownNameError(
-                f"phase of foot {foot.name!r} (it has no {sorted(e.value for e in missing)})",
-                phase.value,
-                [p.value for p in Phase if p.elements <= foot.elements],
-            )
+        elements = phase_elements(foot, phase)
         anchors = {e: data.oMf[fid].translation.copy() for e, fid in foot.points}
-        feet.append(
-            FootContact(
-                phase.elements, {e: p for e, p in anchors.items() if e in phase.elements}, h
-            )
-        )
+        feet.append(FootContact(elements, {e: p for e, p in anchors.items() if e in elements}, h))
     return ContactState(tuple(feet))
 
 
@@ -557,11 +946,25 @@ def max_constraint_rows(robot: RobotModel) -> int:
     """Largest number of rows any contact state gives (for fixed-size QPs).
 
     A foot's first point gives one row per axis (2 planar, 3 in 3D), a second point one row
-    fewer (its x repeats the first's), the stop one row.
+    fewer (its x repeats the first's), the stop one row; a many-point foot at most six (five
+    if its points are collinear).
     """
     per_point = len(_axes(robot))
     rows = 0
     for foot in robot.feet:
         n = len(foot.points)
+        if foot.many_points:
+            line = sole_polygon(foot, tuple(range(n))).collinear
+            rows += (5 if line else 6) + (1 if foot.stop is not None else 0)
+            continue
         rows += per_point * n - max(n - 1, 0) + (1 if foot.stop is not None else 0)
     return rows
+
+
+def max_support_rows(robot: RobotModel) -> int:
+    """Largest number of support rows any contact state gives: one per point of each sole."""
+    return sum(
+        len(f.points)
+        for f in robot.feet
+        if f.many_points and not sole_polygon(f, tuple(range(len(f.points)))).collinear
+    )

@@ -22,10 +22,13 @@ import pinocchio as pin
 
 from raven_wbc.core.contact import (
     ContactConstraints,
+    ContactElement,
     ContactState,
     Element,
     contact_constraints,
     foot_tangential_force,
+    support_reactions,
+    support_switches,
 )
 from raven_wbc.core.model import RobotModel, check_vector
 from raven_wbc.exceptions import DynamicsError, StateError
@@ -275,29 +278,48 @@ def unilateral_dynamics(
     tolerance: float = 1e-9,
     mu: float | None = None,
     cache: dict | None = None,
-) -> tuple[ConstrainedDynamics, ContactState, list[tuple[int, Element, float]]]:
+) -> tuple[ConstrainedDynamics, ContactState, list[tuple[int, ContactElement, float]]]:
     """Constrained dynamics with unilateral elements and Coulomb friction.
 
     Solves with the active set of ``state``; while some normal (or stop) force is below
-    ``-tolerance``, releases the element with the most negative one and solves again. Then,
-    if sticking feet's tangential forces leave the friction cone, those feet start sliding
-    together (friction mu f_n along the force each could not supply) and the solve is
-    repeated.
+    ``-tolerance``, releases the element with the most negative one and solves again. A sole
+    on three or more points (:mod:`raven_wbc.core.contact`) counts as one element per hull
+    edge, its support row's value: below ``-tolerance`` the active point farthest inside
+    that edge is released; else, if a point of its support triangle pulls, the triangle moves
+    to one containing the centre of pressure (same rows' span, so the same motion) and the
+    solve is repeated. Then, if sticking feet's tangential forces leave the friction cone,
+    those feet start sliding together (friction mu f_n along the force each could not
+    supply) and the solve is repeated.
 
     Returns:
         (result, final state, released (foot, element, reaction it would have needed) in
         release order).
     """
-    released: list[tuple[int, Element, float]] = []
+    released: list[tuple[int, ContactElement, float]] = []
     mu = robot.friction_coefficient if mu is None else mu
-    for _ in range(5 * len(state.feet) + len(state.limits) + 1):
+    groups = robot.contact_groups if len(state.feet) > len(robot.feet) else robot.feet
+    soles = sum(2 * len(f.points) for f in groups if f.many_points)
+    for _ in range(5 * len(state.feet) + len(state.limits) + 1 + soles):
         cons = contact_constraints(robot, data, q, v, state, mu, cache)
         result = constrained_dynamics(robot, terms, cons, generalized_force, baumgarte=baumgarte)
-        if cons.normal_rows.size == 0:
+        if cons.normal_rows.size == 0 and not cons.support_kinds:
             return result, state, released
         unilateral = _element_reactions(cons, result.forces)
+        if cons.support_kinds:
+            unilateral.update(support_reactions(cons, result.forces))
         worst = min(unilateral, key=unilateral.get)  # type: ignore[arg-type]
         if unilateral[worst] >= -tolerance:
+            switches = (
+                support_switches(robot, cons, result.forces, state, tolerance)
+                if cons.support_kinds
+                else {}
+            )
+            if switches:
+                feet = list(state.feet)
+                for foot, support in switches.items():
+                    feet[foot] = feet[foot].supported_by(support)
+                state = state.with_feet(feet)
+                continue
             slipping = _slipping_feet(state, cons, result.forces, mu)
             if not slipping:
                 return result, state, released
@@ -326,7 +348,7 @@ def _slipping_feet(
     """Sticking feet whose tangential force exceeds mu f_n, with their friction directions."""
     out = []
     for i, fc in enumerate(state.feet):
-        if fc.sliding or not fc.active & {Element.JOINT_POINT, Element.TIP}:
+        if fc.sliding or not fc.touching:
             continue
         fn, ft = foot_tangential_force(cons, forces, i)
         norm = float(np.linalg.norm(ft))
@@ -337,8 +359,8 @@ def _slipping_feet(
 
 def _element_reactions(
     cons: ContactConstraints, forces: np.ndarray
-) -> dict[tuple[int, Element], float]:
-    out: dict[tuple[int, Element], float] = {}
+) -> dict[tuple[int, ContactElement], float]:
+    out: dict[tuple[int, ContactElement], float] = {}
     for k in cons.normal_rows:
         kind = cons.kinds[k]
         out[(kind.foot, kind.element)] = float(forces[k])

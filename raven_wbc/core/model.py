@@ -17,9 +17,11 @@ Two model kinds:
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -113,7 +115,12 @@ class RobotModel:
         self.name = name
         self.kind = kind
         self.model = model
-        self.feet: Sequence[Foot] = list(feet)
+        if kind == "planar" and any(f.many_points for f in feet):
+            raise ModelError(
+                "a planar model's feet have one or two points: a sole of three or more "
+                "points needs a 3D model"
+            )
+        self.feet: Sequence[Foot] = [_with_sole(model, f) for f in feet]
         self.leg_multiplicity = leg_multiplicity
         self.visual_model = visual_model
         self.power_model: PowerModel = power_model or MechanicalPower()
@@ -227,6 +234,13 @@ class RobotModel:
         """
         return self.external_force_model()
 
+    def parameters(self) -> list[Any]:
+        """The robot's declared parameters (rows with name, value, unit, origin, note).
+
+        The base robot declares none; a robot package lists its parameter table.
+        """
+        return []
+
     def visual_geometry(self) -> tuple[pin.Model, pin.GeometryModel]:
         """The model and visual geometry that draw the robot (meshcat).
 
@@ -333,3 +347,49 @@ def wrap_angle(angle: float) -> float:
     """Wrap an angle to (-pi, pi]."""
     wrapped = math.atan2(math.sin(angle), math.cos(angle))
     return math.pi if wrapped == -math.pi else wrapped
+
+
+COPLANAR_TOLERANCE = 1e-6
+"""How far (m) a many-point foot's points may be from one plane."""
+
+
+def _with_sole(model: pin.Model, foot: Foot) -> Foot:
+    """``foot`` with its :attr:`Foot.sole` (the points' in-plane coordinates) filled in.
+
+    Raises:
+        ModelError: the points of a many-point foot are not fixed to one body, coincide, or
+            do not lie in one plane.
+    """
+    if not foot.many_points:
+        return foot
+    frames = [model.frames[fid] for _, fid in foot.points]
+    joints = {f.parentJoint for f in frames}
+    if len(joints) != 1:
+        raise ModelError(
+            f"foot {foot.name!r}: the points of a foot of three or more points must be fixed "
+            f"to one rigid body (a sole); {[f.name for f in frames]} hang on joints "
+            f"{sorted(model.names[j] for j in joints)}"
+        )
+    local = np.array([f.placement.translation for f in frames])
+    centred = local - local.mean(axis=0)
+    _, sv, vt = np.linalg.svd(centred)
+    gaps = np.linalg.norm(local[:, None] - local[None], axis=2)[np.triu_indices(len(local), 1)]
+    if gaps.min() < 1e-9:
+        raise ModelError(f"foot {foot.name!r}: two of its contact points coincide")
+    if sv[2] > COPLANAR_TOLERANCE * math.sqrt(len(local)):
+        depth = float(np.abs(centred @ vt[2]).max())
+        raise ModelError(
+            f"foot {foot.name!r}: its contact points are not in one plane (one is "
+            f"{depth:.3g} m from their best plane; a sole's points must be within "
+            f"{COPLANAR_TOLERANCE:g} m of one)"
+        )
+    coords = centred @ vt[:2].T
+    given = np.array(foot.sole, dtype=float).reshape(-1, 2)
+    if given.size:
+        # Only distances within the plane count: the given ones must match the model's.
+        mine = np.linalg.norm(coords[:, None] - coords[None], axis=2)
+        theirs = np.linalg.norm(given[:, None] - given[None], axis=2)
+        if not np.allclose(mine, theirs, atol=COPLANAR_TOLERANCE):
+            raise ModelError(f"foot {foot.name!r}: its sole does not match its points' frames")
+        return foot
+    return dataclasses.replace(foot, sole=tuple((float(x), float(y)) for x, y in coords))

@@ -1,8 +1,14 @@
-"""Run a take-off scenario end to end and write its outputs.
+"""One run for every scenario: robot, behaviour, controller, simulator, summary, outputs.
 
->>> from raven_wbc.experiments.run import run_takeoff
->>> run = run_takeoff("jumping_takeoff", controller="hqp")   # doctest: +SKIP
->>> run.summary.takeoff_speed_mps                           # doctest: +SKIP
+>>> from raven_wbc.experiments.run import run, write_outputs
+>>> result = run("jumping_takeoff")                      # doctest: +SKIP
+>>> result.summary.metrics.takeoff_speed_mps             # doctest: +SKIP
+>>> write_outputs(result, "out/jumping_takeoff")         # doctest: +SKIP
+
+The same :func:`run` takes any robot a scenario can name (the shipped bird-inspired drone,
+example-robot-data robots, a URDF with its feet) and any behaviour (balance, jump, take-off):
+the scenario's robot plugin builds the robot, its initial state and its external forces, the
+behaviour builds the reference and its section of the summary.
 """
 
 from __future__ import annotations
@@ -16,12 +22,12 @@ import numpy as np
 
 from raven_wbc.controllers.base import ControlCommand, RobotState
 from raven_wbc.controllers.definition import ControllerDefinition, build_controller
-from raven_wbc.core.contact import ContactState
+from raven_wbc.core.contact import ContactState, with_body_contacts
+from raven_wbc.core.model import RobotModel
+from raven_wbc.experiments.scenario import Scenario
+from raven_wbc.experiments.summary import Summary, summarize
 from raven_wbc.io import OutputLock, output_folder, write_json_atomic
-from raven_wbc.robots.raven.model import RavenModel
-from raven_wbc.robots.raven.scenario import Scenario
-from raven_wbc.robots.raven.summary import TakeoffSummary, summarize
-from raven_wbc.robots.raven.takeoff import TAKEOFF_TASKS, TakeoffReference
+from raven_wbc.robots.stance import check_balanced
 from raven_wbc.sim.log import SimLog
 from raven_wbc.sim.simulator import Simulator
 
@@ -103,28 +109,57 @@ class RecordingController:
 
 
 @dataclass
-class TakeoffRun:
-    """A finished run: scenario, robot, the log and its summary."""
+class Run:
+    """A finished run: scenario, robot, the log and its summary.
+
+    Attributes:
+        scenario: the scenario.
+        robot: the robot model simulated.
+        controller_name: the controller definition's name.
+        log: the simulation log.
+        summary: the summary (generic metrics and the behaviour's section).
+        ticks: (t, diagnostics) of every control tick.
+    """
 
     scenario: Scenario
-    robot: RavenModel
+    robot: RobotModel
     controller_name: str
     log: SimLog
-    summary: TakeoffSummary
-    ticks: list[tuple[float, dict[str, Any]]] = field(default_factory=list)
+    summary: Summary
+    ticks: list[tuple[float, Any]] = field(default_factory=list)
 
 
-def make_controller(
+def check_start(robot: RobotModel, q0: np.ndarray, contact0: ContactState) -> None:
+    """Refuse a start that cannot stand: a robot on the ground with its CoM off its support.
+
+    The support is every point touching the ground at t = 0 (feet and body contacts).
+
+    Raises:
+        StateError: the CoM's ground projection is outside the support polygon.
+    """
+    contact = with_body_contacts(robot, contact0, q0)
+    points = [
+        anchor
+        for fc in contact.feet
+        for element, anchor in fc.anchors.items()
+        if element in fc.active
+    ]
+    if points:
+        check_balanced(robot, q0, points)
+
+
+def build(
     scenario: Scenario,
-    robot: RavenModel,
+    robot: RobotModel,
     controller: str | Path | ControllerDefinition | None,
     q0: np.ndarray,
     contact0: ContactState,
     *,
     verify: bool | None = None,
-):
-    """The scenario's controller and its reference (definition by name, path or object).
+) -> tuple[ControllerDefinition, Any]:
+    """The scenario's controller definition and the controller built from it.
 
+    ``controller``: a definition by name, path or object (default the scenario's);
     ``verify`` overrides the definition's (HQP: re-check every solution).
     """
     definition = (
@@ -134,24 +169,22 @@ def make_controller(
     )
     if verify is not None:
         definition = replace(definition, verify=verify)
+    act = scenario.behaviour_object
+    forces = scenario.setup.forces(robot)
     # The reference serves the definition's tasks, and the posture the null-space cascade
-    # flies with in flight.
-    served = {str(task["name"]) for task in definition.tasks} | {"posture"}
-    forces = scenario.forces(robot)
-    reference = TakeoffReference(
-        robot,
-        scenario.takeoff,
-        q0,
-        forces=forces,
-        tasks=sorted(served & set(TAKEOFF_TASKS)) if definition.kind != "hold" else (),
+    # flies with in flight; a joint hold serves none.
+    served = (
+        {str(task["name"]) for task in definition.tasks} | {"posture"}
+        if definition.kind != "hold"
+        else set()
     )
-    directions = {"takeoff": scenario.takeoff.direction, "takeoff_normal": scenario.takeoff.normal}
+    reference = act.reference(robot, scenario.spec, q0, forces=forces, tasks=served)
     built = build_controller(
         definition,
         robot,
         reference,
         forces=forces,
-        directions=directions,
+        directions=act.directions(scenario.spec),
         baumgarte=scenario.settings.baumgarte,
         friction=scenario.friction,
         initial_state=(q0, contact0),
@@ -159,57 +192,69 @@ def make_controller(
     return definition, built
 
 
-def run_takeoff(
+def run(
     scenario: str | Path | Scenario,
     controller: str | Path | ControllerDefinition | None = None,
     *,
     progress: bool = False,
     verify: bool | None = None,
-) -> TakeoffRun:
+) -> Run:
     """Simulate a scenario with a controller (default: the scenario's) and summarize it.
 
-    ``verify`` overrides the definition's: an HQP then re-checks every solution against the
-    unreduced problem and the summary reports the largest equation-of-motion residual.
+    Args:
+        scenario: a shipped scenario's name, a TOML path, or a :class:`Scenario`.
+        controller: a controller definition's name, path or object.
+        progress: show a progress bar on stderr.
+        verify: override the definition's: an HQP then re-checks every solution against the
+            unreduced problem and the summary reports the largest equation-of-motion residual.
+
+    Raises:
+        ConfigError: a bad scenario or definition (before any simulation).
+        StateError: a start that cannot stand.
+        SimulationError: the simulation met an impossible state.
     """
     sc = scenario if isinstance(scenario, Scenario) else Scenario.load(scenario)
-    robot = sc.robot()
-    q0, v0, contact0 = sc.initial_state(robot)
-    definition, built = make_controller(sc, robot, controller, q0, contact0, verify=verify)
+    robot = sc.setup.build(sc.friction)
+    q0, v0, contact0 = sc.setup.initial_state(robot)
+    check_start(robot, q0, contact0)
+    definition, built = build(sc, robot, controller, q0, contact0, verify=verify)
     recorder = RecordingController(built)
-    settings = sc.settings
-    if progress != settings.progress:
-        settings = replace(settings, progress=progress)
+    settings = replace(sc.settings, progress=progress)
     if sc.friction is not None:
         settings = replace(settings, friction=sc.friction)
-    sim = Simulator(robot, settings, controller=recorder, forces=sc.forces(robot), pushes=sc.pushes)
+    sim = Simulator(
+        robot, settings, controller=recorder, forces=sc.setup.forces(robot), pushes=sc.pushes
+    )
     log = sim.run(q0, v0, contact0)
     log.meta.update({"scenario": sc.name, "controller": definition.name})
+    act = sc.behaviour_object
     summary = summarize(
         robot,
         log,
         scenario=sc.name,
+        behaviour=sc.behaviour,
         controller=definition.name,
-        diagnostics=recorder.diagnostics(),
-        commanded_direction_deg=sc.takeoff.angle_deg if sc.takeoff.legs == "push" else None,
-        task_residuals=recorder.task_residuals(),
+        recorder=recorder,
+        metrics=act.metrics(robot, log, sc.spec, recorder),
     )
-    return TakeoffRun(sc, robot, definition.name, log, summary, recorder.ticks)
+    return Run(sc, robot, definition.name, log, summary, recorder.ticks)
 
 
 def write_outputs(
-    run: TakeoffRun,
+    result: Run,
     out_dir: str | Path,
     *,
     html: bool = True,
     plots: bool = True,
     lock: bool = True,
 ) -> dict[str, Path]:
-    """Write summary.json, log.npz, plots (PNG) and meshcat pages into ``out_dir``.
+    """Write summary.json, log.npz, the behaviour's plot (PNG) and meshcat pages.
 
     The outputs are a set: they are written into a temporary folder beside ``out_dir`` that
     then replaces it (:func:`raven_wbc.io.output_folder`), under the folder's lock
-    (:class:`raven_wbc.io.OutputLock`: another process writing the same folder is refused).
-    ``out_dir`` holds one complete run, the previous one or this one, never a mix.
+    (:class:`raven_wbc.io.OutputLock`: another process writing the same folder is refused;
+    ``lock=False`` when the caller holds it). ``out_dir`` holds one complete run, the
+    previous one or this one, never a mix.
 
     Returns:
         {kind: final path} of every file written.
@@ -218,40 +263,33 @@ def write_outputs(
         OutputError: ``out_dir`` is not a folder, not writable, or in use by another run.
     """
     out = Path(out_dir)
+    act = result.scenario.behaviour_object
     with OutputLock(out) if lock else nullcontext(), output_folder(out) as tmp:
         names: dict[str, str] = {}
-        names["log"] = run.log.save(tmp / "log.npz").name
+        names["log"] = result.log.save(tmp / "log.npz").name
         if plots:
-            from raven_wbc.robots.raven.plots import plot_takeoff
-
-            names["plot"] = plot_takeoff(run, tmp / "takeoff.png").name
+            figure = act.plot(result, tmp / "plot.png")
+            if figure is not None:
+                names["plot"] = figure.name
         if html:
             from raven_wbc.viz import animation_html, pose_html
 
-            instants = key_instants(run)
-            title = f"{run.scenario.name} / {run.controller_name}"
+            instants = key_instants(result)
+            title = f"{result.scenario.name} / {result.controller_name}"
             names["poses"] = pose_html(
-                run.robot,
-                {k: run.log.q[i] for k, i in instants.items()},
+                result.robot,
+                {k: result.log.q[i] for k, i in instants.items()},
                 tmp / "poses.html",
                 title=title,
             ).name
             names["animation"] = animation_html(
-                run.robot, run.log.t, run.log.q, tmp / "animation.html", title=title
+                result.robot, result.log.t, result.log.q, tmp / "animation.html", title=title
             ).name
-        names["summary"] = write_json_atomic(tmp / "summary.json", run.summary.to_dict()).name
+        names["summary"] = write_json_atomic(tmp / "summary.json", result.summary.to_dict()).name
     return {kind: out / name for kind, name in names.items()}
 
 
-def key_instants(run: TakeoffRun) -> dict[str, int]:
-    """Log indices of the named instants: initial, takeoff, apex, final (when they exist)."""
-    log = run.log
-    out = {"initial": 0}
-    if run.summary.takeoff_time_s is not None:
-        i_off = int(np.searchsorted(log.t, run.summary.takeoff_time_s))
-        out["takeoff"] = min(i_off, len(log) - 1)
-        after = log.com[out["takeoff"] :, 2]
-        if after.size:
-            out["apex"] = out["takeoff"] + int(np.argmax(after))
-    out["final"] = len(log) - 1
-    return out
+def key_instants(result: Run) -> dict[str, int]:
+    """Log indices of the behaviour's named instants (initial, take-off, apex, final...)."""
+    act = result.scenario.behaviour_object
+    return act.key_instants(result.log, result.summary.metrics)

@@ -1,10 +1,196 @@
-"""Summary helpers every robot's runs share: the take-off instant, lift-offs, step times."""
+"""The summary of a run: generic metrics for every robot plus the behaviour's own section.
+
+:class:`Summary` holds what every run has (events, limits, contact forces, energy, step
+times, whether the robot fell) and :attr:`Summary.metrics`, the behaviour's section (a
+dataclass: take-off speed and direction, apex, recovery...). Helpers shared by behaviours
+(take-off instant, lift-offs, step-time statistics) live here too.
+
+The fall verdict (:func:`fall_verdict`): the robot fell if its base frame went below the
+ground, or if it ends the run on the ground with its base lower than
+:data:`FALL_HEIGHT_FRACTION` of its nominal standing height or tilted more than
+:data:`FALL_TILT_DEG` from its nominal orientation. A run that ends in flight has not fallen.
+"""
 
 from __future__ import annotations
 
-import numpy as np
+import math
+from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING, Any
 
+import numpy as np
+import pinocchio as pin
+
+from raven_wbc.core.model import RobotModel
+from raven_wbc.io import json_ready
 from raven_wbc.sim.log import SimLog
+
+if TYPE_CHECKING:
+    from raven_wbc.experiments.run import RecordingController
+
+FALL_HEIGHT_FRACTION = 0.5
+"""A base below this fraction of its nominal height above the ground, at the end, fell."""
+FALL_TILT_DEG = 45.0
+"""A base tilted more than this from its nominal orientation (deg), at the end, fell."""
+FLIGHT_PHASES = ("FLIGHT", "FLIGHT_STOP")
+
+
+@dataclass
+class Summary:
+    """Outcome of one run (SI units; ``_deg`` names in degrees).
+
+    Generic metrics cover the whole run. ``metrics`` is the behaviour's section, with its
+    own definitions (a take-off's limits count up to the take-off instant).
+
+    Attributes:
+        scenario, robot, controller, behaviour: what ran.
+        duration_s: simulated time (s).
+        fell: the robot fell (:func:`fall_verdict`); fall_reason says why (None: it did not).
+        min_base_height_m: lowest height of the base frame above z = 0.
+        max_base_tilt_deg: largest roll or pitch of the base (planar: |pitch|).
+        max_friction_ratio: largest |f_t| / f_n of a foot on the ground (a sliding foot sits
+            on the cone: exactly mu).
+        friction_coefficient: mu of the run.
+        min_normal_force_N: smallest normal force of a foot on the ground.
+        torque_limit_excess_Nm: largest commanded torque beyond the envelope.
+        slip_events: feet starting to slide.
+        joint_stop_events: joints reaching one of their stops.
+        relaxed_ticks: control ticks whose hard constraints had to be relaxed.
+        energy_in_J: electrical energy drawn by the joints and the force actuators.
+        control_step_us: min, median and p95 of the controller's step time (us).
+        controller_diagnostics: aggregates of the controller's per-tick diagnostics.
+        task_residuals: per task level, how often it gave way on the ground and its worst
+            acceleration residual.
+        events: the contact events.
+        metrics: the behaviour's section.
+    """
+
+    scenario: str
+    robot: str
+    controller: str
+    behaviour: str
+    duration_s: float
+    fell: bool
+    fall_reason: str | None
+    min_base_height_m: float
+    max_base_tilt_deg: float
+    max_friction_ratio: float
+    friction_coefficient: float
+    min_normal_force_N: float
+    torque_limit_excess_Nm: float
+    slip_events: int
+    joint_stop_events: int
+    relaxed_ticks: int
+    energy_in_J: float
+    control_step_us: dict[str, float]
+    controller_diagnostics: dict[str, float] = field(default_factory=dict)
+    task_residuals: dict[str, dict[str, float]] = field(default_factory=dict)
+    events: list[dict[str, Any]] = field(default_factory=list)
+    metrics: Any = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict, the behaviour's section under ``metrics`` (NaN becomes null)."""
+        out = asdict(self)
+        return json_ready(out)
+
+
+def base_tilts(robot: RobotModel, q: np.ndarray) -> np.ndarray:
+    """Roll and pitch of the base (rad) at every row of ``q`` (N, 2); planar: (0, pitch)."""
+    q = np.atleast_2d(q)
+    if robot.kind == "planar":
+        return np.column_stack([np.zeros(len(q)), q[:, 2]])
+    if robot.free_flyer:
+        return np.array(
+            [
+                pin.rpy.matrixToRpy(pin.Quaternion(x[3:7]).normalized().toRotationMatrix())[:2]
+                for x in q
+            ]
+        )
+    return np.zeros((len(q), 2))
+
+
+def base_heights(robot: RobotModel, q: np.ndarray) -> np.ndarray:
+    """Height (m) of the base frame at every row of ``q``."""
+    model, data = robot.model, robot.model.createData()
+    fid = robot.frame_id(robot.base_frame)
+    out = np.empty(len(q))
+    for k, x in enumerate(q):
+        pin.framesForwardKinematics(model, data, x)
+        out[k] = data.oMf[fid].translation[2]
+    return out
+
+
+def fall_verdict(
+    robot: RobotModel, log: SimLog, heights: np.ndarray, tilts: np.ndarray
+) -> str | None:
+    """Why the robot fell (None: it did not). See the module docstring."""
+    below = np.flatnonzero(heights < 0.0)
+    if below.size:
+        i = int(below[0])
+        return f"the base went {-heights[i]:.3g} m below the ground at t = {log.t[i]:.3f} s"
+    flight = [log.phase_names.index(p) for p in FLIGHT_PHASES]
+    if np.isin(log.phase_codes[-1], flight).all() and not log.body_forces[-1].any():
+        return None  # ends in the air
+    nominal_height = float(base_heights(robot, robot.q0[None, :])[0])
+    if nominal_height > 0 and heights[-1] < FALL_HEIGHT_FRACTION * nominal_height:
+        return (
+            f"the base ends at {heights[-1]:.3g} m, below {FALL_HEIGHT_FRACTION:g} x its "
+            f"standing height {nominal_height:.3g} m"
+        )
+    nominal_tilt = base_tilts(robot, robot.q0)[0]
+    tilt = float(np.degrees(np.abs(tilts[-1] - nominal_tilt).max()))
+    if tilt > FALL_TILT_DEG:
+        return f"the base ends tilted {tilt:.0f} deg from its standing orientation"
+    return None
+
+
+def summarize(
+    robot: RobotModel,
+    log: SimLog,
+    *,
+    scenario: str,
+    behaviour: str,
+    controller: str,
+    recorder: RecordingController,
+    metrics: Any,
+) -> Summary:
+    """The summary of a run (generic metrics) with the behaviour's ``metrics``."""
+    heights = base_heights(robot, log.q)
+    tilts = base_tilts(robot, log.q)
+    reason = fall_verdict(robot, log, heights, tilts)
+    normal, tangential = log.foot_forces()
+    flight = {log.phase_names.index(p) for p in FLIGHT_PHASES}
+    on_ground = ~np.isin(log.phase_codes, list(flight))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(normal > 1e-9, tangential / normal, 0.0)
+    excess = np.maximum(
+        0.0, np.maximum(log.tau_command - log.torque_upper, log.torque_lower - log.tau_command)
+    )
+    dt = np.diff(log.t, prepend=log.t[0])
+    power = log.power_legs + log.power_external
+    return Summary(
+        scenario=scenario,
+        robot=robot.name,
+        controller=controller,
+        behaviour=behaviour,
+        duration_s=float(log.t[-1]),
+        fell=reason is not None,
+        fall_reason=reason,
+        min_base_height_m=float(heights.min()),
+        max_base_tilt_deg=float(np.degrees(np.abs(tilts).max())),
+        max_friction_ratio=float(ratio[on_ground].max(initial=0.0)),
+        friction_coefficient=float(log.meta.get("friction", robot.friction_coefficient)),
+        min_normal_force_N=float(normal[on_ground].min(initial=math.inf)),
+        torque_limit_excess_Nm=float(excess.max(initial=0.0)),
+        slip_events=len(log.events_of("slip")),
+        joint_stop_events=len(log.events_of("limit_engaged")),
+        relaxed_ticks=int(sum(bool(i.get("relaxed")) for _, i in recorder.ticks)),
+        energy_in_J=float(np.sum(power * dt)),
+        control_step_us=step_time_stats(log.meta.get("control_step_us", [])),
+        controller_diagnostics=recorder.diagnostics(),
+        task_residuals=recorder.task_residuals(),
+        events=[e.as_dict() for e in log.events],
+        metrics=metrics,
+    )
 
 
 def interpolate(t: np.ndarray, values: np.ndarray, at: float) -> np.ndarray:

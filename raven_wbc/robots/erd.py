@@ -26,10 +26,16 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
+import numpy as np
+
+from raven_wbc.config import check_keys
+from raven_wbc.core.contact import ContactState, initial_contact
 from raven_wbc.core.model import RobotModel
 from raven_wbc.core.values import assumed
-from raven_wbc.exceptions import ModelError, UnknownNameError
+from raven_wbc.exceptions import ConfigError, ModelError, UnknownNameError
 from raven_wbc.robots.legged import ContactPoint, legged_robot
+from raven_wbc.robots.registry import RobotPlugin, RobotSetup, robot_options
+from raven_wbc.robots.stance import standing_configuration
 
 
 @dataclass(frozen=True)
@@ -101,8 +107,70 @@ class TalosLegsSpec(RobotSpec):
     )
 
 
+_ODRI_TORQUE = (
+    "ERD's effortLimit is a 1000 N m placeholder; 2.7 N m = ODRI actuator module, torque "
+    "constant 0.025 N m/A x 12 A x gear ratio 9"
+)
+_ODRI_SPEED = (
+    "ERD's velocityLimit is a 1000 rad/s placeholder; 30 rad/s is a conservative joint "
+    "speed for the ODRI module (motor no-load speed / 9 is higher)"
+)
+
+
+@dataclass(frozen=True)
+class BoltSpec(RobotSpec):
+    """bolt (ODRI biped, 1.25 kg): two point feet; ERD's limits are 1000 placeholders.
+
+    Two point feet support the robot along a line only: it stands in an unstable
+    equilibrium (an inverted pendulum about that line) from a pose with its CoM above it.
+    """
+
+    loader: str = "bolt"
+    configuration: str = "standing"
+    base_frame: str = "base_link"
+    feet: dict[str, tuple[ContactPoint, ...]] = field(
+        default_factory=lambda: {leg: (ContactPoint(f"{leg}_FOOT"),) for leg in ("FL", "FR")}
+    )
+    torque_limit: float | None = assumed(2.7, _ODRI_TORQUE, "N m")
+    speed_limit: float | None = assumed(30.0, _ODRI_SPEED, "rad/s")
+
+
+@dataclass(frozen=True)
+class AnymalSpec(RobotSpec):
+    """anymal (ANYbotics ANYmal B, 30.5 kg): point feet; ERD's limits (80 N m, 15 rad/s)."""
+
+    loader: str = "anymal"
+    configuration: str = "standing"
+    base_frame: str = "base"
+    feet: dict[str, tuple[ContactPoint, ...]] = field(
+        default_factory=lambda: {
+            leg: (ContactPoint(f"{leg}_FOOT"),) for leg in ("LF", "RF", "LH", "RH")
+        }
+    )
+
+
+@dataclass(frozen=True)
+class Go1Spec(RobotSpec):
+    """go1 (Unitree Go1, 13.1 kg): point feet; ERD's limits (23.7-35.6 N m, 20-30 rad/s)."""
+
+    loader: str = "go1"
+    configuration: str = "standing"
+    base_frame: str = "trunk"
+    feet: dict[str, tuple[ContactPoint, ...]] = field(
+        default_factory=lambda: {
+            leg: (ContactPoint(f"{leg}_foot"),) for leg in ("FL", "FR", "RL", "RR")
+        }
+    )
+
+
 ROBOTS: Mapping[str, RobotSpec] = MappingProxyType(
-    {"solo12": Solo12Spec(), "talos_legs": TalosLegsSpec()}
+    {
+        "anymal": AnymalSpec(),
+        "bolt": BoltSpec(),
+        "go1": Go1Spec(),
+        "solo12": Solo12Spec(),
+        "talos_legs": TalosLegsSpec(),
+    }
 )
 """The example-robot-data robots :func:`load_robot` knows."""
 
@@ -113,14 +181,17 @@ def load_robot(
     friction_coefficient: float | None = None,
     torque_scale: dict[str, float] | None = None,
     visuals: bool = True,
+    configuration: str | None = None,
 ) -> RobotModel:
     """Load an example-robot-data robot of :data:`ROBOTS` as a :class:`RobotModel`.
 
     Args:
-        name: ``solo12`` or ``talos_legs``.
+        name: a key of :data:`ROBOTS` (``solo12``, ``talos_legs``, ``bolt``, ``anymal``,
+            ``go1``).
         friction_coefficient: overrides the spec's.
         torque_scale: weakened actuators {joint: fraction}.
         visuals: keep ERD's visual meshes (for meshcat).
+        configuration: the reference configuration used as q0 (default the spec's).
 
     Raises:
         UnknownNameError: not a known robot (the message lists them).
@@ -137,13 +208,14 @@ def load_robot(
         raise ModelError(f"example-robot-data cannot load {spec.loader!r}: {exc}") from exc
     model = wrapper.model
     configs = {k.key(): k.data() for k in model.referenceConfigurations}
-    if spec.configuration not in configs:
-        raise ModelError(f"{name}: no reference configuration {spec.configuration!r}")
+    chosen = configuration or spec.configuration
+    if chosen not in configs:
+        raise UnknownNameError(f"{name} reference configuration", chosen, configs)
     return legged_robot(
         model,
         spec.feet,
         name=name,
-        q0=configs[spec.configuration],
+        q0=configs[chosen],
         friction_coefficient=spec.friction_coefficient
         if friction_coefficient is None
         else friction_coefficient,
@@ -170,3 +242,108 @@ def robot_assumptions() -> list[tuple[str, Any, str, str]]:
                     )
                 )
     return rows
+
+
+INITIAL_KEYS = frozenset({"pose", "configuration"})
+"""Keys of an example-robot-data or URDF robot's ``[initial]`` table."""
+POSES = ("reference", "standing")
+"""``[initial] pose``: the configuration as given, or moved to stand
+(:func:`~raven_wbc.robots.stance.standing_configuration`)."""
+
+
+def parse_initial(scenario: Mapping[str, Any], source: str | None) -> tuple[str, str | None]:
+    """(pose, configuration name or None) of a legged robot's ``[initial]`` table."""
+    initial = scenario.get("initial", {})
+    check_keys(initial, INITIAL_KEYS, "initial", source)
+    pose = initial.get("pose", "reference")
+    if pose not in POSES:
+        raise ConfigError(str(UnknownNameError("initial pose", str(pose), POSES)), source=source)
+    configuration = initial.get("configuration")
+    if configuration is not None and not isinstance(configuration, str):
+        raise ConfigError(
+            f"[initial] configuration must be a reference configuration's name, got "
+            f"{configuration!r}",
+            source=source,
+        )
+    return str(pose), configuration
+
+
+def parse_torque_scale(options: Mapping[str, Any], source: str | None) -> dict[str, float]:
+    """The ``[robot] torque_scale`` table {joint: fraction} (values checked by the model)."""
+    scale = options.get("torque_scale", {})
+    if not isinstance(scale, Mapping) or any(
+        isinstance(x, bool) or not isinstance(x, int | float) for x in scale.values()
+    ):
+        raise ConfigError(
+            f"[robot] torque_scale must be a table {{joint = fraction in (0, 1]}}, got {scale!r}",
+            source=source,
+        )
+    return {str(k): float(v) for k, v in scale.items()}
+
+
+def legged_initial_state(
+    robot: RobotModel, pose: str, q: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, ContactState]:
+    """(q0, v0, contact0): the configuration (or its standing version), every point down.
+
+    Point feet start in TIP (their one point down), line feet in FLAT (heel and toe).
+    """
+    q0 = robot.q0.copy() if q is None else np.asarray(q, dtype=float).copy()
+    if pose == "standing":
+        q0 = standing_configuration(robot, q0)
+    phase = "TIP" if all(len(f.points) == 1 for f in robot.feet) else "FLAT"
+    return q0, np.zeros(robot.nv), initial_contact(robot, q0, phase)
+
+
+@dataclass(frozen=True)
+class ErdSetup(RobotSetup):
+    """An example-robot-data robot as a scenario configures it."""
+
+    name: str = "solo12"
+    pose: str = "reference"
+    configuration: str | None = None
+    torque_scale: tuple[tuple[str, float], ...] = ()
+    default_controller: str = "hqp_legged"
+    default_push_frame: str = "base_link"
+
+    def build(self, friction: float | None) -> RobotModel:
+        """The robot (example-robot-data meshes kept for the pages)."""
+        return load_robot(
+            self.name,
+            friction_coefficient=friction,
+            torque_scale=dict(self.torque_scale),
+            configuration=self.configuration,
+        )
+
+    def initial_state(self, robot: RobotModel) -> tuple[np.ndarray, np.ndarray, ContactState]:
+        """Its configuration (standing if asked), at rest, every foot point down."""
+        return legged_initial_state(robot, self.pose)
+
+
+class ErdPlugin(RobotPlugin):
+    """The example-robot-data robots of :data:`ROBOTS`.
+
+    Options: ``[robot] torque_scale`` (weakened motors); ``[initial] pose`` (``reference``
+    or ``standing``) and ``configuration`` (one of the model's reference configurations).
+    """
+
+    names = tuple(ROBOTS)
+    options = frozenset({"torque_scale"})
+    sections = frozenset({"initial"})
+
+    def parse(self, name: str, scenario: Mapping[str, Any], source: str | None = None) -> ErdSetup:
+        """The robot's setup."""
+        options = robot_options(scenario)
+        check_keys(options, self.options, "robot", source)
+        pose, configuration = parse_initial(scenario, source)
+        return ErdSetup(
+            name=name,
+            pose=pose,
+            configuration=configuration,
+            torque_scale=tuple(parse_torque_scale(options, source).items()),
+            default_push_frame=ROBOTS[name].base_frame,
+        )
+
+
+ERD_PLUGIN = ErdPlugin()
+"""The plugin of the example-robot-data robots."""

@@ -82,14 +82,23 @@ class SimLog:
         t: time (s), shape (N,).
         q, v, a: configuration, velocity, acceleration (N, nq / nv).
         tau_command, tau_applied: actuated torques asked and delivered after saturation.
-        contact_forces: per foot, the forces of (joint point x, y, z, tip x, y, z, stop)
-            (N, 7 n_feet), world axes; zero where an element is inactive. A sliding point's
-            x, y hold its Coulomb friction, mu f_n along the friction direction.
+        contact_forces: per foot, ``3 P + 1`` slots (N, (3 P + 1) n_feet): the world x, y, z
+            force of each of P points, then the stop's reaction (N m), with P = max(2, the
+            most points of a foot). Feet of one or two points have the 7 slots (joint point
+            x, y, z, tip x, y, z, stop); a point foot's one point is the tip. A sole's
+            points are in their order (:class:`~raven_wbc.core.feet.SolePoint` k in triple
+            k). Zero where an element is inactive or carries no row (a sole's points beyond
+            its support triangle: the logged split is one of the many that carry its load).
+            A sliding point's x, y hold its Coulomb friction, mu f_n along the friction
+            direction. :meth:`foot_point_forces` and :meth:`stop_forces` read the layout.
         limit_forces: reaction of each joint stop (N, len(robot.joint_stops)), N m (N for a
             prismatic joint); zero while the joint is inside its limits.
         body_forces: ground force on each body contact (N, 3 n_body), world x, y, z; zero
             while it does not touch.
         phase_codes: per foot, the index of its phase in ``phase_names`` (N, n_feet).
+            ``phase_names`` starts with the :class:`~raven_wbc.core.contact.Phase` names
+            (their codes never change); a sole's other phases (``POINTS_0_1``...) follow in
+            the order they first occur.
         kinetic_energy, potential_energy, spring_energy: (N,), J.
         com, com_velocity: centre of mass position and velocity (N, 3).
         point_forces: the external-force model's named point forces in the world frame
@@ -142,15 +151,46 @@ class SimLog:
         """Kinetic + gravitational + spring energy (N,), J."""
         return self.kinetic_energy + self.potential_energy + self.spring_energy
 
+    @property
+    def n_feet(self) -> int:
+        """Number of feet (columns of ``phase_codes``)."""
+        return int(self.phase_codes.shape[1]) if self.phase_codes.ndim == 2 else 1
+
+    @property
+    def points_per_foot(self) -> int:
+        """P, the point slots per foot of ``contact_forces`` (2 unless a foot has more points).
+
+        Raises:
+            SimulationError: ``contact_forces`` does not have ``(3 P + 1) n_feet`` columns.
+        """
+        width, feet = int(self.contact_forces.shape[1]), self.n_feet
+        if feet == 0 or width % feet or (width // feet - 1) % 3 or width // feet < 7:
+            raise SimulationError(
+                f"contact_forces has {width} columns for {feet} feet: not (3 P + 1) per foot"
+            )
+        return (width // feet - 1) // 3
+
+    def foot_point_forces(self) -> np.ndarray:
+        """Each point's world force (N, n_feet, P, 3), N: the layout of ``contact_forces``."""
+        points = self.points_per_foot
+        forces = self.contact_forces.reshape(len(self), self.n_feet, 3 * points + 1)
+        return forces[:, :, : 3 * points].reshape(len(self), self.n_feet, points, 3)
+
+    def stop_forces(self) -> np.ndarray:
+        """Each foot's stop reaction (N, n_feet), N m."""
+        points = self.points_per_foot
+        return self.contact_forces.reshape(len(self), self.n_feet, 3 * points + 1)[:, :, -1]
+
     def foot_forces(self) -> tuple[np.ndarray, np.ndarray]:
         """Per step and foot: total normal force and tangential magnitude (N), (N, n_feet) each.
 
-        A foot's forces are summed over its points (joint point and tip, world axes).
+        A foot's forces are summed over its points (world axes).
         """
-        forces = self.contact_forces.reshape(len(self), -1, 7)
-        normal = forces[:, :, 2] + forces[:, :, 5]
-        tangential = np.hypot(forces[:, :, 0] + forces[:, :, 3], forces[:, :, 1] + forces[:, :, 4])
-        return normal, tangential
+        points = self.foot_point_forces()
+        total = points[:, :, 0]
+        for k in range(1, points.shape[2]):
+            total = total + points[:, :, k]
+        return total[:, :, 2], np.hypot(total[:, :, 0], total[:, :, 1])
 
     def point_force(self, name: str) -> np.ndarray:
         """The world force (N, 3) of one named point force (e.g. a propeller's), N.

@@ -30,16 +30,20 @@ import pinocchio as pin
 from raven_wbc.controllers.base import ControlCommand, Controller, RobotState
 from raven_wbc.core.actuators import ActuatorModel
 from raven_wbc.core.contact import (
+    ContactElement,
     ContactState,
     Element,
     FootContact,
     Phase,
+    RowKind,
     contact_constraints,
     feet_in_contact,
     foot_tangential_force,
+    support_reactions,
     with_body_contacts,
 )
 from raven_wbc.core.dynamics import compute_terms, impact_map, unilateral_dynamics
+from raven_wbc.core.feet import point_slot
 from raven_wbc.core.forces import ExternalForceModel, check_force_model
 from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import SimulationError, StateError
@@ -47,20 +51,33 @@ from raven_wbc.sim.log import Event, SimLog
 
 WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 PHASE_NAMES = tuple(p.value for p in Phase)
+"""The log's first phase names (their codes); a many-point foot's phases follow as they occur."""
 MAX_STEPS = 10_000_000
 """Most integration steps a run may take (about an hour at this simulator's speed)."""
-_PHASE_CODE = {p: i for i, p in enumerate(Phase)}
 STICK_SPEED = 1e-4
 """Tangential speed (m/s) below which a sliding foot sticks again."""
-_FORCE_SLOTS = {
-    (Element.JOINT_POINT, "x"): 0,
-    (Element.JOINT_POINT, "y"): 1,
-    (Element.JOINT_POINT, "z"): 2,
-    (Element.TIP, "x"): 3,
-    (Element.TIP, "y"): 4,
-    (Element.TIP, "z"): 5,
-    (Element.STOP, "stop"): 6,
-}
+
+
+def force_slots(robot: RobotModel) -> tuple[int, dict[tuple[int, ContactElement, str], int]]:
+    """The layout of the log's ``contact_forces``: slots per foot and each row's slot.
+
+    Each foot has ``3 P + 1`` slots, P = max(2, most points of a foot): x, y, z of each point
+    (``JOINT_POINT`` first, ``TIP`` second, a sole's points in order, a point foot's one
+    point in the second triple), then the stop's reaction. Feet of one or two points keep
+    the 7-slot layout (joint point x, y, z, tip x, y, z, stop).
+
+    Returns:
+        (slots per foot, {(foot, element, axis): index into one step's contact_forces}).
+    """
+    points = max([2, *(len(f.points) for f in robot.feet)])
+    width = 3 * points + 1
+    slots: dict[tuple[int, ContactElement, str], int] = {}
+    for i, foot in enumerate(robot.feet):
+        for element, _ in foot.points:
+            for a, axis in enumerate("xyz"):
+                slots[(i, element, axis)] = width * i + 3 * point_slot(element) + a
+        slots[(i, Element.STOP, "stop")] = width * i + 3 * points
+    return width, slots
 
 
 @dataclass(frozen=True)
@@ -264,12 +281,13 @@ class Simulator:
             for i, group in enumerate(robot.contact_groups)
             for element, fid in group.points
         )
+        self._slot_width, self._slots = force_slots(robot)
         self.mu = (
             robot.friction_coefficient if self.settings.friction is None else self.settings.friction
         )
 
     # ------------------------------------------------------------------ helpers
-    def _point_heights(self, state: ContactState) -> dict[tuple[int, Element], float]:
+    def _point_heights(self, state: ContactState) -> dict[tuple[int, ContactElement], float]:
         """Height above the ground (m) of every point (needs the placements in data)."""
         oMf, feet = self.data.oMf, state.feet
         return {
@@ -308,7 +326,7 @@ class Simulator:
         v: np.ndarray,
         state: ContactState,
         t: float,
-        prev: dict[tuple[int, Element], float],
+        prev: dict[tuple[int, ContactElement], float],
         prev_toe: list[float],
         events: list[Event],
         q_prev: np.ndarray,
@@ -328,8 +346,8 @@ class Simulator:
         fired: list[Event] = []
         dt = self.settings.dt
         for i, (foot, fc) in enumerate(zip(robot.contact_groups, state.feet, strict=True)):
-            add: set[Element] = set()
-            anchors: dict[Element, np.ndarray] = {}
+            add: set[ContactElement] = set()
+            anchors: dict[ContactElement, np.ndarray] = {}
             for element, fid in foot.points:
                 if element in fc.active:
                     continue
@@ -390,7 +408,7 @@ class Simulator:
         if not fired and not limit_events:
             return v, state
         new_state = ContactState(tuple(new_feet), frozenset(limits))
-        released: list[tuple[int, Element]] = []  # elements the impact lifts
+        released: list[tuple[int, ContactElement]] = []  # elements the impact lifts
         # Plastic impact with the new active set. First let a foot slide if sticking needs a
         # tangential impulse outside the friction cone (a sliding toe that touches down must
         # not be dropped for the pull its sticking impact would need), then release elements
@@ -402,7 +420,7 @@ class Simulator:
             feet = list(new_state.feet)
             changed = False
             for i, fc in enumerate(feet):
-                if fc.sliding or not fc.active & {Element.JOINT_POINT, Element.TIP}:
+                if fc.sliding or not fc.touching:
                     continue
                 fn, ft = foot_tangential_force(cons, impulses, i)
                 norm = float(np.linalg.norm(ft))
@@ -415,6 +433,12 @@ class Simulator:
             pulling = [
                 (impulses[k], cons.kinds[k]) for k in cons.normal_rows if impulses[k] < -1e-12
             ]
+            if cons.support_kinds:  # a sole's impulse tipping it over a hull edge
+                pulling += [
+                    (value, RowKind(foot, point, "z"))
+                    for (foot, point), value in support_reactions(cons, impulses).items()
+                    if value < -1e-12
+                ]
             if not pulling:
                 break
             _, kind = min(pulling, key=lambda p: p[0])
@@ -447,8 +471,8 @@ class Simulator:
                     ev.foot,
                     ev.element,
                     ev.rule,
-                    state.feet[foot_index].phase.value,
-                    new_state.feet[foot_index].phase.value,
+                    state.feet[foot_index].phase_name,
+                    new_state.feet[foot_index].phase_name,
                 )
             )
         return vplus, new_state
@@ -477,7 +501,9 @@ class Simulator:
         buf = _Buffers()
         tau_cmd = np.zeros(len(robot.actuated_v))
         command = ControlCommand(tau_cmd)
-        prev_force: dict[tuple[int, Element], float] = {}
+        prev_force: dict[tuple[int, ContactElement], float] = {}
+        phase_codes = {name: k for k, name in enumerate(PHASE_NAMES)}
+        width, slots = self._slot_width, self._slots
         takeoff_time: float | None = None
         was_in_contact = feet_in_contact(robot, state)
         control_us: list[float] = []
@@ -561,8 +587,8 @@ class Simulator:
                         robot.contact_groups[foot_i].name,
                         element.value,
                         rule,
-                        state.feet[foot_i].phase.value,
-                        new_state.feet[foot_i].phase.value,
+                        state.feet[foot_i].phase_name,
+                        new_state.feet[foot_i].phase_name,
                     )
                 )
             state = new_state
@@ -572,6 +598,8 @@ class Simulator:
                 for j, kd in enumerate(cons.kinds)
                 if kd.axis in ("z", "stop", "limit")
             }
+            if cons.support_kinds:  # a sole's point is released on its support row's value
+                prev_force.update(support_reactions(cons, result.forces))
             if was_in_contact and not feet_in_contact(robot, state):
                 lifts = [e.time_s for e in events[-len(released) :] if e.kind == "liftoff"]
                 t_release = max(lifts) if lifts else t  # a toe-stop release is not ground
@@ -586,12 +614,12 @@ class Simulator:
                             robot.contact_groups[i].name,
                             "",
                             "tangential force needed to stick left the friction cone",
-                            fc.phase.value,
-                            fc.phase.value,
+                            fc.phase_name,
+                            fc.phase_name,
                         )
                     )
             # Every step is logged: log_every thins only the saved file (SimLog.save).
-            forces = np.zeros(7 * n_feet)
+            forces = np.zeros(width * n_feet)
             limit_forces = np.zeros(len(robot.joint_stops))
             body_forces = np.zeros(3 * len(robot.body_contacts))
             for j, kd in enumerate(cons.kinds):
@@ -608,12 +636,12 @@ class Simulator:
                                 self.mu * result.forces[j] * direction[a]
                             )
                     continue
-                forces[7 * kd.foot + _FORCE_SLOTS[(kd.element, kd.axis)]] = result.forces[j]
+                forces[slots[(kd.foot, kd.element, kd.axis)]] = result.forces[j]
                 direction = state.feet[kd.foot].friction_direction
                 if kd.axis == "z" and direction is not None:  # a sliding point's friction
                     for axis in (0, 1):
-                        slot = _FORCE_SLOTS[(kd.element, "xy"[axis])]
-                        forces[7 * kd.foot + slot] = self.mu * result.forces[j] * direction[axis]
+                        slot = slots[(kd.foot, kd.element, "xy"[axis])]
+                        forces[slot] = self.mu * result.forces[j] * direction[axis]
             buf.add(
                 t=t,
                 q=q.copy(),
@@ -624,7 +652,12 @@ class Simulator:
                 contact_forces=forces,
                 limit_forces=limit_forces,
                 body_forces=body_forces,
-                phase_codes=np.array([_PHASE_CODE[f.phase] for f in state.feet[:n_feet]]),
+                phase_codes=np.array(
+                    [
+                        phase_codes.setdefault(f.phase_name, len(phase_codes))
+                        for f in state.feet[:n_feet]
+                    ]
+                ),
                 kinetic_energy=float(self.data.kinetic_energy),
                 potential_energy=float(self.data.potential_energy),
                 com=self.data.com[0].copy(),
@@ -671,7 +704,7 @@ class Simulator:
         log = SimLog(
             **arrays,
             events=sorted(events, key=lambda e: e.time_s),
-            phase_names=PHASE_NAMES,
+            phase_names=tuple(phase_codes),
             point_force_names=tuple(self.forces.point_names),
             meta={
                 "robot": robot.kind,
@@ -701,10 +734,12 @@ def _progress(fraction: float, elapsed: float) -> None:
 
 
 def foot_contact(
-    phase: str | Phase, anchors: dict[Element, np.ndarray] | None = None, ground_height: float = 0.0
+    phase: str | Phase,
+    anchors: dict[ContactElement, np.ndarray] | None = None,
+    ground_height: float = 0.0,
 ) -> FootContact:
-    """A foot contact in ``phase`` (validated name)."""
+    """A foot contact in ``phase`` (validated name) of a one- or two-point foot."""
     ph = Phase.from_name(phase)
     if anchors is None and ph.elements & {Element.JOINT_POINT, Element.TIP}:
         raise StateError("anchors", f"phase {ph.value} needs anchor positions of its points")
-    return FootContact(ph.elements, dict(anchors or {}), ground_height)
+    return FootContact(frozenset(ph.elements), dict(anchors or {}), ground_height)

@@ -16,7 +16,9 @@ so that every QP keeps its size across contact phases.
 * torque-speed envelope ``tau_min(v) <= tau <= tau_max(v)``, at the tick's speed and on the
   motor line at the speed reached after one control period, ``v + T qddot`` (so that the
   held torque stays inside the envelope while the joint accelerates);
-* unilateral contact ``f_n >= f_min`` (and stop torque >= 0); friction pyramid ``F f <= 0``;
+* unilateral contact ``f_n >= f_min`` (and stop torque >= 0), for a sole on three or more
+  points its support polygon ``S f >= f_min`` (the centre of pressure inside the hull of
+  its active points); friction pyramid ``F f <= 0``;
 * joint position and speed limits as acceleration bounds on the actuated joints.
 
 The equalities are eliminated once per tick: their solution set is affine in the torques,
@@ -57,6 +59,7 @@ from raven_wbc.controllers.hqp.limits import (
     JointSpeedLimit,
     LimitRows,
     Limits,
+    SupportPolygon,
     TorqueEnvelope,
     UnilateralContact,
 )
@@ -80,6 +83,7 @@ __all__ = [
     "Limits",
     "ProblemWorkspace",
     "Regularization",
+    "SupportPolygon",
     "TorqueEnvelope",
     "UnilateralContact",
     "Verification",

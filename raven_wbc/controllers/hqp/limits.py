@@ -26,7 +26,7 @@ import numpy as np
 from raven_wbc.controllers.base import RobotState
 from raven_wbc.controllers.hqp.space import DecisionSpace
 from raven_wbc.core.actuators import ActuatorModel
-from raven_wbc.core.contact import ContactConstraints
+from raven_wbc.core.contact import ContactConstraints, max_support_rows
 from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import ConfigError
 
@@ -240,7 +240,11 @@ class EndOfPeriodEnvelope(HardLimit):
 
 
 class UnilateralContact(HardLimit):
-    """Normal forces ``f_n >= f_min`` (N) and stop torques ``>= 0`` (N m), on the force slots."""
+    """Normal forces ``f_n >= f_min`` (N) and stop torques ``>= 0`` (N m), on the force slots.
+
+    A sole on three or more points is bounded by :class:`SupportPolygon` instead: its support
+    triangle's normal forces are free here (its load may sit anywhere in its polygon).
+    """
 
     name = "f"
     layout_dependent = True
@@ -263,6 +267,42 @@ class UnilateralContact(HardLimit):
             names[k] = f"f_{self.robot.feet[kind.foot].name}_{kind.element.value}_{kind.axis}"
         for k in constraints.normal_rows:
             lower[k] = self.min_normal_force if constraints.kinds[k].axis == "z" else 0.0
+        return LimitRows(matrix, lower, upper, tuple(names))
+
+
+class SupportPolygon(HardLimit):
+    """``S f >= f_min``: every sole's load can be split among its active points, each pushing.
+
+    ``S`` (:attr:`~raven_wbc.core.contact.ContactConstraints.support`, one row per hull
+    edge of a sole's active points) keeps the centre of pressure inside the support polygon
+    with a floor of ``f_min`` (N) per point; unused rows are unbounded.
+    """
+
+    name = "support"
+    layout_dependent = True
+
+    def __init__(self, robot: RobotModel, min_normal_force: float) -> None:
+        self.robot = robot
+        self.min_normal_force = float(min_normal_force)
+
+    def row_count(self, space: DecisionSpace) -> int:
+        """Rows of this limit."""
+        return space.n_support
+
+    def rows(self, space: DecisionSpace, constraints: ContactConstraints) -> LimitRows:
+        """Rows and state-independent bounds for the layout of ``constraints``."""
+        f0, m, k = space.force_offset, constraints.size, space.n_support
+        matrix = np.zeros((k, space.n))
+        lower, upper = _unbounded(k)
+        names = [f"support_slot{i}" for i in range(k)]
+        support = constraints.support
+        if support is not None and support.shape[0]:
+            rows = support.shape[0]
+            matrix[:rows, f0 : f0 + m] = support
+            lower[:rows] = self.min_normal_force
+            for i, kind in enumerate(constraints.support_kinds):
+                a, b = kind.edge
+                names[i] = f"support_{self.robot.feet[kind.foot].name}_edge_{a}_{b}"
         return LimitRows(matrix, lower, upper, tuple(names))
 
 
@@ -368,6 +408,8 @@ def build_limits(robot: RobotModel, limits: Limits, actuator: ActuatorModel) -> 
             out.append(EndOfPeriodEnvelope(robot, actuator, limits.speed_horizon))
     if limits.unilateral:
         out.append(UnilateralContact(robot, limits.min_normal_force))
+        if max_support_rows(robot):
+            out.append(SupportPolygon(robot, limits.min_normal_force))
     if limits.friction:
         out.append(FrictionPyramid())
     if limits.joint_position:

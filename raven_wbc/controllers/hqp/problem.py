@@ -289,7 +289,7 @@ class ProblemWorkspace:
 
     def layout_rows(self, constraints: ContactConstraints) -> _LayoutRows:
         """The compiled hard rows for the contact layout of ``constraints``."""
-        key = constraints.kinds
+        key = constraints.layout
         rows = self._layouts.get(key)
         if rows is None:
             parts = [(limit, limit.rows(self.space, constraints)) for limit in self.limits]

@@ -6,7 +6,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from raven_wbc.core.contact import max_constraint_rows, max_friction_rows
+from raven_wbc.core.contact import max_constraint_rows, max_friction_rows, max_support_rows
 from raven_wbc.core.model import RobotModel
 
 
@@ -21,6 +21,7 @@ class DecisionSpace(NamedTuple):
         na: number of actuated joints (tau occupies ``x[nv:nv + na]``), N m.
         m_max: force slots (``x[nv + na:]``), N or N m.
         n_friction: largest friction-pyramid row count.
+        n_support: largest support-row count (the soles' hull edges; 0 without soles).
         actuated_v: velocity indices of the actuated joints.
         actuated_q: configuration indices of the actuated joints.
     """
@@ -31,6 +32,7 @@ class DecisionSpace(NamedTuple):
     n_friction: int
     actuated_v: np.ndarray
     actuated_q: np.ndarray
+    n_support: int = 0
 
     @classmethod
     def of(cls, robot: RobotModel) -> DecisionSpace:
@@ -42,6 +44,7 @@ class DecisionSpace(NamedTuple):
             max_friction_rows(robot),
             np.asarray(robot.actuated_v, dtype=int),
             np.asarray(robot.actuated_q, dtype=int),
+            max_support_rows(robot),
         )
 
     @property

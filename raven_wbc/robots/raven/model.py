@@ -19,6 +19,7 @@ import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -175,6 +176,12 @@ class RavenModel(RobotModel):
         from raven_wbc.robots.raven.forces import RavenForces
 
         return RavenForces(self, throttle=throttle, aero=aero, wind=wind)
+
+    def parameters(self) -> list[Any]:
+        """Every parameter, given by the paper or assumed (:func:`parameter_table`)."""
+        from raven_wbc.robots.raven.params import parameter_table
+
+        return list(parameter_table(self.params))
 
     def visual_geometry(self) -> tuple[pin.Model, pin.GeometryModel]:
         """The 3D model and the URDF's visual geometry (both kinds are drawn in 3D)."""

@@ -6,7 +6,6 @@ Every figure is written atomically (rendered to a temporary file, then renamed).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -16,10 +15,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from raven_wbc.exceptions import ModelError  # noqa: E402
 from raven_wbc.io import atomic_path  # noqa: E402
+from raven_wbc.robots.raven.model import RavenModel  # noqa: E402
 
 if TYPE_CHECKING:  # pragma: no cover
-    from raven_wbc.experiments.run import TakeoffRun
+    from raven_wbc.experiments.run import Run
 
 
 def _save(fig: Any, path: str | Path) -> Path:
@@ -30,13 +31,15 @@ def _save(fig: Any, path: str | Path) -> Path:
     return path
 
 
-def plot_takeoff(run: TakeoffRun, path: str | Path) -> Path:
+def plot_takeoff(run: Run, path: str | Path) -> Path:
     """Plot a take-off run (paper's Extended Data Fig. 5 layout).
 
     Panels: CoM trajectory, CoM velocity and speed, pitch, joint angles and rates, torques
     against their limits, contact forces and energies, with the take-off instant marked.
     """
-    log, robot, summary = run.log, run.robot, run.summary
+    log, robot, summary = run.log, run.robot, run.summary.metrics
+    if not isinstance(robot, RavenModel):
+        raise ModelError(f"plot_takeoff draws RAVEN's take-off, not robot {robot.name!r}")
     t = log.t
     n = robot.leg_multiplicity
     t_off = summary.takeoff_time_s
@@ -116,25 +119,5 @@ def plot_takeoff(run: TakeoffRun, path: str | Path) -> Path:
         else f"no take-off ({summary.no_takeoff_reason})"
     )
     fig.suptitle(f"{run.scenario.name} / {run.controller_name}: {outcome}")
-    fig.tight_layout()
-    return _save(fig, path)
-
-
-def plot_compare(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
-    """Bar charts of take-off speed, time, acceleration, energy out and efficiency."""
-    labels = [f"{r['scenario']}\n{r['controller']}" for r in rows]
-    keys = [
-        ("takeoff_speed_mps", "take-off speed (m/s)"),
-        ("takeoff_time_s", "time (s)"),
-        ("average_acceleration_mps2", "mean acceleration (m/s^2)"),
-        ("energy_out_J", "energy out (J)"),
-        ("efficiency", "efficiency"),
-    ]
-    fig, axes = plt.subplots(1, len(keys), figsize=(4 * len(keys), 4.5))
-    for ax, (key, title) in zip(axes, keys, strict=True):
-        values = [r.get(key) if r.get(key) is not None else np.nan for r in rows]
-        ax.bar(range(len(rows)), values, color=[f"C{i % 10}" for i in range(len(rows))])
-        ax.set_xticks(range(len(rows)), labels, rotation=60, ha="right", fontsize=7)
-        ax.set_title(title)
     fig.tight_layout()
     return _save(fig, path)

@@ -11,7 +11,7 @@ motors and the propeller up to take-off (models in :mod:`raven_wbc.core.actuator
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -22,17 +22,15 @@ from raven_wbc.experiments.summary import (
     first_foot_off,
     interpolate,
     started_on_the_ground,
-    step_time_stats,
     takeoff_instant,
 )
-from raven_wbc.io import json_ready
 from raven_wbc.robots.raven.model import RavenModel
 from raven_wbc.sim.log import SimLog
 
 
 @dataclass
-class TakeoffSummary:
-    """Outcome of one take-off run (SI units; ``_deg`` names in degrees).
+class TakeoffMetrics:
+    """The take-off section of a run's summary (SI units; ``_deg`` names in degrees).
 
     Rates at take-off are the body's world angular velocity: pitch nose-up positive (about
     -y), roll about x, yaw about z (0 in the planar model). ``feet_liftoff_s`` is when each
@@ -40,7 +38,6 @@ class TakeoffSummary:
     that left first (``both`` within 1 ms). Excesses (torque envelope, joint limits) count up
     to the take-off; ``joint_limit_excess_run_deg`` over the whole run, flight included (the
     simulator's joint stops keep both at the level of their drift correction).
-    ``joint_stop_events`` counts the joints hitting one of their stops.
 
     A run that does not take off (it never leaves the ground, or it starts in the air: the
     bounces of a drop are landings) reports ``took_off = false``, every take-off quantity
@@ -49,8 +46,6 @@ class TakeoffSummary:
     energy in then cover the whole run.
     """
 
-    scenario: str
-    controller: str
     took_off: bool
     takeoff_time_s: float | None
     takeoff_velocity_mps: list[float] | None
@@ -73,43 +68,27 @@ class TakeoffSummary:
     joint_limit_excess_run_deg: float
     min_normal_force_N: float
     max_friction_ratio: float
-    friction_coefficient: float
-    slip_events: int
-    joint_stop_events: int
     energy_out_J: float | None
     energy_in_J: float
     efficiency: float | None
     average_acceleration_mps2: float | None
-    events: list[dict[str, Any]]
-    control_step_us: dict[str, float]
-    controller_diagnostics: dict[str, float] = field(default_factory=dict)
     no_takeoff_reason: str | None = None
-    task_residuals: dict[str, dict[str, float]] = field(default_factory=dict)
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dict (None and NaN become null)."""
-        return json_ready(asdict(self))
 
 
-def summarize(
+def takeoff_metrics(
     robot: RavenModel,
     log: SimLog,
     *,
-    scenario: str,
-    controller: str,
-    diagnostics: dict[str, float] | None = None,
     min_flight: float = 0.02,
     commanded_direction_deg: float | None = None,
-    task_residuals: dict[str, dict[str, float]] | None = None,
-) -> TakeoffSummary:
-    """Compute the take-off summary of a run.
+) -> TakeoffMetrics:
+    """Compute the take-off section of a run's summary.
 
     The take-off instant is :func:`takeoff_instant`: lift-offs followed by a touchdown within
     ``min_flight`` seconds are bounces, not the take-off. ``takeoff_direction_deg`` is the
     achieved direction of the CoM velocity above the horizontal, reported beside the
     commanded one (None for a take-off without a push); ``push_com_travel_m`` is how far the
-    CoM moved from t = 0 to the take-off. ``task_residuals`` (HQP): per task, the share of
-    the ground-contact ticks in which it gave way and its largest acceleration residual.
+    CoM moved from t = 0 to the take-off.
     """
     t = log.t
     t_off_event = takeoff_instant(log, min_flight)
@@ -169,7 +148,6 @@ def summarize(
     e_in = float(np.sum(power[upto] * dt[upto]))
     e_out = 0.5 * mass * speed**2 + mass * GRAVITY * height
     accel = speed / t_off if took_off and t_off > 0 else float("nan")
-    mu = float(log.meta.get("friction", robot.friction_coefficient))
     reason = None
     if not took_off:
         reason = (
@@ -181,9 +159,7 @@ def summarize(
     def at_takeoff(value: Any) -> Any:
         return value if took_off else None
 
-    return TakeoffSummary(
-        scenario=scenario,
-        controller=controller,
+    return TakeoffMetrics(
         took_off=took_off,
         takeoff_time_s=float(t_off) if took_off else None,
         takeoff_velocity_mps=at_takeoff([float(vcom[0]), float(vcom[2])]),
@@ -208,25 +184,9 @@ def summarize(
         joint_limit_excess_run_deg=limit_excess_run,
         min_normal_force_N=min_normal,
         max_friction_ratio=max_ratio,
-        friction_coefficient=mu,
-        slip_events=len(log.events_of("slip")),
-        joint_stop_events=len(log.events_of("limit_engaged")),
         energy_out_J=at_takeoff(float(e_out)),
         energy_in_J=e_in,
         efficiency=at_takeoff(float(e_out / e_in) if e_in > 0 else float("nan")),
         average_acceleration_mps2=at_takeoff(accel),
-        events=[
-            {
-                "time_s": e.time_s,
-                "kind": e.kind,
-                "foot": e.foot,
-                "element": e.element,
-                "rule": e.rule,
-            }
-            for e in log.events
-        ],
-        control_step_us=step_time_stats(log.meta.get("control_step_us", [])),
-        controller_diagnostics=dict(diagnostics or {}),
-        task_residuals=dict(task_residuals or {}),
         no_takeoff_reason=reason,
     )

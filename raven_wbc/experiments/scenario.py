@@ -1,0 +1,136 @@
+"""Scenarios: one TOML schema for every robot and behaviour (``sim/*.toml``).
+
+::
+
+    name = "solo12_jump"
+    description = "..."
+    robot = "solo12"            # or a [robot] table: name = "raven_3d", plus the robot's options
+    behaviour = "jump"          # balance, jump, takeoff, ... (raven_wbc.experiments.behaviour)
+    controller = "hqp_legged"   # default controller definition (controllers/*.toml)
+
+    [jump]                      # the behaviour's options (its section), if it has any
+
+    [[push]]                    # forces on frames the controller does not know about
+    frame = "base_link"         # default: the robot's push frame
+    force_n = [0.0, 60.0, 0.0]  # world frame, N
+    start_s = 0.2
+    duration_s = 0.1
+
+    [contact]
+    friction = 0.8              # optional: the robot's by default
+
+    [sim]                       # integrator settings (raven_wbc.sim.simulator.SimSettings)
+    duration_s = 0.8
+
+The robot's plugin (:mod:`raven_wbc.robots.registry`) reads the ``[robot]`` options and the
+tables it owns (e.g. ``[initial]``); the behaviour reads its section. Every key is checked:
+an unknown one is an error naming the valid ones, before any simulation starts.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from raven_wbc.config import check_keys, read_toml
+from raven_wbc.exceptions import ConfigError, RavenError
+from raven_wbc.experiments.behaviour import Behaviour, behaviour
+from raven_wbc.resources import resolve
+from raven_wbc.robots.registry import RobotSetup, robot_name, robot_plugin
+from raven_wbc.sim.scenario import parse_friction, parse_pushes, parse_settings
+from raven_wbc.sim.simulator import ExternalPush, SimSettings
+
+TOP_KEYS = frozenset(
+    {"name", "description", "robot", "behaviour", "controller", "push", "contact", "sim"}
+)
+"""Top-level keys every scenario may have (robots and behaviours add their tables)."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario.
+
+    Attributes:
+        name, description: as in the file.
+        robot: the robot's name.
+        behaviour: the behaviour's name.
+        controller: default controller definition (name or path).
+        setup: the robot as configured (:class:`~raven_wbc.robots.registry.RobotSetup`).
+        spec: the behaviour's options (its own type; None when it has none).
+        pushes: external forces the controller does not know about.
+        friction: friction coefficient (None: the robot's).
+        settings: integrator settings.
+        source: the file it came from.
+    """
+
+    name: str
+    robot: str
+    behaviour: str
+    setup: RobotSetup
+    spec: Any = None
+    description: str = ""
+    controller: str = "hqp_legged"
+    pushes: tuple[ExternalPush, ...] = ()
+    friction: float | None = None
+    settings: SimSettings = field(default_factory=SimSettings)
+    source: str | None = None
+
+    @property
+    def behaviour_object(self) -> Behaviour:
+        """The :class:`~raven_wbc.experiments.behaviour.Behaviour` the scenario names."""
+        return behaviour(self.behaviour, self.source)
+
+    @classmethod
+    def from_dict(cls, table: Mapping[str, Any], source: str | None = None) -> Scenario:
+        """Validate a parsed scenario table (robot, behaviour, every key and frame)."""
+        if not isinstance(table, Mapping):
+            raise ConfigError(f"a scenario is a table, got {type(table).__name__}", source=source)
+        name = robot_name(table, source)
+        plugin = robot_plugin(name, source)
+        act = table.get("behaviour")
+        if not isinstance(act, str):
+            raise ConfigError(
+                f'a scenario names its behaviour, e.g. behaviour = "balance", got {act!r}',
+                source=source,
+            )
+        chosen = behaviour(act, source)
+        own = {chosen.section} if chosen.section else set()
+        check_keys(table, TOP_KEYS | plugin.sections | own, "top level", source, required=("name",))
+        contact = table.get("contact", {})
+        check_keys(contact, {"friction"} | plugin.contact_keys, "contact", source)
+        sim = table.get("sim", {})
+        settings = parse_settings(sim, source, extra_keys=tuple(plugin.sim_keys))
+        setup = plugin.parse(name, table, source)
+        spec = chosen.parse(table.get(chosen.section, {}) if chosen.section else {}, source)
+        pushes = parse_pushes(table.get("push", []), source, default_frame=setup.default_push_frame)
+        scenario = cls(
+            name=str(table["name"]),
+            robot=name,
+            behaviour=act,
+            setup=setup,
+            spec=spec,
+            description=str(table.get("description", "")),
+            controller=str(table.get("controller", setup.default_controller)),
+            pushes=pushes,
+            friction=parse_friction(contact, source),
+            settings=settings,
+            source=source,
+        )
+        try:  # the robot is built once here: frames, options and behaviour checked now
+            robot = setup.build(scenario.friction)
+            for push in pushes:
+                robot.frame_id(push.frame)
+            chosen.check(robot, spec, source)
+        except ConfigError:
+            raise
+        except RavenError as exc:
+            raise ConfigError(str(exc), source=source) from None
+        return scenario
+
+    @classmethod
+    def load(cls, name_or_path: str | Path) -> Scenario:
+        """Load a shipped scenario by name (``jumping_takeoff``...) or a TOML path."""
+        path = resolve("sim", name_or_path)
+        return cls.from_dict(read_toml(path), source=str(path))

@@ -1,0 +1,136 @@
+"""RAVEN's jumping take-off as a behaviour (``behaviour = "takeoff"``).
+
+Its options are the scenario's ``[takeoff]`` table::
+
+    [takeoff]
+    speed_mps = 2.5                 # commanded take-off speed of the CoM
+    angle_deg = 30.0                # direction above the horizontal
+    push_distance_m = 0.17          # CoM travel over which the push would reach the speed
+    legs = "push"                   # or "hold" (falling and standing take-offs)
+    flight_posture = "stretch_back" # or "hold"
+    stretch_back_deg = [160.0, 120.0]
+
+The reference is :class:`~raven_wbc.robots.raven.takeoff.TakeoffReference`; the summary's
+section is :class:`~raven_wbc.robots.raven.summary.TakeoffMetrics`; the plot is the paper's
+Extended Data Fig. 5 layout (:func:`~raven_wbc.robots.raven.plots.plot_takeoff`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Collection, Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from raven_wbc.config import check_keys, get_number, get_numbers
+from raven_wbc.core.forces import ExternalForceModel
+from raven_wbc.core.model import RobotModel
+from raven_wbc.exceptions import ConfigError
+from raven_wbc.experiments.behaviour import Behaviour
+from raven_wbc.robots.raven.model import RavenModel
+from raven_wbc.robots.raven.summary import TakeoffMetrics, takeoff_metrics
+from raven_wbc.robots.raven.takeoff import TAKEOFF_TASKS, TakeoffReference, TakeoffSpec
+from raven_wbc.sim.log import SimLog
+
+if TYPE_CHECKING:
+    from raven_wbc.experiments.run import RecordingController, Run
+
+MAX_TAKEOFF_SPEED = 100.0
+"""Largest commanded take-off speed accepted (m/s; RAVEN's is 2.5): beyond, a typo."""
+TAKEOFF_KEYS = frozenset(
+    {"speed_mps", "angle_deg", "push_distance_m", "legs", "flight_posture", "stretch_back_deg"}
+)
+"""Keys of the ``[takeoff]`` table."""
+
+
+class Takeoff(Behaviour):
+    """The jumping take-off: push off along a direction, release, fly."""
+
+    name = "takeoff"
+    section = "takeoff"
+
+    def parse(self, table: Mapping[str, Any], source: str | None = None) -> TakeoffSpec:
+        """The ``[takeoff]`` table as a :class:`TakeoffSpec`."""
+        check_keys(table, TAKEOFF_KEYS, "takeoff", source)
+        kwargs: dict[str, Any] = {}
+        if "speed_mps" in table:
+            kwargs["speed"] = get_number(
+                table, "speed_mps", 2.5, "takeoff", source, minimum=0, maximum=MAX_TAKEOFF_SPEED
+            )
+        if "angle_deg" in table:
+            kwargs["angle_deg"] = get_number(table, "angle_deg", 15.0, "takeoff", source)
+        if "push_distance_m" in table:
+            kwargs["push_distance"] = get_number(
+                table, "push_distance_m", 0.15, "takeoff", source, minimum=1e-6
+            )
+        for key in ("legs", "flight_posture"):
+            if key in table:
+                kwargs[key] = str(table[key])
+        if "stretch_back_deg" in table:
+            sb = get_numbers(table, "stretch_back_deg", (), "takeoff", source, length=2)
+            kwargs["stretch_back"] = (math.radians(sb[0]), math.radians(sb[1]))
+        try:
+            return TakeoffSpec(**kwargs)
+        except ConfigError as exc:
+            raise ConfigError(str(exc), source=source) from None
+
+    def check(self, robot: RobotModel, spec: Any, source: str | None = None) -> None:
+        """The take-off needs RAVEN's legs (hip, ankle, passive spring toe)."""
+        if not isinstance(robot, RavenModel):
+            raise ConfigError(
+                f"behaviour 'takeoff' is RAVEN's jumping take-off; robot {robot.name!r} "
+                "cannot perform it (use balance or jump)",
+                source=source,
+            )
+
+    def reference(
+        self,
+        robot: RobotModel,
+        spec: Any,
+        q0: np.ndarray,
+        *,
+        forces: ExternalForceModel,
+        tasks: Collection[str],
+    ) -> TakeoffReference:
+        """The take-off state machine, serving the tasks of :data:`TAKEOFF_TASKS` asked."""
+        assert isinstance(robot, RavenModel)  # checked by check()
+        return TakeoffReference(
+            robot, spec, q0, forces=forces, tasks=sorted(set(tasks) & set(TAKEOFF_TASKS))
+        )
+
+    def directions(self, spec: Any) -> Mapping[str, np.ndarray]:
+        """``takeoff`` (the commanded direction) and ``takeoff_normal`` (cross-track)."""
+        return {"takeoff": spec.direction, "takeoff_normal": spec.normal}
+
+    def metrics(
+        self, robot: RobotModel, log: SimLog, spec: Any, recorder: RecordingController
+    ) -> TakeoffMetrics:
+        """The take-off metrics (commanded direction reported beside the achieved one)."""
+        assert isinstance(robot, RavenModel)
+        return takeoff_metrics(
+            robot, log, commanded_direction_deg=spec.angle_deg if spec.legs == "push" else None
+        )
+
+    def key_instants(self, log: SimLog, metrics: Any) -> dict[str, int]:
+        """Initial, take-off, apex, final (when they exist)."""
+        out = {"initial": 0}
+        if metrics.takeoff_time_s is not None:
+            i_off = int(np.searchsorted(log.t, metrics.takeoff_time_s))
+            out["takeoff"] = min(i_off, len(log) - 1)
+            after = log.com[out["takeoff"] :, 2]
+            if after.size:
+                out["apex"] = out["takeoff"] + int(np.argmax(after))
+        out["final"] = len(log) - 1
+        return out
+
+    def plot(self, run: Run, path: Path) -> Path:
+        """The take-off figure (joint angles, torques, forces, energies)."""
+        from raven_wbc.robots.raven.plots import plot_takeoff
+
+        return plot_takeoff(run, path.with_name("takeoff.png"))
+
+
+TAKEOFF = Takeoff()
+"""The ``takeoff`` behaviour (registered under the ``raven_wbc.behaviours`` entry points)."""

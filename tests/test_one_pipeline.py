@@ -1,0 +1,70 @@
+"""Every shipped scenario runs through the one pipeline and gives the results it gave before.
+
+``tests/data/summaries_before_one_pipeline.json`` holds the summaries of every shipped
+scenario with its own controller, recorded with the two pipelines (take-off and legged) the
+single :func:`raven_wbc.experiments.run.run` replaced. Each recorded value must come back
+unchanged, from the new summary's behaviour section or its generic part: floats to 1e-9
+relative, and events that happen at the same instant in any order. (Two processes running
+the *same* code differ by about 1e-11 in the 3D take-offs -- memory alignment changes the
+order of floating-point sums in the vectorized kernels, and the symmetric 3D runs amplify it
+-- so bit identity across processes is not a property the old code had either.)
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from raven_wbc.experiments.run import run
+from raven_wbc.resources import shipped_names
+
+BEFORE = json.loads(
+    (Path(__file__).parent / "data" / "summaries_before_one_pipeline.json").read_text()
+)
+TIMING = {"control_step_us"}  # wall-clock figures differ from run to run
+
+
+def same(a: object, b: object) -> bool:
+    """``a`` (now) equals ``b`` (before), floats to 1e-9 relative or absolute, recursively.
+
+    A dict now may carry more keys than before (events gained fields); every key it had
+    must come back equal.
+    """
+    if isinstance(a, float) or isinstance(b, float):
+        if a is None or b is None:
+            return a is b
+        return math.isclose(float(a), float(b), rel_tol=1e-9, abs_tol=1e-9)  # type: ignore
+    if isinstance(a, dict) and isinstance(b, dict):
+        return all(k in a and same(a[k], b[k]) for k in b)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b, strict=True))
+    return a == b
+
+
+def events_in_order(events: list[dict]) -> list[dict]:
+    """Events sorted by time (to 1e-9 s), then kind, foot and element."""
+    return sorted(events, key=lambda e: (round(e["time_s"], 9), e["kind"], e["foot"], e["element"]))
+
+
+def test_every_shipped_scenario_was_recorded():
+    assert sorted(BEFORE) == sorted(shipped_names("sim"))
+
+
+@pytest.mark.parametrize("name", sorted(BEFORE))
+def test_scenario_gives_the_same_summary_as_before(name):
+    summary = run(name).summary.to_dict()
+    metrics = summary["metrics"]
+    # A take-off's own figures (limits up to the take-off) are in its section; the legged
+    # behaviours' limits over the whole run are the generic ones.
+    first, second = (metrics, summary) if summary["behaviour"] == "takeoff" else (summary, metrics)
+    for key, before in BEFORE[name].items():
+        if key in TIMING:
+            continue
+        assert key in first or key in second, f"{name}: {key} is no longer reported"
+        now = first[key] if key in first else second[key]
+        if key == "events":
+            now, before = events_in_order(now), events_in_order(before)
+        assert same(now, before), f"{name}: {key} = {now!r}, was {before!r}"
