@@ -222,6 +222,26 @@ def test_a_sole_dropped_flat_touches_down_on_all_corners(box):
     np.testing.assert_allclose(log.foot_forces()[0][-1], WEIGHT, rtol=1e-3)
 
 
+def test_a_sole_thrown_up_takes_off_and_lands_flat(box):
+    """Moving up at 0.5 m/s from FLAT: every corner would pull, all four lift off (the
+    take-off is the last one's release), and the box lands flat on all four again."""
+    v0 = np.zeros(box.nv)
+    v0[2] = 0.5
+    log = Simulator(box, SimSettings(duration=0.3)).run(
+        box.q0, v0, initial_contact(box, box.q0, "FLAT")
+    )
+    lifts = log.events_of("liftoff")
+    assert sorted(e.element for e in lifts) == [f"point{k}" for k in range(4)]
+    assert lifts[-1].phase_after == "FLIGHT"
+    takeoffs = log.events_of("takeoff")
+    assert len(takeoffs) == 1 and takeoffs[0].time_s == max(e.time_s for e in lifts)
+    downs = log.events_of("touchdown")
+    flight = 2 * 0.5 / G  # s, up and down again
+    assert sorted(e.element for e in downs) == [f"point{k}" for k in range(4)]
+    assert downs[0].time_s == pytest.approx(flight, abs=2e-3)
+    assert log.phases()[-1] == "FLAT"
+
+
 # ------------------------------------------------------------------------- talos_legs
 @pytest.fixture(scope="module")
 def talos():

@@ -329,7 +329,7 @@ def build_task(
             if not directions:
                 raise ConfigError(
                     f"task {name!r} asks for the named direction {direction!r}, which only a "
-                    "take-off reference provides (RAVEN scenarios); give a vector [x, y, z] "
+                    "take-off behaviour provides; give a vector [x, y, z] "
                     "or axes instead"
                 )
             if direction not in directions:

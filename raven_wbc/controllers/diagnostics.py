@@ -10,11 +10,14 @@ record also reads like a mapping of its measured fields: ``info["levels"]``,
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
+import math
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
+
+from raven_wbc.core.contact import ContactConstraints, ContactState, foot_force_summary
 
 
 @dataclass
@@ -37,12 +40,19 @@ class StepDiagnostics:
         eom_residual, contact_residual, max_violation, active: the unreduced problem's
             residuals and active rows (HQP with ``verify=True``).
         consistency_gap: the part of the required generalized force the motors cannot
-            produce (cascade, N or N m).
+            produce (N or N m; cascade, and HQP with ``verify=True`` from its qddot and tau:
+            :func:`~raven_wbc.controllers.nullspace.consistency_gap`).
         qddot_desired: the cascade's accelerations (nv,).
-        qddot_realized, acceleration_gap, normal_forces, friction_ratio: what the cascade's
-            torques really do (its ``diagnostics=True``).
-        torque_excess: largest excess of the command over the envelope (N m, cascade).
+        qddot_realized, acceleration_gap: what the cascade's torques really do (its
+            ``diagnostics=True``).
+        normal_forces, friction_ratio, point_normal_forces: the contact forces of the
+            command (:func:`contact_force_figures`): those the cascade's torques produce
+            (``diagnostics=True``), those the HQP plans (``verify=True``).
+        torque_excess: largest excess of the command over the controller's envelope (N m;
+            cascade, and HQP with ``verify=True``).
         dynamics_error: why the cascade's diagnostic dynamics failed, if it did.
+        reference_phase: the reference's phase after the step (``PUSH``...; None for a
+            reference without phases and for a joint hold).
         extra: anything else a caller attached (:meth:`update` with unknown keys).
     """
 
@@ -67,8 +77,10 @@ class StepDiagnostics:
     acceleration_gap: float | None = None
     normal_forces: list[float] | None = None
     friction_ratio: float | None = None
+    point_normal_forces: list[float] | None = None
     torque_excess: float | None = None
     dynamics_error: str | None = None
+    reference_phase: str | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
@@ -114,3 +126,28 @@ class StepDiagnostics:
     def keys(self) -> list[str]:
         """The measured fields and the extra keys."""
         return list(self)
+
+
+def contact_force_figures(
+    constraints: ContactConstraints,
+    forces: np.ndarray,
+    feet: Iterable[int],
+    state: ContactState | None = None,
+    mu: float = 0.0,
+) -> tuple[list[float], float, list[float]]:
+    """The figures of contact row forces that diagnostics report.
+
+    Returns:
+        (normal force of each foot in ``feet``, 0 without contact; the largest friction
+        ratio |f_t| / f_n of those feet, inf for a tangential force without normal force;
+        the normal force of each contact point, the z rows that must push), in N. A sliding
+        foot (``state`` given) has |f_t| = mu f_n (:func:`foot_force_summary`).
+    """
+    normals = [foot_force_summary(constraints, forces, i, state, mu) for i in feet]
+    ratio = max(
+        ((ft / fn if fn > 1e-9 else (math.inf if ft > 1e-9 else 0.0)) for fn, ft in normals),
+        default=0.0,
+    )
+    kinds = constraints.kinds
+    points = [float(forces[j]) for j in constraints.normal_rows if kinds[j].axis == "z"]
+    return [fn for fn, _ in normals], ratio, points

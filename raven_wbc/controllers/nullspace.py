@@ -38,9 +38,9 @@ import eigenpy
 import numpy as np
 
 from raven_wbc.controllers.base import ControlCommand, RobotState
-from raven_wbc.controllers.diagnostics import StepDiagnostics
+from raven_wbc.controllers.diagnostics import StepDiagnostics, contact_force_figures
 from raven_wbc.core.actuators import ActuatorModel
-from raven_wbc.core.contact import contact_constraints, foot_force_summary
+from raven_wbc.core.contact import contact_constraints
 from raven_wbc.core.dynamics import DynamicsError, compute_terms, constrained_dynamics
 from raven_wbc.core.forces import ExternalForceModel, check_force_model
 from raven_wbc.core.model import RobotModel
@@ -95,6 +95,39 @@ def cascade_accelerations(
     return qddot, history
 
 
+def free_motion_rows(contact_jacobian: np.ndarray, nv: int) -> np.ndarray:
+    """S_u Q^T of eq. 21: orthonormal rows spanning the motions the contact leaves free.
+
+    With J_c^T = Q [R; 0] (QR), the rows of Q^T beyond the rank of J_c; from the SVD when
+    the contact rows are dependent. No contact row: the identity (nv, nv).
+    """
+    m = contact_jacobian.shape[0]
+    if not m:
+        return np.eye(nv)
+    q_mat, r_mat = np.linalg.qr(contact_jacobian.T, mode="complete")
+    rank = int(np.sum(np.abs(np.diag(r_mat[:m, :m])) > 1e-10))
+    if rank == m:
+        return q_mat[:, m:].T  # rows of Q^T spanning the unconstrained space (paper)
+    # Dependent rows: an unpivoted QR's trailing columns need not span null(J_c); take it
+    # from the SVD. tau is unchanged by the choice of orthonormal basis.
+    _, sv, vt = np.linalg.svd(contact_jacobian)
+    rank = int(np.sum(sv > 1e-10 * max(1.0, float(sv[0]))))
+    return vt[rank:]
+
+
+def consistency_gap(
+    contact_jacobian: np.ndarray, selection: np.ndarray, tau: np.ndarray, required: np.ndarray
+) -> float:
+    """|| S_u Q^T (S^T tau - required) ||: the dynamic-consistency gap of any command.
+
+    ``required`` = M qddot + h - f_ext for the command's accelerations: the part of the
+    generalized force they need that the torques ``tau`` do not produce where the contact
+    cannot help (N or N m). What :func:`constrained_torques` reports for the cascade.
+    """
+    s_u = free_motion_rows(contact_jacobian, selection.shape[1])
+    return float(np.linalg.norm(s_u @ (selection.T @ tau - required)))
+
+
 def constrained_torques(
     mass: np.ndarray,
     bias: np.ndarray,
@@ -110,21 +143,8 @@ def constrained_torques(
         (tau, gap) where gap = || S_u Q^T (S^T tau - (M qddot_d + h - f_ext)) ||, the part of
         the required generalized force the motors cannot produce (N or N m).
     """
-    m = contact_jacobian.shape[0]
     required = mass @ qddot_d + bias - external
-    if m:
-        q_mat, r_mat = np.linalg.qr(contact_jacobian.T, mode="complete")
-        rank = int(np.sum(np.abs(np.diag(r_mat[:m, :m])) > 1e-10))
-        if rank == m:
-            s_u = q_mat[:, m:].T  # rows of Q^T spanning the unconstrained space (paper)
-        else:
-            # Dependent rows: an unpivoted QR's trailing columns need not span null(J_c);
-            # take it from the SVD. tau is unchanged by the choice of orthonormal basis.
-            _, sv, vt = np.linalg.svd(contact_jacobian)
-            rank = int(np.sum(sv > 1e-10 * max(1.0, float(sv[0]))))
-            s_u = vt[rank:]
-    else:
-        s_u = np.eye(mass.shape[0])
+    s_u = free_motion_rows(contact_jacobian, mass.shape[0])
     a_mat = s_u @ selection.T
     tau = damped_pinv(a_mat, damping) @ (s_u @ required)
     gap = float(np.linalg.norm(a_mat @ tau - s_u @ required))
@@ -226,6 +246,7 @@ class NullSpaceController:
             qddot_desired=qddot_d,
             task_errors={eq.name: eq.error.copy() for eq in equations},
             torque_excess=float(self.actuator.excess(tau, v).max(initial=0.0)),
+            reference_phase=self.reference.phase,
         )
         if not self.diagnostics:
             return ControlCommand(tau, qddot_d, None, info)
@@ -236,10 +257,8 @@ class NullSpaceController:
             )
             info.qddot_realized = real.acceleration
             info.acceleration_gap = float(np.linalg.norm(real.acceleration - qddot_d))
-            normals = [foot_force_summary(cons, real.forces, i) for i in range(len(robot.feet))]
-            info.normal_forces = [n for n, _ in normals]
-            info.friction_ratio = max(
-                (ft / fn if fn > 1e-9 else (np.inf if ft > 1e-9 else 0.0)) for fn, ft in normals
+            info.normal_forces, info.friction_ratio, info.point_normal_forces = (
+                contact_force_figures(cons, real.forces, range(len(robot.feet)))
             )
         except DynamicsError as exc:
             info.dynamics_error = str(exc)
@@ -264,5 +283,9 @@ class NullSpaceController:
             tau,
             None,
             None,
-            StepDiagnostics(step_us=(time.perf_counter() - tic) * 1e6, phase="flight"),
+            StepDiagnostics(
+                step_us=(time.perf_counter() - tic) * 1e6,
+                phase="flight",
+                reference_phase=self.reference.phase,
+            ),
         )

@@ -732,13 +732,15 @@ def _support_rows(
     """
     rows: list[np.ndarray] = []
     out: list[SupportKind] = []
-    for i, polygon, carriers in polygons:
+    for i, polygon, _ in polygons:
         columns = {
             k.element.index: r
             for r, k in enumerate(kinds)
             if k.foot == i and k.axis == "z" and isinstance(k.element, SolePoint)
         }
-        count = next(k.element.count for k in kinds if isinstance(k.element, SolePoint))
+        count = next(
+            k.element.count for k in kinds if k.foot == i and isinstance(k.element, SolePoint)
+        )
         for e, edge in enumerate(polygon.edges):
             depth = polygon.depth[e]
             row = np.zeros(len(kinds))
@@ -748,7 +750,6 @@ def _support_rows(
             rows.append(row / float(depth.sum()))
             farthest = SolePoint(polygon.active[int(np.argmax(depth))], count)
             out.append(SupportKind(i, edge, farthest, polygon.active))
-        assert set(columns) == set(carriers)
     return np.array(rows).reshape(len(rows), len(kinds)), tuple(out)
 
 

@@ -96,7 +96,7 @@ def check_force_model(forces: ExternalForceModel | None, nv: int) -> ExternalFor
     """``forces`` if it is an :class:`ExternalForceModel` for ``nv`` velocities (or None).
 
     Raises:
-        ModelError: anything else (a throttle number, another robot's model).
+        ModelError: anything else (a number, another robot's model).
     """
     if forces is None:
         return None

@@ -4,7 +4,7 @@
 
     name = "solo12_jump"
     description = "..."
-    robot = "solo12"            # or a [robot] table: name = "raven_3d", plus the robot's options
+    robot = "solo12"            # or a [robot] table: name = "...", plus the robot's options
     behaviour = "jump"          # balance, jump, takeoff, ... (raven_wbc.experiments.behaviour)
     controller = "hqp_legged"   # default controller definition (controllers/*.toml)
 

@@ -193,7 +193,7 @@ class SimLog:
         return total[:, :, 2], np.hypot(total[:, :, 0], total[:, :, 1])
 
     def point_force(self, name: str) -> np.ndarray:
-        """The world force (N, 3) of one named point force (e.g. a propeller's), N.
+        """The world force (N, 3) of one named point force (e.g. a thruster's), N.
 
         Raises:
             UnknownNameError: the force model logged no point force of that name.

@@ -9,6 +9,9 @@ Each integration step of length ``dt``:
 3. constrained dynamics with the active contact elements; an element whose reaction would
    pull (negative normal force or stop torque) is released and the event time interpolated
    between this step and the last (the *take-off instant* is the release of the last point);
+   a sole of three or more points releases, one by one, the corners its load would tip it
+   away from (its centre of pressure leaving the polygon of its active points,
+   :mod:`raven_wbc.core.contact`);
 4. ``v+ = v + dt qddot``, ``q+ = integrate(q, dt v+)``;
 5. activation: a point that crossed the ground moving down (touchdown) or a toe that crossed
    its stop moving up engages, with the plastic impact map applied to v+.

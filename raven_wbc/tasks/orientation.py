@@ -26,11 +26,12 @@ class OrientationTask(Task):
         \\ddot{rpy} = E^{-1} (J_\\omega \\ddot q + \\dot J_\\omega v - \\dot E \\dot{rpy}),
 
     away from the gimbal lock at pitch = +-90 deg. Pitch here is Pinocchio's (about +y, nose
-    *down* positive for RAVEN); :class:`~raven_wbc.tasks.pitch.PitchTask` is the paper's.
+    *down* positive for a base whose x points forward); :class:`~raven_wbc.tasks.pitch.PitchTask`
+    is nose-up positive.
 
     Args:
         name: task name.
-        frame: frame name (``base`` for RAVEN's body, ``root_joint`` for most free flyers).
+        frame: frame name (``robot.base_frame`` for the base; ``@base`` in a definition).
         angles: subset of ``("roll", "pitch", "yaw")``.
         kp, kd: PD gains.
     """

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from raven_wbc.controllers.base import ControlCommand, RobotState
-from raven_wbc.controllers.diagnostics import StepDiagnostics
+from raven_wbc.controllers.diagnostics import StepDiagnostics, contact_force_figures
 from raven_wbc.controllers.hqp.limits import HardLimit, Limits, build_limits
 from raven_wbc.controllers.hqp.problem import ProblemWorkspace, WholeBodyProblem, check_problem
 from raven_wbc.controllers.hqp.solve import BACKENDS, POLICIES, HierarchySolver, LevelResult
@@ -19,6 +19,7 @@ from raven_wbc.controllers.hqp.verification import (
     physical_violation,
     verify_solution,
 )
+from raven_wbc.controllers.nullspace import consistency_gap
 from raven_wbc.core.actuators import ActuatorModel
 from raven_wbc.core.contact import contact_constraints
 from raven_wbc.core.dynamics import DynamicsTerms, compute_terms
@@ -68,7 +69,9 @@ class HQPController:
         extra_limits: further hard limits (:class:`~raven_wbc.controllers.hqp.HardLimit`
             subclasses), after the built-in ones.
         verify: re-check every solution against the unreduced problem (equation of motion,
-            contact rows, hard rows in physical units) and report the residuals in ``info``.
+            contact rows, hard rows in physical units) and report the residuals in ``info``,
+            with what the solution commands: its dynamic-consistency gap, planned contact
+            forces and torque excess (the figures the cascade reports).
             Off, only the cheap invariants run (finite data, l <= u, solver status, the
             scaled hard rows at the solution).
     """
@@ -240,9 +243,11 @@ class HQPController:
             diagnostics.update(
                 verify_solution(problem, x, self.check_tolerance, relaxed=relaxed)._asdict()
             )
+            self._commanded(diagnostics, problem, x, state)
         if relaxed:  # physical units, not scaled rows
             diagnostics.hard_violation = physical_violation(problem, x)
         diagnostics.task_errors = {eq.name: eq.error for eq in problem.equations}
+        diagnostics.reference_phase = self.reference.phase
         diagnostics.timing_us = {
             "model": (t_model - tic) * 1e6,
             "reference": (t_reference - t_model) * 1e6,
@@ -254,6 +259,25 @@ class HQPController:
         return ControlCommand(
             x[nv : nv + na], x[:nv], x[nv + na : nv + na + problem.constraints.size], diagnostics
         )
+
+    def _commanded(
+        self,
+        diagnostics: StepDiagnostics,
+        problem: WholeBodyProblem,
+        x: np.ndarray,
+        state: RobotState,
+    ) -> None:
+        """What the solution commands (``verify=True``): the cascade's figures, from x."""
+        nv, na, cons = self.nv, self.na, problem.constraints
+        qddot, tau, f = x[:nv], x[nv : nv + na], x[nv + na : nv + na + cons.size]
+        required = problem.mass_matrix @ qddot - problem.eom_rhs  # M qddot + h - f_ext
+        diagnostics.consistency_gap = consistency_gap(
+            cons.jacobian, self.robot.selection, tau, required
+        )
+        diagnostics.normal_forces, diagnostics.friction_ratio, diagnostics.point_normal_forces = (
+            contact_force_figures(cons, f, range(len(self.robot.feet)), state.contact, self.mu)
+        )
+        diagnostics.torque_excess = float(self.actuator.excess(tau, state.v).max(initial=0.0))
 
     # ------------------------------------------------------------------ assembly
     def assemble(

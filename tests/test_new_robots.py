@@ -1,0 +1,115 @@
+"""Your own robot, first try: robots the project never tuned for, run through the one pipeline.
+
+The shipped ``hqp_legged`` definition runs unchanged (its frames are symbolic: ``@base``) on
+example-robot-data's bolt, anymal and go1 from a standing start: one second of balance, no
+fall, no limit crossed. The starting-pose helper is what makes bolt stand (its reference pose
+has the CoM 19 mm off the line of its two point feet), and an unbalanced start is refused with
+the CoM's offset; placeholder limits are refused unless real ones are given; a URDF file with
+its feet named in the scenario runs the same way.
+"""
+
+from __future__ import annotations
+
+import example_robot_data
+import numpy as np
+import pinocchio as pin
+import pytest
+from example_robot_data.robots_loader import BoltLoader
+
+from raven_wbc.exceptions import ConfigError, ModelError, StateError
+from raven_wbc.experiments.run import run
+from raven_wbc.experiments.scenario import Scenario
+from raven_wbc.robots.erd import load_robot
+from raven_wbc.robots.legged import legged_robot
+from raven_wbc.robots.stance import standing_configuration, support_margin
+
+
+def standing(robot: str, **extra: object) -> Scenario:
+    table = {
+        "name": f"{robot}_first_try",
+        "robot": robot,
+        "behaviour": "balance",
+        "controller": "hqp_legged",
+        "initial": {"pose": "standing"},
+        "sim": {"duration_s": 1.0},
+        **extra,
+    }
+    return Scenario.from_dict(table)
+
+
+@pytest.mark.parametrize("robot", ["bolt", "anymal", "go1"])
+def test_the_shipped_legged_definition_stands_any_robot(robot: str) -> None:
+    result = run(standing(robot), verify=True)
+    s = result.summary
+    assert not s.fell, s.fall_reason
+    assert s.duration_s == pytest.approx(1.0)
+    assert s.metrics.max_com_deviation_m < 1e-6  # it holds its CoM
+    assert s.metrics.takeoff_time_s is None  # no foot left the ground
+    assert s.torque_limit_excess_Nm == 0.0 and s.relaxed_ticks == 0 and s.slip_events == 0
+    assert s.min_normal_force_N > 0.0
+    assert s.controller_diagnostics["max_eom_residual"] < 1e-6  # verified HQP solutions
+
+
+def test_bolt_reference_pose_cannot_stand_and_the_helper_fixes_it() -> None:
+    bolt = load_robot("bolt", visuals=False)
+    margin = support_margin(bolt, bolt.q0)
+    assert margin == pytest.approx(-0.019, abs=1e-3)  # the CoM is off its feet's line
+    with pytest.raises(StateError, match=r"19\.\d mm outside the support polygon"):
+        run(standing("bolt", initial={"pose": "reference"}))
+    q = standing_configuration(bolt)
+    assert support_margin(bolt, q) > -1e-9
+    data = bolt.model.createData()
+    pin.framesForwardKinematics(bolt.model, data, q)
+    for foot in bolt.feet:
+        for _, fid in foot.points:
+            assert abs(data.oMf[fid].translation[2]) < 1e-9  # feet on the ground
+
+
+def test_placeholder_limits_are_refused_unless_given() -> None:
+    model = example_robot_data.load("bolt").model
+    feet = {"FL": ["FL_FOOT"], "FR": ["FR_FOOT"]}
+    with pytest.raises(ModelError, match="placeholder") as err:
+        legged_robot(model, feet, name="bolt")
+    assert "torque_limit" in str(err.value)
+    robot = legged_robot(model, feet, name="bolt", torque_limit=2.7, speed_limit=30.0)
+    np.testing.assert_array_equal(robot.torque_limit, 2.7)
+
+
+def test_a_urdf_robot_runs_from_its_scenario(tmp_path) -> None:
+    """A scenario file naming a URDF and its feet, next to it."""
+    urdf = tmp_path / "bolt.urdf"
+    urdf.write_text(open(BoltLoader().df_path).read())
+    scenario = tmp_path / "my_robot.toml"
+    scenario.write_text(
+        'name = "my_robot"\nbehaviour = "balance"\n\n[robot]\nname = "urdf"\n'
+        'urdf = "bolt.urdf"\nfeet = { FL = ["FL_FOOT"], FR = ["FR_FOOT"] }\n'
+        'base_frame = "base_link"\ntorque_limit_nm = 2.7\nspeed_limit_radps = 30.0\n\n'
+        '[initial]\npose = "standing"\n\n[sim]\nduration_s = 0.3\n'
+    )
+    result = run(scenario)
+    assert result.robot.name == "bolt" and not result.summary.fell
+    assert result.summary.metrics.max_com_deviation_m < 1e-6
+    # the same file without the limits: the URDF's are placeholders
+    scenario.write_text(scenario.read_text().replace("torque_limit_nm = 2.7\n", ""))
+    with pytest.raises(ConfigError, match="placeholder"):
+        Scenario.load(scenario)
+
+
+def test_a_robot_without_torques_collapses_and_the_verdict_says_so() -> None:
+    """solo12 with its motors off folds onto its belly: the summary's verdict is a fall."""
+    from raven_wbc.core.contact import initial_contact
+    from raven_wbc.experiments.summary import base_heights, base_tilts, fall_verdict
+    from raven_wbc.sim.simulator import SimSettings, Simulator
+
+    robot = load_robot("solo12", visuals=False)
+    contact = initial_contact(robot, robot.q0, "TIP")
+    log = Simulator(robot, SimSettings(duration=1.0)).run(
+        robot.q0, np.zeros(robot.nv), contact
+    )
+    heights = base_heights(robot, log.q)
+    reason = fall_verdict(robot, log, heights, base_tilts(robot, log.q))
+    assert reason is not None and ("below the ground" in reason or "standing height" in reason)
+    assert heights[-1] < 0.5 * heights[0]
+    # and the standing robot's own verdict is no fall
+    held = run(standing("solo12"))
+    assert held.summary.fell is False and held.summary.fall_reason is None
