@@ -326,6 +326,36 @@ def test_talos_soles_rows_in_double_and_single_stance(talos):
     assert {k.foot for k in one.kinds} == {0}
 
 
+def test_talos_single_stance_sole_carries_a_moment_about_its_heel_toe_line(talos):
+    """Statics on one foot: a load of 300 N with a 9 N m moment about the sole's heel-toe
+    axis (CoP 3 cm to the side) is a ground reaction of the four-corner sole, every corner
+    pushing; the same foot as a heel-toe line has no reaction to that moment at all."""
+    wrapper, soles = talos
+    line_feet = {
+        s: [ContactPoint(f"{s}_sole_link", (x, 0.0, 0.0)) for x in (-HALF_LENGTH, HALF_LENGTH)]
+        for s in ("left", "right")
+    }
+    lines = legged_robot(
+        wrapper.model, line_feet, name="talos_lines", q0=soles.q0, base_frame="base_link"
+    )
+    wrench = np.array([0.0, 0.0, 300.0, 9.0, 0.0, 0.0])  # at the left sole frame, its axes
+    for robot, holds in ((soles, True), (lines, False)):
+        q = robot.q0
+        flat = initial_contact(robot, q, "FLAT")
+        single = flat.with_feet([flat.feet[0], FootContact()])
+        data, _, cons = rows_at(robot, q, single)
+        sole = robot.model.getFrameId("left_sole_link")
+        frame_jac = pin.getFrameJacobian(robot.model, data, sole, pin.LOCAL)
+        generalized = frame_jac.T @ wrench
+        forces, *_ = np.linalg.lstsq(cons.jacobian.T, generalized, rcond=None)
+        residual = np.linalg.norm(cons.jacobian.T @ forces - generalized)
+        if holds:
+            assert residual < 1e-9 * np.linalg.norm(generalized)
+            assert (cons.support @ forces > 0.0).all()  # inside the sole: every corner pushes
+        else:
+            assert residual > 0.5 * 9.0  # the moment about the line has no reaction
+
+
 def test_hqp_stands_talos_on_four_corner_soles(talos):
     from raven_wbc.controllers.definition import ControllerDefinition, build_controller
     from raven_wbc.controllers.hqp.limits import SupportPolygon

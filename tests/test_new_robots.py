@@ -113,3 +113,17 @@ def test_a_robot_without_torques_collapses_and_the_verdict_says_so() -> None:
     # and the standing robot's own verdict is no fall
     held = run(standing("solo12"))
     assert held.summary.fell is False and held.summary.fall_reason is None
+
+
+def test_a_python_model_scenario_is_checked_like_a_file() -> None:
+    bolt = load_robot("bolt", visuals=False)
+    with pytest.raises(ConfigError, match="dance.*balance"):
+        Scenario.of(bolt, "dance")
+    with pytest.raises(ConfigError, match="RobotModel"):
+        Scenario.of("bolt", "balance")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="initial pose"):
+        Scenario.of(bolt, "balance", pose="crouch")
+    with pytest.raises(ConfigError, match="speed_mps"):
+        Scenario.of(bolt, "jump", options={"speed_mps": -1.0})
+    sc = Scenario.of(bolt, "jump", options={"speed_mps": 0.3}, duration_s=0.5)
+    assert sc.spec.speed == 0.3 and sc.settings.duration == 0.5 and sc.robot == "bolt"

@@ -34,6 +34,15 @@ def test_the_five_line_api_runs(tmp_path):
     assert namespace["result"].summary.metrics.took_off
 
 
+def test_your_own_robot_in_python_runs():
+    code = next(b for b in python_blocks() if "legged_robot(model" in b)
+    namespace: dict = {}
+    exec(compile(code, "README", "exec"), namespace)  # noqa: S102
+    result = namespace["result"]
+    assert result.robot.name == "bolt" and result.summary.fell is False
+    assert result.summary.duration_s == pytest.approx(1.0)
+
+
 def test_a_new_behaviour_plugs_in(monkeypatch):
     code = next(b for b in python_blocks() if "class Squat(Behaviour)" in b)
     namespace: dict = {}

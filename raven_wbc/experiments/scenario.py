@@ -29,16 +29,18 @@ an unknown one is an error naming the valid ones, before any simulation starts.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from raven_wbc.config import check_keys, read_toml
+from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import ConfigError, RavenError
 from raven_wbc.experiments.behaviour import Behaviour, behaviour
+from raven_wbc.experiments.behaviour import behaviour as behaviour_named
 from raven_wbc.resources import resolve
-from raven_wbc.robots.registry import RobotSetup, robot_name, robot_plugin
+from raven_wbc.robots.registry import ModelSetup, RobotSetup, robot_name, robot_plugin
 from raven_wbc.sim.scenario import parse_friction, parse_pushes, parse_settings
 from raven_wbc.sim.simulator import ExternalPush, SimSettings
 
@@ -127,6 +129,62 @@ class Scenario:
             raise
         except RavenError as exc:
             raise ConfigError(str(exc), source=source) from None
+        return scenario
+
+    @classmethod
+    def of(
+        cls,
+        robot: RobotModel,
+        behaviour: str = "balance",
+        *,
+        name: str | None = None,
+        options: Mapping[str, Any] | None = None,
+        controller: str = "hqp_legged",
+        pose: str = "standing",
+        duration_s: float = 1.0,
+        pushes: Sequence[ExternalPush] = (),
+        friction: float | None = None,
+        settings: SimSettings | None = None,
+    ) -> Scenario:
+        """A scenario of a robot model built in Python, validated like a file's.
+
+        Args:
+            robot: the model (e.g. from :func:`~raven_wbc.robots.legged.legged_robot`).
+            behaviour: what it should do (``balance``, ``jump``, ...).
+            name: the scenario's name (default ``<robot>_<behaviour>``).
+            options: the behaviour's options, as its table would give them.
+            controller: the controller definition.
+            pose: ``"standing"`` (feet down, CoM over them) or ``"reference"`` (its q0).
+            duration_s: simulated time (s), unless ``settings`` are given.
+            pushes: forces the controller does not know about.
+            friction: friction coefficient (None: the robot's).
+            settings: integrator settings (default: ``SimSettings(duration=duration_s)``).
+
+        Raises:
+            ConfigError: an unknown behaviour or option, a push frame the robot lacks.
+        """
+        setup = ModelSetup(robot, pose=pose, default_controller=controller)
+        act = behaviour_named(behaviour)
+        spec = act.parse(dict(options or {}), None)
+        scenario = cls(
+            name=name or f"{robot.name}_{behaviour}",
+            robot=robot.name,
+            behaviour=behaviour,
+            setup=setup,
+            spec=spec,
+            controller=controller,
+            pushes=tuple(pushes),
+            friction=friction,
+            settings=settings or SimSettings(duration=duration_s),
+        )
+        try:
+            for push in scenario.pushes:
+                robot.frame_id(push.frame)
+            act.check(robot, spec)
+        except ConfigError:
+            raise
+        except RavenError as exc:
+            raise ConfigError(str(exc)) from None
         return scenario
 
     @classmethod

@@ -61,6 +61,56 @@ class RobotSetup:
         return None
 
 
+class ModelSetup(RobotSetup):
+    """A robot model built in Python (e.g. by :func:`~raven_wbc.robots.legged.legged_robot`).
+
+    Args:
+        robot: the model.
+        pose: ``"reference"`` (its ``q0``) or ``"standing"`` (moved to stand,
+            :func:`~raven_wbc.robots.stance.standing_configuration`).
+        forces: its external forces (default the robot's own).
+        default_controller: the definition used when the scenario names none.
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        *,
+        pose: str = "reference",
+        forces: ExternalForceModel | None = None,
+        default_controller: str = "hqp_legged",
+    ) -> None:
+        from raven_wbc.robots.erd import POSES
+
+        if not isinstance(robot, RobotModel):
+            raise ConfigError(f"a robot model is a RobotModel, got {type(robot).__name__}")
+        if pose not in POSES:
+            raise ConfigError(str(UnknownNameError("initial pose", str(pose), POSES)))
+        self.robot = robot
+        self.name = robot.name
+        self.pose = pose
+        self._forces = forces
+        self.default_controller = default_controller
+        self.default_push_frame = robot.base_frame
+
+    def build(self, friction: float | None) -> RobotModel:
+        """The model itself (``friction`` applies to the simulator and the controllers)."""
+        return self.robot
+
+    def initial_state(self, robot: RobotModel) -> tuple[np.ndarray, np.ndarray, ContactState]:
+        """Its configuration (standing if asked), at rest, every foot point down."""
+        from raven_wbc.robots.erd import legged_initial_state
+
+        return legged_initial_state(robot, self.pose)
+
+    def forces(self, robot: RobotModel) -> ExternalForceModel:
+        """The forces it was given, else the robot's own."""
+        return self._forces if self._forces is not None else robot.forces
+
+    def __repr__(self) -> str:
+        return f"ModelSetup({self.robot!r}, pose={self.pose!r})"
+
+
 class RobotPlugin:
     """A kind of robot a scenario can name.
 
