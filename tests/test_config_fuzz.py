@@ -12,8 +12,8 @@ import pytest
 from raven_wbc.config import read_toml
 from raven_wbc.controllers.definition import ControllerDefinition
 from raven_wbc.exceptions import RavenError
-from raven_wbc.experiments.scenario import Scenario as LeggedScenario
 from raven_wbc.experiments.scenario import Scenario
+from raven_wbc.experiments.scenario import Scenario as LeggedScenario
 
 ROOT = Path(__file__).resolve().parents[1]
 WRONG = ("x", ["x"], True, {"k": 1}, -1e300, [1.0, "x"])

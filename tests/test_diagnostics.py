@@ -9,8 +9,8 @@ from raven_wbc.controllers import StepDiagnostics
 from raven_wbc.controllers.base import RobotState
 from raven_wbc.controllers.definition import ControllerDefinition
 from raven_wbc.experiments.run import build as make_controller
-from raven_wbc.robots.raven.model import load_raven
 from raven_wbc.experiments.scenario import Scenario
+from raven_wbc.robots.raven.model import load_raven
 
 
 @pytest.fixture(scope="module")

@@ -103,9 +103,7 @@ def test_a_robot_without_torques_collapses_and_the_verdict_says_so() -> None:
 
     robot = load_robot("solo12", visuals=False)
     contact = initial_contact(robot, robot.q0, "TIP")
-    log = Simulator(robot, SimSettings(duration=1.0)).run(
-        robot.q0, np.zeros(robot.nv), contact
-    )
+    log = Simulator(robot, SimSettings(duration=1.0)).run(robot.q0, np.zeros(robot.nv), contact)
     heights = base_heights(robot, log.q)
     reason = fall_verdict(robot, log, heights, base_tilts(robot, log.q))
     assert reason is not None and ("below the ground" in reason or "standing height" in reason)

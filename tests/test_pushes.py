@@ -35,9 +35,9 @@ from raven_wbc.exceptions import (
     SimulationError,
     UnknownNameError,
 )
+from raven_wbc.experiments.scenario import Scenario
 from raven_wbc.resources import resolve
 from raven_wbc.robots.raven.model import RavenModel, load_raven
-from raven_wbc.experiments.scenario import Scenario
 from raven_wbc.sim.scenario import parse_pushes
 from raven_wbc.sim.simulator import ExternalPush, SimSettings, Simulator
 

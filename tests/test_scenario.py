@@ -14,8 +14,8 @@ from raven_wbc import ConfigError, Phase, RavenError
 from raven_wbc.core.actuators import ActuatorModel
 from raven_wbc.core.contact import Element
 from raven_wbc.experiments.run import run as run_scenario
-from raven_wbc.resources import shipped_file, shipped_names
 from raven_wbc.experiments.scenario import Scenario
+from raven_wbc.resources import shipped_file, shipped_names
 from raven_wbc.sim import SimSettings
 from raven_wbc.sim.log import SERIES
 

@@ -9,7 +9,6 @@ import pinocchio as pin
 import pytest
 
 from raven_wbc.experiments.run import run as run_scenario
-from raven_wbc.experiments.run import run as run_scenario
 from raven_wbc.resources import shipped_names
 from raven_wbc.robots.raven.model import BODY_CONTACTS
 

@@ -31,11 +31,11 @@ from raven_wbc.core.dynamics import compute_terms, unilateral_dynamics
 from raven_wbc.exceptions import ConfigError, RavenError
 from raven_wbc.experiments.run import build as make_controller
 from raven_wbc.experiments.run import run as run_scenario
+from raven_wbc.experiments.scenario import Scenario
 from raven_wbc.experiments.summary import first_foot_off
 from raven_wbc.resources import resolve
 from raven_wbc.robots.raven.forces import force_parts
 from raven_wbc.robots.raven.model import load_raven
-from raven_wbc.experiments.scenario import Scenario
 
 FLIGHT_PHASES = ("FLIGHT", "FLIGHT_STOP")
 NEW_KEYS = {

@@ -16,9 +16,9 @@ import pytest
 import umsgpack
 
 from raven_wbc import viz
-from raven_wbc.robots.raven.visuals import raven_visual_model
 from raven_wbc.exceptions import ModelError, RavenError, StateError, UnknownNameError
 from raven_wbc.robots.raven.model import load_raven
+from raven_wbc.robots.raven.visuals import raven_visual_model
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_FLAGS = [
