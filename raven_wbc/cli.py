@@ -365,14 +365,17 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
         p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("run", help="simulate any scenario and write summary, log, plots, HTML")
-    p.add_argument("scenario", help="shipped scenario name (sim/*.toml) or a TOML path")
-    p.add_argument(
-        "--controller", default=None, help="controller definition (default: the scenario's)"
-    )
-    p.add_argument("--out", default=None, help="output folder (default: out/<scenario>)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    outputs(p)
+    def run_verb(name: str, help_text: str) -> None:
+        p = sub.add_parser(name, help=help_text)
+        p.add_argument("scenario", help="shipped scenario name (sim/*.toml) or a TOML path")
+        p.add_argument(
+            "--controller", default=None, help="controller definition (default: the scenario's)"
+        )
+        p.add_argument("--out", default=None, help="output folder (default: out/<scenario>)")
+        p.add_argument("--quiet", action="store_true", help="no progress bar")
+        outputs(p)
+
+    run_verb("run", "simulate any scenario and write summary, log, plots, HTML")
     p = sub.add_parser("takeoff", help="alias of run, with --scenario (default jumping_takeoff)")
     common(p)
     outputs(p)
@@ -399,14 +402,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out", help="output folder (default: out)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_demo)
-    p = sub.add_parser("legged", help="alias of run (solo12_jump, talos_legs_push, ...)")
-    p.add_argument("scenario", help="scenario name (sim/*.toml) or path")
-    p.add_argument(
-        "--controller", default=None, help="controller definition (default: the scenario's)"
-    )
-    p.add_argument("--out", default=None, help="output folder (default: out/<scenario>)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    outputs(p)
+    run_verb("legged", "alias of run (solo12_jump, talos_legs_push, ...)")
     p = sub.add_parser("info", help="a robot's model summary")
     p.add_argument("robot", help="a robot's name (as a scenario names it)")
     p.add_argument("--parameters", action="store_true", help="also list every parameter")
