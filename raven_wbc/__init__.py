@@ -1,7 +1,8 @@
 """raven_wbc: whole-body control of legged robots that jump into flight.
 
 A robot (:mod:`raven_wbc.robots`: the shipped bird-inspired drone, example-robot-data robots,
-any Pinocchio model with named feet), a behaviour (:mod:`raven_wbc.references`), a controller
+any Pinocchio model with named feet), a behaviour (:mod:`raven_wbc.experiments.behaviour`,
+following a :mod:`raven_wbc.references` reference), a controller
 (:mod:`raven_wbc.controllers`: a strict-priority HQP, the null-space cascade) and the
 simulator (:mod:`raven_wbc.sim`), joined by one run (:func:`raven_wbc.experiments.run`).
 

@@ -122,7 +122,7 @@ def print_summary(summary: dict, stream=None) -> None:  # noqa: ANN001
         print(f"  {'joint stops hit':34s} {stops}", file=stream)
 
 
-def _run(scenario: str, controller: str | None, quiet: bool):  # noqa: ANN202
+def _run(scenario, controller: str | None, quiet: bool):  # noqa: ANN001, ANN202
     from raven_wbc.experiments.run import run
 
     return run(scenario, controller, progress=not quiet)
@@ -158,7 +158,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     sc = _load_scenario(args.scenario)
     _check_controller(args.controller)
     out = _out_folder(args, f"out/{sc.name}")
-    run = _run(args.scenario, args.controller, args.quiet)
+    run = _run(sc, args.controller, args.quiet)
     paths = write_outputs(run, out, html=not args.no_html, plots=not args.no_plots, lock=False)
     print_summary(run.summary.to_dict())
     for kind, path in paths.items():
@@ -205,12 +205,12 @@ def cmd_poses(args: argparse.Namespace) -> int:
 
     sc = _load_scenario(args.scenario)
     _check_controller(args.controller)
-    wanted = _parse_instants(args.at, sc.settings.duration)
+    wanted = None if args.at is None else _parse_instants(args.at, sc.settings.duration)
     out = _out_folder(args, f"out/{sc.name}-poses")
-    run = _run(args.scenario, args.controller, args.quiet)
+    run = _run(sc, args.controller, args.quiet)
     instants = key_instants(run)
     chosen: dict[str, np.ndarray] = {}
-    for w in wanted:
+    for w in list(instants) if wanted is None else wanted:
         if isinstance(w, str):
             if w not in instants:
                 raise RavenError(
@@ -383,8 +383,9 @@ def build_parser() -> argparse.ArgumentParser:
     common(p)
     p.add_argument(
         "--at",
-        default="initial,takeoff,apex",
-        help="comma-separated instants: initial, takeoff, apex, final or times (s)",
+        default=None,
+        help="comma-separated instants: initial, takeoff, apex, final or times (s); "
+        "default: every named instant the run has",
     )
     p.set_defaults(func=cmd_poses)
     p = sub.add_parser("compare", help="table and plot of scenarios x controllers")

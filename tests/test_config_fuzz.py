@@ -13,7 +13,6 @@ from raven_wbc.config import read_toml
 from raven_wbc.controllers.definition import ControllerDefinition
 from raven_wbc.exceptions import RavenError
 from raven_wbc.experiments.scenario import Scenario
-from raven_wbc.experiments.scenario import Scenario as LeggedScenario
 
 ROOT = Path(__file__).resolve().parents[1]
 WRONG = ("x", ["x"], True, {"k": 1}, -1e300, [1.0, "x"])
@@ -53,7 +52,7 @@ def cases(folder: str) -> list:
 
 def load_scenario(table: dict, source: str) -> None:
     if isinstance(table.get("robot"), str):
-        LeggedScenario.from_dict(table, source=source)
+        Scenario.from_dict(table, source=source)
         return
     sc = Scenario.from_dict(table, source=source)
     robot = sc.setup.build(None)

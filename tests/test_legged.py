@@ -30,7 +30,6 @@ from raven_wbc.experiments.run import RecordingController, write_outputs
 from raven_wbc.experiments.run import Run as LeggedRun
 from raven_wbc.experiments.run import run as run_scenario
 from raven_wbc.experiments.scenario import Scenario
-from raven_wbc.experiments.scenario import Scenario as LeggedScenario
 from raven_wbc.io import RUN_MARKER
 from raven_wbc.sim.log import SimLog
 
@@ -475,10 +474,10 @@ def test_write_legged_outputs_failure_leaves_the_previous_run(
 # ---------------------------------------------------------------------- scenario files
 def test_shipped_scenarios_load() -> None:
     for name in SHIPPED:
-        sc = LeggedScenario.load(name)
+        sc = Scenario.load(name)
         assert sc.behaviour in ("balance", "jump")
         assert sc.name == name and sc.source and sc.source.endswith(f"{name}.toml")
-    push = LeggedScenario.load("talos_legs_push")
+    push = Scenario.load("talos_legs_push")
     assert push.controller == "hqp_talos" and push.behaviour == "balance"
     assert len(push.pushes) == 1
     p = push.pushes[0]
@@ -488,7 +487,7 @@ def test_shipped_scenarios_load() -> None:
         0.2,
         0.1,
     )
-    jump = LeggedScenario.load("solo12_jump")
+    jump = Scenario.load("solo12_jump")
     assert jump.behaviour == "jump" and jump.robot == "solo12"
     assert (jump.spec.stand, jump.spec.speed, jump.spec.push_height) == (0.1, 0.6, 0.05)
     assert Scenario.load("jumping_takeoff").behaviour == "takeoff"
@@ -533,9 +532,9 @@ def write(tmp_path: Path, text: str, name: str = "bad.toml") -> Path:
 def test_bad_scenario_files(tmp_path: Path, old: str, new: str, words: list[str]) -> None:
     assert old in BASE
     path = write(tmp_path, BASE.replace(old, new))
-    LeggedScenario.load(write(tmp_path, BASE, "good.toml"))  # the base itself is valid
+    Scenario.load(write(tmp_path, BASE, "good.toml"))  # the base itself is valid
     with pytest.raises(ConfigError) as err:
-        LeggedScenario.load(path)
+        Scenario.load(path)
     message = str(err.value)
     assert str(path) in message and err.value.source == str(path)
     for word in words:
@@ -546,7 +545,7 @@ def test_push_on_an_unknown_frame_names_the_file(tmp_path: Path) -> None:
     text = BASE + '\n[[push]]\nframe = "pelvis"\nforce_n = [0.0, 10.0, 0.0]\nduration_s = 0.1\n'
     path = write(tmp_path, text)
     with pytest.raises(ConfigError) as err:  # checked at load, not at the first run
-        LeggedScenario.load(path)
+        Scenario.load(path)
     message = str(err.value)
     assert str(path) in message and "pelvis" in message and "base_link" in message
     with pytest.raises(ConfigError, match="pelvis"):
@@ -569,7 +568,7 @@ def test_the_takeoff_behaviour_needs_its_robot(tmp_path: Path) -> None:
 def test_jump_table_needs_the_jump_behaviour(tmp_path: Path) -> None:
     path = write(tmp_path, BASE.replace('behaviour = "jump"', 'behaviour = "balance"'))
     with pytest.raises(ConfigError, match="behaviour"):
-        LeggedScenario.load(path)
+        Scenario.load(path)
 
 
 def test_a_planar_robot_cannot_balance(tmp_path: Path) -> None:

@@ -125,3 +125,65 @@ def test_a_python_model_scenario_is_checked_like_a_file() -> None:
         Scenario.of(bolt, "jump", options={"speed_mps": -1.0})
     sc = Scenario.of(bolt, "jump", options={"speed_mps": 0.3}, duration_s=0.5)
     assert sc.spec.speed == 0.3 and sc.settings.duration == 0.5 and sc.robot == "bolt"
+    for bad, word in (
+        ({"options": [1, 2]}, "options"),
+        ({"pushes": [{"force_n": [0, 1, 0]}]}, "ExternalPush"),
+        ({"friction": "a"}, "friction"),
+        ({"friction": -1.0}, "friction"),
+        ({"settings": {"dt": 1e-3}}, "SimSettings"),
+        ({"controller": 5}, "controller"),
+        ({"duration_s": "long"}, "duration_s"),
+        ({"duration_s": -1.0}, "duration"),
+    ):
+        with pytest.raises(ConfigError, match=word):
+            Scenario.of(bolt, "balance", **bad)  # type: ignore[arg-type]
+
+
+def test_a_push_on_the_symbolic_base_frame() -> None:
+    sc = Scenario.from_dict(
+        {
+            "name": "push",
+            "robot": "solo12",
+            "behaviour": "balance",
+            "push": [{"frame": "@base", "force_n": [0.0, 5.0, 0.0], "duration_s": 0.1}],
+        }
+    )
+    assert sc.pushes[0].frame == "base_link"
+    with pytest.raises(ConfigError, match="name must be a string"):
+        Scenario.from_dict({"name": 5, "robot": "solo12", "behaviour": "balance"})
+
+
+def test_talos_on_one_flat_sole_recovers_from_a_push_a_line_foot_cannot_stand() -> None:
+    """The shipped talos_legs_sole_push: one four-corner sole on the ground, the other foot
+    5 cm up, a 30 N lateral push for 0.1 s at the pelvis. The sole carries the moment about
+    its heel-toe line; the same start on heel-toe line feet (a foot of two points) topples."""
+    result = run("talos_legs_sole_push", verify=True)
+    s = result.summary
+    assert not s.fell, s.fall_reason
+    assert s.metrics.max_com_deviation_m > 1e-3  # the push moved it
+    assert s.metrics.final_com_error_m < 1e-4 and s.metrics.final_com_speed_mps < 1e-3
+    assert s.relaxed_ticks == 0 and s.torque_limit_excess_Nm == 0.0 and s.slip_events == 0
+    assert not [e for e in s.events if e["kind"] in ("liftoff", "touchdown")]  # corners held
+    left, right = (result.robot.foot(n) for n in ("left", "right"))
+    assert len(left.points) == 4 and len(right.points) == 4
+    phases = set(result.log.phases(0)), set(result.log.phases(1))
+    assert phases == ({"FLAT"}, {"FLIGHT"})  # one sole flat, the other foot up, all along
+    line = Scenario.from_dict(
+        {
+            "name": "line_feet",
+            "robot": "talos_legs",
+            "behaviour": "balance",
+            "controller": "hqp_talos",
+            "initial": {"pose": "standing", "stance": ["left"]},
+            "push": [
+                {
+                    "frame": "base_link",
+                    "force_n": [0.0, 30.0, 0.0],
+                    "start_s": 0.2,
+                    "duration_s": 0.1,
+                }
+            ],
+            "sim": {"duration_s": 1.5},
+        }
+    )
+    assert run(line).summary.fell

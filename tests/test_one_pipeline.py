@@ -51,8 +51,11 @@ def events_in_order(events: list[dict]) -> list[dict]:
     return sorted(events, key=lambda e: (round(e["time_s"], 9), e["kind"], e["foot"], e["element"]))
 
 
+ADDED_SINCE = {"talos_legs_sole_push"}  # needs feet of four points, which came after
+
+
 def test_every_shipped_scenario_was_recorded():
-    assert sorted(BEFORE) == sorted(shipped_names("sim"))
+    assert sorted(BEFORE) == sorted(set(shipped_names("sim")) - ADDED_SINCE)
 
 
 @pytest.mark.parametrize("name", sorted(BEFORE))

@@ -11,6 +11,7 @@ from raven_wbc.exceptions import ConfigError
 from raven_wbc.experiments import behaviour as behaviours
 from raven_wbc.experiments.run import run
 from raven_wbc.experiments.scenario import Scenario
+from raven_wbc.robots.erd import load_robot
 
 README = (Path(__file__).resolve().parents[1] / "README.md").read_text()
 
@@ -48,14 +49,16 @@ def test_a_new_behaviour_plugs_in(monkeypatch):
     namespace: dict = {}
     exec(compile(code, "README", "exec"), namespace)  # noqa: S102
     squat = namespace["Squat"]()
+    solo = load_robot("solo12", visuals=False)
+    result = run(Scenario.of(solo, squat, duration_s=0.2))  # as the README says
+    assert result.summary.behaviour == "squat" and not result.summary.fell
+    assert result.summary.metrics.lowest_com_m == pytest.approx(result.log.com[:, 2].min())
+    lowest = result.summary.metrics.lowest_com_m
+    assert result.summary.to_dict()["metrics"] == {"lowest_com_m": lowest}
+    # by name in a scenario table once registered (what the entry point does)
     table = {"name": "squat", "robot": "solo12", "behaviour": "squat", "sim": {"duration_s": 0.2}}
     with pytest.raises(ConfigError, match="squat"):  # not registered yet
         Scenario.from_dict(table)
     known = behaviours.behaviours()
     monkeypatch.setattr(behaviours, "behaviours", lambda: {**known, "squat": squat})
-    result = run(Scenario.from_dict(table))
-    assert result.summary.behaviour == "squat" and not result.summary.fell
-    assert result.summary.metrics.lowest_com_m == pytest.approx(result.log.com[:, 2].min())
-    assert result.summary.to_dict()["metrics"] == {
-        "lowest_com_m": result.summary.metrics.lowest_com_m
-    }
+    assert run(Scenario.from_dict(table)).summary.metrics.lowest_com_m == pytest.approx(lowest)

@@ -40,7 +40,7 @@ def lowest(robot, q, frames):
 
 
 def test_the_shipped_scenarios_are_all_covered():
-    assert "jumping_takeoff" in RAVEN and "passive_drop" in RAVEN and len(LEGGED) == 3
+    assert "jumping_takeoff" in RAVEN and "passive_drop" in RAVEN and len(LEGGED) == 4
 
 
 @pytest.mark.parametrize(("scenario", "controller"), CASES, ids=lambda x: str(x))

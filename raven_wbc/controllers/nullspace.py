@@ -116,15 +116,18 @@ def free_motion_rows(contact_jacobian: np.ndarray, nv: int) -> np.ndarray:
 
 
 def consistency_gap(
-    contact_jacobian: np.ndarray, selection: np.ndarray, tau: np.ndarray, required: np.ndarray
+    contact_map: np.ndarray, selection: np.ndarray, tau: np.ndarray, required: np.ndarray
 ) -> float:
     """|| S_u Q^T (S^T tau - required) ||: the dynamic-consistency gap of any command.
 
-    ``required`` = M qddot + h - f_ext for the command's accelerations: the part of the
-    generalized force they need that the torques ``tau`` do not produce where the contact
-    cannot help (N or N m). What :func:`constrained_torques` reports for the cascade.
+    ``required`` = M qddot + h - f_ext for the command's accelerations; S_u Q^T spans the
+    complement of the contact forces' directions, the rows of ``contact_map`` (the force map
+    G of :class:`~raven_wbc.core.contact.ContactConstraints`: the contact Jacobian, plus the
+    friction of sliding feet). The gap is the part of the generalized force the accelerations
+    need that neither the torques nor the contact can produce (N or N m); the cascade's
+    :func:`constrained_torques` reports it for its own contact model (the Jacobian).
     """
-    s_u = free_motion_rows(contact_jacobian, selection.shape[1])
+    s_u = free_motion_rows(contact_map, selection.shape[1])
     return float(np.linalg.norm(s_u @ (selection.T @ tau - required)))
 
 

@@ -918,16 +918,18 @@ def foot_force_summary(
 def initial_contact(
     robot: RobotModel,
     q: np.ndarray,
-    phase: str | Phase = Phase.FLAT,
+    phase: str | Phase | tuple[str | Phase, ...] = Phase.FLAT,
     ground_height: float | tuple[float, ...] = 0.0,
 ) -> ContactState:
     """Contact state with every foot in ``phase``, anchored where the points are at ``q``.
 
-    ``phase`` is a :class:`Phase` name; a many-point foot takes ``FLAT``, ``FLIGHT`` or
-    ``POINTS_<i>_<j>...`` (:func:`phase_elements`).
+    ``phase`` is a :class:`Phase` name, or one per foot (e.g. ``("FLAT", "FLIGHT")``: a
+    single stance); a many-point foot takes ``FLAT``, ``FLIGHT`` or ``POINTS_<i>_<j>...``
+    (:func:`phase_elements`).
 
     Raises:
         UnknownNameError: a phase that some foot does not have (the message lists its own).
+        StateError: a tuple of phases that does not have one per foot.
     """
     q = robot.check_configuration(q, limits=False)
     data = robot.model.createData()
@@ -935,9 +937,14 @@ def initial_contact(
     heights = (
         ground_height if isinstance(ground_height, tuple) else (ground_height,) * len(robot.feet)
     )
+    phases = phase if isinstance(phase, tuple) else (phase,) * len(robot.feet)
+    if len(phases) != len(robot.feet):
+        raise StateError(
+            "phase", f"gives {len(phases)} phases for {len(robot.feet)} feet (one per foot)"
+        )
     feet = []
-    for foot, h in zip(robot.feet, heights, strict=True):
-        elements = phase_elements(foot, phase)
+    for foot, h, foot_phase in zip(robot.feet, heights, phases, strict=True):
+        elements = phase_elements(foot, foot_phase)
         anchors = {e: data.oMf[fid].translation.copy() for e, fid in foot.points}
         feet.append(FootContact(elements, {e: p for e, p in anchors.items() if e in elements}, h))
     return ContactState(tuple(feet))

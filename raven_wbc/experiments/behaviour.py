@@ -104,13 +104,21 @@ def behaviours() -> dict[str, Behaviour]:
 
     found: dict[str, Behaviour] = {BALANCE.name: BALANCE, JUMP.name: JUMP}
     for entry in entry_points(group=ENTRY_POINT_GROUP):
-        behaviour = entry.load()
+        try:
+            behaviour = entry.load()
+        except Exception as exc:  # a broken third-party package: say which one
+            raise ConfigError(
+                f"the behaviour {entry.name!r} ({entry.value}) of {ENTRY_POINT_GROUP!r} "
+                f"cannot be loaded: {type(exc).__name__}: {exc}"
+            ) from exc
         if not isinstance(behaviour, Behaviour):
             raise ConfigError(
                 f"entry point {entry.name!r} of {ENTRY_POINT_GROUP!r} is {behaviour!r}, "
                 "not a Behaviour"
             )
-        found.setdefault(behaviour.name, behaviour)
+        if behaviour.name in found and found[behaviour.name] is not behaviour:
+            raise ConfigError(f"two behaviours are called {behaviour.name!r}")
+        found[behaviour.name] = behaviour
     return found
 
 

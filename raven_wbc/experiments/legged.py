@@ -27,7 +27,7 @@ from raven_wbc.core.forces import ExternalForceModel
 from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import ConfigError
 from raven_wbc.experiments.behaviour import Behaviour
-from raven_wbc.experiments.summary import feet_liftoff_times
+from raven_wbc.experiments.summary import feet_liftoff_times, takeoff_instant
 from raven_wbc.references.balance import BalanceReference, JumpSpec, VerticalJumpReference
 from raven_wbc.sim.log import SimLog
 
@@ -67,8 +67,7 @@ class LeggedMetrics:
 
 def legged_metrics(log: SimLog) -> LeggedMetrics:
     """The :class:`LeggedMetrics` of a log."""
-    takeoffs = log.events_of("takeoff")
-    t_off = takeoffs[0].time_s if takeoffs else None
+    t_off = takeoff_instant(log)  # lift-offs followed by a touchdown within 20 ms: bounces
     liftoffs = feet_liftoff_times(log, t_off)
     times = [t for t in liftoffs.values() if t is not None]
     spread = (max(times) - min(times)) if t_off is not None and times else None

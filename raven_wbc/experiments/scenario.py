@@ -30,11 +30,12 @@ an unknown one is an error naming the valid ones, before any simulation starts.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from raven_wbc.config import check_keys, read_toml
+from raven_wbc.controllers.definition import BASE
 from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import ConfigError, RavenError
 from raven_wbc.experiments.behaviour import Behaviour, behaviour
@@ -50,6 +51,22 @@ TOP_KEYS = frozenset(
 """Top-level keys every scenario may have (robots and behaviours add their tables)."""
 
 
+def resolve_push_frames(
+    robot: RobotModel, pushes: Sequence[ExternalPush]
+) -> tuple[ExternalPush, ...]:
+    """The pushes with ``@base`` resolved to the robot's base frame, every frame checked.
+
+    Raises:
+        FrameNotFoundError: a push on a frame the robot does not have.
+    """
+    out = []
+    for push in pushes:
+        frame = robot.base_frame if push.frame == BASE else push.frame
+        robot.frame_id(frame)
+        out.append(replace(push, frame=frame))
+    return tuple(out)
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A validated scenario.
@@ -58,6 +75,7 @@ class Scenario:
         name, description: as in the file.
         robot: the robot's name.
         behaviour: the behaviour's name.
+        behaviour_given: the behaviour object given to :meth:`of` (None: looked up by name).
         controller: default controller definition (name or path).
         setup: the robot as configured (:class:`~raven_wbc.robots.registry.RobotSetup`).
         spec: the behaviour's options (its own type; None when it has none).
@@ -78,10 +96,13 @@ class Scenario:
     friction: float | None = None
     settings: SimSettings = field(default_factory=SimSettings)
     source: str | None = None
+    behaviour_given: Behaviour | None = None
 
     @property
     def behaviour_object(self) -> Behaviour:
-        """The :class:`~raven_wbc.experiments.behaviour.Behaviour` the scenario names."""
+        """The scenario's :class:`~raven_wbc.experiments.behaviour.Behaviour` (given or named)."""
+        if self.behaviour_given is not None:
+            return self.behaviour_given
         return behaviour(self.behaviour, self.source)
 
     @classmethod
@@ -97,6 +118,9 @@ class Scenario:
                 f'a scenario names its behaviour, e.g. behaviour = "balance", got {act!r}',
                 source=source,
             )
+        for key in ("name", "description"):
+            if key in table and not isinstance(table[key], str):
+                raise ConfigError(f"{key} must be a string, got {table[key]!r}", source=source)
         chosen = behaviour(act, source)
         own = {chosen.section} if chosen.section else set()
         check_keys(table, TOP_KEYS | plugin.sections | own, "top level", source, required=("name",))
@@ -122,8 +146,7 @@ class Scenario:
         )
         try:  # the robot is built once here: frames, options and behaviour checked now
             robot = setup.build(scenario.friction)
-            for push in pushes:
-                robot.frame_id(push.frame)
+            scenario = replace(scenario, pushes=resolve_push_frames(robot, pushes))
             chosen.check(robot, spec, source)
         except ConfigError:
             raise
@@ -135,7 +158,7 @@ class Scenario:
     def of(
         cls,
         robot: RobotModel,
-        behaviour: str = "balance",
+        behaviour: str | Behaviour = "balance",
         *,
         name: str | None = None,
         options: Mapping[str, Any] | None = None,
@@ -150,7 +173,8 @@ class Scenario:
 
         Args:
             robot: the model (e.g. from :func:`~raven_wbc.robots.legged.legged_robot`).
-            behaviour: what it should do (``balance``, ``jump``, ...).
+            behaviour: what it should do: a registered behaviour's name (``balance``,
+                ``jump``, ...) or a :class:`Behaviour` object of your own.
             name: the scenario's name (default ``<robot>_<behaviour>``).
             options: the behaviour's options, as its table would give them.
             controller: the controller definition.
@@ -161,25 +185,46 @@ class Scenario:
             settings: integrator settings (default: ``SimSettings(duration=duration_s)``).
 
         Raises:
-            ConfigError: an unknown behaviour or option, a push frame the robot lacks.
+            ConfigError: an unknown behaviour or option, an argument of the wrong type, a push
+                frame the robot lacks.
         """
-        setup = ModelSetup(robot, pose=pose, default_controller=controller)
-        act = behaviour_named(behaviour)
+        if not isinstance(controller, str | Path):
+            raise ConfigError(f"controller must be a definition's name or path, got {controller!r}")
+        if options is not None and not isinstance(options, Mapping):
+            raise ConfigError(
+                f"options must be a table (a dict) of the behaviour's, got {options!r}"
+            )
+        if not all(isinstance(p, ExternalPush) for p in pushes):
+            raise ConfigError(f"pushes must be ExternalPush objects, got {list(pushes)!r}")
+        if friction is not None and not (
+            isinstance(friction, int | float) and not isinstance(friction, bool) and friction >= 0
+        ):
+            raise ConfigError(f"friction must be a number >= 0, got {friction!r}")
+        if settings is not None and not isinstance(settings, SimSettings):
+            raise ConfigError(f"settings must be SimSettings, got {type(settings).__name__}")
+        if not (isinstance(duration_s, int | float) and not isinstance(duration_s, bool)):
+            raise ConfigError(f"duration_s must be a number (s), got {duration_s!r}")
+        setup = ModelSetup(robot, pose=pose, default_controller=str(controller))
+        act = behaviour if isinstance(behaviour, Behaviour) else behaviour_named(behaviour)
         spec = act.parse(dict(options or {}), None)
+        try:
+            chosen_settings = settings or SimSettings(duration=float(duration_s))
+        except RavenError as exc:
+            raise ConfigError(str(exc)) from None
         scenario = cls(
-            name=name or f"{robot.name}_{behaviour}",
+            name=name or f"{robot.name}_{act.name}",
             robot=robot.name,
-            behaviour=behaviour,
+            behaviour=act.name,
             setup=setup,
             spec=spec,
-            controller=controller,
+            controller=str(controller),
             pushes=tuple(pushes),
-            friction=friction,
-            settings=settings or SimSettings(duration=duration_s),
+            friction=None if friction is None else float(friction),
+            settings=chosen_settings,
+            behaviour_given=act if isinstance(behaviour, Behaviour) else None,
         )
         try:
-            for push in scenario.pushes:
-                robot.frame_id(push.frame)
+            scenario = replace(scenario, pushes=resolve_push_frames(robot, scenario.pushes))
             act.check(robot, spec)
         except ConfigError:
             raise

@@ -6,9 +6,10 @@ dataclass: take-off speed and direction, apex, recovery...). Helpers shared by b
 (take-off instant, lift-offs, step-time statistics) live here too.
 
 The fall verdict (:func:`fall_verdict`): the robot fell if its base frame went below the
-ground, or if it ends the run on the ground with its base lower than
-:data:`FALL_HEIGHT_FRACTION` of its nominal standing height or tilted more than
-:data:`FALL_TILT_DEG` from its nominal orientation. A run that ends in flight has not fallen.
+ground, or if it ends the run on the ground (its last step touching it) with its base lower
+than :data:`FALL_HEIGHT_FRACTION` of its standing height or tilted more than
+:data:`FALL_TILT_DEG` from its standing orientation (those of the start, or of the nominal
+pose for a run that starts in the air).
 """
 
 from __future__ import annotations
@@ -50,8 +51,9 @@ class Summary:
         max_friction_ratio: largest |f_t| / f_n of a foot on the ground (a sliding foot sits
             on the cone: exactly mu).
         friction_coefficient: mu of the run.
-        min_normal_force_N: smallest normal force of a foot on the ground.
-        torque_limit_excess_Nm: largest commanded torque beyond the envelope.
+        min_normal_force_N: smallest normal force of one (modelled) foot on the ground.
+        torque_limit_excess_Nm: largest commanded torque beyond the envelope, per motor (a
+            joint lumping ``leg_multiplicity`` legs' motors counts its share).
         slip_events: feet starting to slide.
         joint_stop_events: joints reaching one of their stops.
         relaxed_ticks: control ticks whose hard constraints had to be relaxed.
@@ -122,24 +124,37 @@ def base_heights(robot: RobotModel, q: np.ndarray) -> np.ndarray:
 def fall_verdict(
     robot: RobotModel, log: SimLog, heights: np.ndarray, tilts: np.ndarray
 ) -> str | None:
-    """Why the robot fell (None: it did not). See the module docstring."""
+    """Why the robot fell (None: it did not). See the module docstring.
+
+    The end state judged is the last logged step with something on the ground (a run that
+    ends in the air is judged where it last touched); the standing height and orientation are
+    the run's start if it started on the ground, else the robot's nominal pose.
+    """
     below = np.flatnonzero(heights < 0.0)
     if below.size:
         i = int(below[0])
         return f"the base went {-heights[i]:.3g} m below the ground at t = {log.t[i]:.3f} s"
     flight = [log.phase_names.index(p) for p in FLIGHT_PHASES]
-    if np.isin(log.phase_codes[-1], flight).all() and not log.body_forces[-1].any():
-        return None  # ends in the air
-    nominal_height = float(base_heights(robot, robot.q0[None, :])[0])
-    if nominal_height > 0 and heights[-1] < FALL_HEIGHT_FRACTION * nominal_height:
+    touching = np.asarray(
+        ~np.isin(log.phase_codes, flight).all(axis=1) | log.body_forces.any(axis=1), dtype=bool
+    )
+    if not touching.any():
+        return None  # never on the ground: nothing to fall from
+    last = int(np.flatnonzero(touching)[-1])
+    start = log.q[0] if touching[0] else robot.q0
+    standing = float(heights[0]) if touching[0] else float(base_heights(robot, start[None])[0])
+    if standing > 0 and heights[last] < FALL_HEIGHT_FRACTION * standing:
         return (
-            f"the base ends at {heights[-1]:.3g} m, below {FALL_HEIGHT_FRACTION:g} x its "
-            f"standing height {nominal_height:.3g} m"
+            f"the base is at {heights[last]:.3g} m at t = {log.t[last]:.3f} s, below "
+            f"{FALL_HEIGHT_FRACTION:g} x its standing height {standing:.3g} m"
         )
-    nominal_tilt = base_tilts(robot, robot.q0)[0]
-    tilt = float(np.degrees(np.abs(tilts[-1] - nominal_tilt).max()))
+    difference = tilts[last] - base_tilts(robot, start)[0]
+    tilt = float(np.degrees(np.abs(np.angle(np.exp(1j * difference))).max()))  # wrapped
     if tilt > FALL_TILT_DEG:
-        return f"the base ends tilted {tilt:.0f} deg from its standing orientation"
+        return (
+            f"the base is tilted {tilt:.0f} deg from its standing orientation at "
+            f"t = {log.t[last]:.3f} s"
+        )
     return None
 
 
@@ -180,7 +195,7 @@ def summarize(
         max_friction_ratio=float(ratio[on_ground].max(initial=0.0)),
         friction_coefficient=float(log.meta.get("friction", robot.friction_coefficient)),
         min_normal_force_N=float(normal[on_ground].min(initial=math.inf)),
-        torque_limit_excess_Nm=float(excess.max(initial=0.0)),
+        torque_limit_excess_Nm=float(excess.max(initial=0.0)) / robot.leg_multiplicity,
         slip_events=len(log.events_of("slip")),
         joint_stop_events=len(log.events_of("limit_engaged")),
         relaxed_ticks=int(sum(bool(i.get("relaxed")) for _, i in recorder.ticks)),

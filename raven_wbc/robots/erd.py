@@ -28,14 +28,14 @@ from typing import Any
 
 import numpy as np
 
-from raven_wbc.config import check_keys
-from raven_wbc.core.contact import ContactState, initial_contact
+from raven_wbc.config import check_keys, get_number
+from raven_wbc.core.contact import ContactState
 from raven_wbc.core.model import RobotModel
 from raven_wbc.core.values import assumed
 from raven_wbc.exceptions import ConfigError, ModelError, UnknownNameError
 from raven_wbc.robots.legged import ContactPoint, legged_robot
 from raven_wbc.robots.registry import RobotPlugin, RobotSetup, robot_options
-from raven_wbc.robots.stance import standing_configuration
+from raven_wbc.robots.stance import POSES, legged_initial_state
 
 
 @dataclass(frozen=True)
@@ -107,6 +107,34 @@ class TalosLegsSpec(RobotSpec):
     )
 
 
+_HALF_SOLE_WIDTH = 0.065  # m: half the 0.13 m sole width of talos_reduced_box.urdf
+
+
+@dataclass(frozen=True)
+class TalosLegsSoleSpec(TalosLegsSpec):
+    """talos_legs with flat soles: each sole its four corners (one foot can stand alone).
+
+    The corners (+-0.105, +-0.065) m in the sole frame are the ankle link's 0.21 x 0.13 m
+    collision box of talos_reduced_box.urdf; the box's bottom lies 3 mm below the sole frame,
+    neglected (as for the heel-toe lines of ``talos_legs``).
+    """
+
+    feet: dict[str, tuple[ContactPoint, ...]] = field(
+        default_factory=lambda: {
+            side: tuple(
+                ContactPoint(f"{side}_sole_link", (x, y, 0.0))
+                for x, y in (
+                    (-_HALF_SOLE, -_HALF_SOLE_WIDTH),
+                    (_HALF_SOLE, -_HALF_SOLE_WIDTH),
+                    (_HALF_SOLE, _HALF_SOLE_WIDTH),
+                    (-_HALF_SOLE, _HALF_SOLE_WIDTH),
+                )
+            )
+            for side in ("left", "right")
+        }
+    )
+
+
 _ODRI_TORQUE = (
     "ERD's effortLimit is a 1000 N m placeholder; 2.7 N m = ODRI actuator module, torque "
     "constant 0.025 N m/A x 12 A x gear ratio 9"
@@ -170,6 +198,7 @@ ROBOTS: Mapping[str, RobotSpec] = MappingProxyType(
         "go1": Go1Spec(),
         "solo12": Solo12Spec(),
         "talos_legs": TalosLegsSpec(),
+        "talos_legs_sole": TalosLegsSoleSpec(),
     }
 )
 """The example-robot-data robots :func:`load_robot` knows."""
@@ -244,11 +273,43 @@ def robot_assumptions() -> list[tuple[str, Any, str, str]]:
     return rows
 
 
-INITIAL_KEYS = frozenset({"pose", "configuration"})
+INITIAL_KEYS = frozenset({"pose", "configuration", "stance", "lift_m"})
 """Keys of an example-robot-data or URDF robot's ``[initial]`` table."""
-POSES = ("reference", "standing")
-"""``[initial] pose``: the configuration as given, or moved to stand
-(:func:`~raven_wbc.robots.stance.standing_configuration`)."""
+
+
+@dataclass(frozen=True)
+class InitialPose:
+    """A legged robot's ``[initial]`` table.
+
+    Attributes:
+        pose: ``reference`` (the configuration as given) or ``standing`` (moved to stand).
+        configuration: a reference configuration's name (None: the robot's default).
+        stance: the feet on the ground (None: all); the others start lifted (``standing``).
+        lift: height of the lifted feet (m).
+    """
+
+    pose: str = "reference"
+    configuration: str | None = None
+    stance: tuple[str, ...] | None = None
+    lift: float = 0.05
+
+
+def parse_initial_pose(scenario: Mapping[str, Any], source: str | None) -> InitialPose:
+    """A legged robot's ``[initial]`` table, validated."""
+    pose, configuration = parse_initial(scenario, source)
+    initial = scenario.get("initial", {})
+    stance = initial.get("stance")
+    if stance is not None and not (
+        isinstance(stance, list) and stance and all(isinstance(x, str) for x in stance)
+    ):
+        raise ConfigError(
+            f'[initial] stance must list the feet on the ground, e.g. ["left"], got {stance!r}',
+            source=source,
+        )
+    if stance is not None and pose != "standing":
+        raise ConfigError('[initial] stance needs pose = "standing"', source=source)
+    lift = get_number(initial, "lift_m", 0.05, "initial", source, minimum=0.0)
+    return InitialPose(pose, configuration, None if stance is None else tuple(stance), lift)
 
 
 def parse_initial(scenario: Mapping[str, Any], source: str | None) -> tuple[str, str | None]:
@@ -281,27 +342,12 @@ def parse_torque_scale(options: Mapping[str, Any], source: str | None) -> dict[s
     return {str(k): float(v) for k, v in scale.items()}
 
 
-def legged_initial_state(
-    robot: RobotModel, pose: str, q: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray, ContactState]:
-    """(q0, v0, contact0): the configuration (or its standing version), every point down.
-
-    Point feet start in TIP (their one point down), line feet in FLAT (heel and toe).
-    """
-    q0 = robot.q0.copy() if q is None else np.asarray(q, dtype=float).copy()
-    if pose == "standing":
-        q0 = standing_configuration(robot, q0)
-    phase = "TIP" if all(len(f.points) == 1 for f in robot.feet) else "FLAT"
-    return q0, np.zeros(robot.nv), initial_contact(robot, q0, phase)
-
-
 @dataclass(frozen=True)
 class ErdSetup(RobotSetup):
     """An example-robot-data robot as a scenario configures it."""
 
     name: str = "solo12"
-    pose: str = "reference"
-    configuration: str | None = None
+    initial: InitialPose = field(default_factory=InitialPose)
     torque_scale: tuple[tuple[str, float], ...] = ()
     default_controller: str = "hqp_legged"
     default_push_frame: str = "base_link"
@@ -312,19 +358,22 @@ class ErdSetup(RobotSetup):
             self.name,
             friction_coefficient=friction,
             torque_scale=dict(self.torque_scale),
-            configuration=self.configuration,
+            configuration=self.initial.configuration,
         )
 
     def initial_state(self, robot: RobotModel) -> tuple[np.ndarray, np.ndarray, ContactState]:
-        """Its configuration (standing if asked), at rest, every foot point down."""
-        return legged_initial_state(robot, self.pose)
+        """Its configuration (standing if asked), at rest, the stance feet down."""
+        i = self.initial
+        return legged_initial_state(robot, i.pose, stance=i.stance, lift=i.lift)
 
 
 class ErdPlugin(RobotPlugin):
     """The example-robot-data robots of :data:`ROBOTS`.
 
     Options: ``[robot] torque_scale`` (weakened motors); ``[initial] pose`` (``reference``
-    or ``standing``) and ``configuration`` (one of the model's reference configurations).
+    or ``standing``), ``configuration`` (one of the model's reference configurations),
+    ``stance`` (the feet on the ground, e.g. ``["left"]``; needs ``standing``) and ``lift_m``
+    (height of the others, default 0.05 m).
     """
 
     names = tuple(ROBOTS)
@@ -335,11 +384,9 @@ class ErdPlugin(RobotPlugin):
         """The robot's setup."""
         options = robot_options(scenario)
         check_keys(options, self.options, "robot", source)
-        pose, configuration = parse_initial(scenario, source)
         return ErdSetup(
             name=name,
-            pose=pose,
-            configuration=configuration,
+            initial=parse_initial_pose(scenario, source),
             torque_scale=tuple(parse_torque_scale(options, source).items()),
             default_push_frame=ROBOTS[name].base_frame,
         )

@@ -56,10 +56,6 @@ class RobotSetup:
         """The run's external forces (the controllers know them; pushes they do not)."""
         return robot.forces
 
-    def ground_heights(self, robot: RobotModel) -> tuple[float, ...] | None:
-        """Ground height under each foot (m) if the ground is not flat at z = 0, else None."""
-        return None
-
 
 class ModelSetup(RobotSetup):
     """A robot model built in Python (e.g. by :func:`~raven_wbc.robots.legged.legged_robot`).
@@ -80,7 +76,7 @@ class ModelSetup(RobotSetup):
         forces: ExternalForceModel | None = None,
         default_controller: str = "hqp_legged",
     ) -> None:
-        from raven_wbc.robots.erd import POSES
+        from raven_wbc.robots.stance import POSES
 
         if not isinstance(robot, RobotModel):
             raise ConfigError(f"a robot model is a RobotModel, got {type(robot).__name__}")
@@ -99,7 +95,7 @@ class ModelSetup(RobotSetup):
 
     def initial_state(self, robot: RobotModel) -> tuple[np.ndarray, np.ndarray, ContactState]:
         """Its configuration (standing if asked), at rest, every foot point down."""
-        from raven_wbc.robots.erd import legged_initial_state
+        from raven_wbc.robots.stance import legged_initial_state
 
         return legged_initial_state(robot, self.pose)
 
@@ -179,7 +175,13 @@ def robot_plugins() -> dict[str, RobotPlugin]:
     plugins: dict[str, RobotPlugin] = {}
     found: list[RobotPlugin] = [ERD_PLUGIN, URDF_PLUGIN]
     for entry in entry_points(group=ENTRY_POINT_GROUP):
-        plugin = entry.load()
+        try:
+            plugin = entry.load()
+        except Exception as exc:  # a broken third-party package: say which one
+            raise ConfigError(
+                f"the robot plugin {entry.name!r} ({entry.value}) of {ENTRY_POINT_GROUP!r} "
+                f"cannot be loaded: {type(exc).__name__}: {exc}"
+            ) from exc
         if not isinstance(plugin, RobotPlugin):
             raise ConfigError(
                 f"entry point {entry.name!r} of {ENTRY_POINT_GROUP!r} is {plugin!r}, "
@@ -188,7 +190,11 @@ def robot_plugins() -> dict[str, RobotPlugin]:
         found.append(plugin)
     for plugin in found:
         for name in plugin.names:
-            plugins.setdefault(name, plugin)
+            if name in plugins and plugins[name] is not plugin:
+                raise ConfigError(
+                    f"two robot plugins answer to {name!r}: {plugins[name]!r} and {plugin!r}"
+                )
+            plugins[name] = plugin
     return plugins
 
 

@@ -1,8 +1,9 @@
 """Starting poses that can stand: feet on the ground, CoM over the support polygon.
 
-:func:`standing_configuration` is a small inverse-kinematics solve (damped Gauss-Newton,
-minimum-norm steps from the given pose): every contact point of the feet at the ground height
-and the CoM's horizontal position at the centroid of those points.
+:func:`standing_configuration` is a small inverse-kinematics solve (Gauss-Newton with
+minimum-norm least-squares steps from the given pose): every contact point of the stance feet
+at the ground height, the others lifted, and the CoM's horizontal position at the centroid of
+the stance points. :func:`legged_initial_state` builds a run's start from it.
 :func:`support_margin` measures how far the CoM's ground projection lies inside the support
 polygon (the convex hull of the points touching the ground); :func:`check_balanced` raises
 when it lies outside, naming the offset. A planar (x-z) model's polygon is the segment of its
@@ -17,8 +18,9 @@ from collections.abc import Sequence
 import numpy as np
 import pinocchio as pin
 
+from raven_wbc.core.contact import ContactState, initial_contact
 from raven_wbc.core.model import RobotModel
-from raven_wbc.exceptions import StateError
+from raven_wbc.exceptions import StateError, UnknownNameError
 
 WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 LINE_TOLERANCE = 1e-3
@@ -37,15 +39,19 @@ def standing_configuration(
     robot: RobotModel,
     q: np.ndarray | None = None,
     *,
+    stance: Sequence[str] | None = None,
+    lift: float = 0.05,
     ground_height: float = 0.0,
     max_iterations: int = 100,
     tolerance: float = 1e-10,
 ) -> np.ndarray:
-    """A configuration near ``q`` with every foot point on the ground, CoM over their centroid.
+    """A configuration near ``q`` with the stance feet on the ground, CoM over their centroid.
 
     Args:
         robot: the robot.
         q: starting configuration (default ``robot.q0``).
+        stance: the feet on the ground (default every foot); the others are lifted.
+        lift: height (m) of the lifted feet's points above the ground.
         ground_height: height of the ground (m).
         max_iterations: Gauss-Newton iterations at most.
         tolerance: largest residual accepted (m).
@@ -54,14 +60,23 @@ def standing_configuration(
         The configuration (joint limits respected).
 
     Raises:
+        UnknownNameError: a stance foot the robot does not have.
         StateError: the solve did not converge (the feet cannot all reach the ground with the
             CoM over them from this pose); the message gives the residual.
     """
     model = robot.model
     data = model.createData()
     q = robot.check_configuration(robot.q0 if q is None else q, limits=False).copy()
-    frames = _contact_frames(robot)
-    axes = _horizontal(robot)
+    names = [f.name for f in robot.feet]
+    chosen = names if stance is None else list(stance)
+    for name in chosen:
+        if name not in names:
+            raise UnknownNameError("foot", name, names)
+    if not chosen:
+        raise StateError("stance", "names no foot: a robot stands on at least one")
+    frames = [fid for f in robot.feet if f.name in chosen for _, fid in f.points]
+    lifted = [fid for f in robot.feet if f.name not in chosen for _, fid in f.points]
+    axes = list(_horizontal(robot))
     lo, hi = model.lowerPositionLimit, model.upperPositionLimit
     first = 7 if robot.free_flyer else 0
     residual = math.inf
@@ -70,13 +85,21 @@ def standing_configuration(
         pin.updateFramePlacements(model, data)
         com = pin.centerOfMass(model, data, q)
         com_jac = pin.jacobianCenterOfMass(model, data, q)
-        points = np.array([data.oMf[f].translation for f in frames])
-        jacs = [pin.getFrameJacobian(model, data, f, WORLD)[:3] for f in frames]
-        centroid = points.mean(axis=0)
-        centroid_jac = sum(jacs) / len(jacs)
-        error = np.concatenate([points[:, 2] - ground_height, [com[a] - centroid[a] for a in axes]])
+        down = np.array([data.oMf[f].translation for f in frames])
+        down_jac = [pin.getFrameJacobian(model, data, f, WORLD)[:3] for f in frames]
+        up = np.array([data.oMf[f].translation[2] for f in lifted])
+        up_jac = [pin.getFrameJacobian(model, data, f, WORLD)[2] for f in lifted]
+        centroid = down.mean(axis=0)
+        centroid_jac = sum(down_jac) / len(down_jac)
+        error = np.concatenate(
+            [down[:, 2] - ground_height, up - ground_height - lift, com[axes] - centroid[axes]]
+        )
         jac = np.vstack(
-            [np.array([j[2] for j in jacs]), com_jac[list(axes)] - centroid_jac[list(axes)]]
+            [
+                np.array([j[2] for j in down_jac]),
+                np.array(up_jac).reshape(len(lifted), model.nv),
+                com_jac[axes] - centroid_jac[axes],
+            ]
         )
         residual = float(np.abs(error).max())
         if residual <= tolerance:
@@ -86,7 +109,7 @@ def standing_configuration(
         q[first:] = np.clip(q[first:], lo[first:], hi[first:])
     raise StateError(
         "starting pose",
-        f"cannot put every foot point on the ground with the CoM over them near this pose "
+        f"cannot put the stance feet on the ground with the CoM over them near this pose "
         f"(residual {residual:.3g} m after {max_iterations} iterations)",
     )
 
@@ -176,8 +199,44 @@ def check_balanced(
         raise StateError(
             "starting pose",
             f"cannot stand: the CoM's ground projection is {1000 * -margin:.1f} mm outside the "
-            "support polygon of the points on the ground; start from "
-            "raven_wbc.robots.stance.standing_configuration(robot, q) or a pose with the CoM "
-            "over the feet",
+            "support polygon of the points on the ground; start from a pose with the CoM over "
+            'the feet ([initial] pose = "standing" in a scenario, '
+            "raven_wbc.robots.stance.standing_configuration(robot, q) in Python)",
         )
     return margin
+
+
+POSES = ("reference", "standing")
+"""``[initial] pose``: the configuration as given, or moved to stand
+(:func:`~raven_wbc.robots.stance.standing_configuration`)."""
+
+
+def legged_initial_state(
+    robot: RobotModel,
+    pose: str,
+    q: np.ndarray | None = None,
+    *,
+    stance: Sequence[str] | None = None,
+    lift: float = 0.05,
+) -> tuple[np.ndarray, np.ndarray, ContactState]:
+    """(q0, v0, contact0): the configuration (or its standing version), stance points down.
+
+    A point foot on the ground starts in TIP (its one point down), any other in FLAT (all its
+    points); a foot not in ``stance`` (default: every foot) starts in FLIGHT, ``lift`` above.
+
+    Raises:
+        UnknownNameError: a stance foot the robot does not have.
+    """
+    q0 = robot.q0.copy() if q is None else np.asarray(q, dtype=float).copy()
+    names = [f.name for f in robot.feet]
+    down = names if stance is None else list(stance)
+    if pose == "standing":
+        q0 = standing_configuration(robot, q0, stance=down, lift=lift)
+    for name in down:
+        if name not in names:
+            raise UnknownNameError("foot", name, names)
+    phases = tuple(
+        ("TIP" if len(f.points) == 1 else "FLAT") if f.name in down else "FLIGHT"
+        for f in robot.feet
+    )
+    return q0, np.zeros(robot.nv), initial_contact(robot, q0, phases)

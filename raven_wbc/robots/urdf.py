@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -30,9 +30,10 @@ from raven_wbc.config import check_keys
 from raven_wbc.core.contact import ContactState
 from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import ConfigError, ModelError
-from raven_wbc.robots.erd import legged_initial_state, parse_initial, parse_torque_scale
+from raven_wbc.robots.erd import InitialPose, parse_initial_pose, parse_torque_scale
 from raven_wbc.robots.legged import ContactPoint, legged_robot
 from raven_wbc.robots.registry import RobotPlugin, RobotSetup, robot_options
+from raven_wbc.robots.stance import legged_initial_state
 
 OPTIONS = frozenset(
     {
@@ -123,7 +124,7 @@ def load_urdf_robot(
         ModelError: the file is missing or not a valid URDF; placeholder limits.
         FrameNotFoundError: a foot names a frame the model does not have.
     """
-    path = Path(path)
+    path = Path(path).expanduser().resolve()
     if not path.is_file():
         raise ModelError(f"URDF file not found: {path}")
     try:
@@ -131,8 +132,11 @@ def load_urdf_robot(
     except Exception as exc:  # Pinocchio raises plain RuntimeError / ValueError
         raise ModelError(f"cannot build a Pinocchio model from {path}: {exc}") from exc
     try:
-        visual = pin.buildGeomFromUrdf(
-            model, str(path), pin.GeometryType.VISUAL, package_dirs=[str(path.parent)]
+        visual = pin.buildGeomFromUrdf(  # package:// paths: a parent folder holds the package
+            model,
+            str(path),
+            pin.GeometryType.VISUAL,
+            package_dirs=[str(p) for p in path.parents],
         )
     except Exception:  # meshes that do not resolve: a robot without pictures
         visual = None
@@ -161,7 +165,7 @@ class UrdfSetup(RobotSetup):
     speed_limit: float | tuple[float, ...] | None = None
     friction: float = 0.8
     torque_scale: tuple[tuple[str, float], ...] = ()
-    pose: str = "reference"
+    initial: InitialPose = field(default_factory=InitialPose)
     default_controller: str = "hqp_legged"
     default_push_frame: str = "root_joint"
 
@@ -178,8 +182,9 @@ class UrdfSetup(RobotSetup):
         )
 
     def initial_state(self, robot: RobotModel) -> tuple[np.ndarray, np.ndarray, ContactState]:
-        """Its neutral configuration (standing if asked), at rest, every foot point down."""
-        return legged_initial_state(robot, self.pose)
+        """Its neutral configuration (standing if asked), at rest, the stance feet down."""
+        i = self.initial
+        return legged_initial_state(robot, i.pose, stance=i.stance, lift=i.lift)
 
 
 class UrdfPlugin(RobotPlugin):
@@ -196,16 +201,17 @@ class UrdfPlugin(RobotPlugin):
         urdf = options["urdf"]
         if not isinstance(urdf, str):
             raise ConfigError(f"[robot] urdf must be a path, got {urdf!r}", source=source)
-        path = Path(urdf)
+        path = Path(urdf).expanduser()
         if not path.is_absolute() and source is not None:
             path = Path(source).parent / path
+        path = path.resolve()
         if not path.is_file():
             raise ConfigError(f"[robot] urdf: file not found: {path}", source=source)
         friction = options.get("friction", 0.8)
         if isinstance(friction, bool) or not isinstance(friction, int | float) or friction < 0:
             raise ConfigError(f"[robot] friction must be >= 0, got {friction!r}", source=source)
-        pose, configuration = parse_initial(scenario, source)
-        if configuration is not None:
+        initial = parse_initial_pose(scenario, source)
+        if initial.configuration is not None:
             raise ConfigError(
                 "[initial] configuration: a URDF has no reference configurations", source=source
             )
@@ -219,7 +225,7 @@ class UrdfPlugin(RobotPlugin):
             speed_limit=_limit(options.get("speed_limit_radps"), "speed_limit_radps", source),
             friction=float(friction),
             torque_scale=tuple(parse_torque_scale(options, source).items()),
-            pose=pose,
+            initial=initial,
             default_push_frame=str(base),
         )
 

@@ -80,8 +80,8 @@ def parse_friction(contact: Mapping[str, Any], source: str | None = None) -> flo
 
 def parse_pushes(
     pushes: Sequence[Mapping[str, Any]],
-    source: str | None = None,
-    default_frame: str = "body_com",
+    source: str | None,
+    default_frame: str,
 ) -> tuple[ExternalPush, ...]:
     """The ``[[push]]`` tables of a scenario (validated); frames default to ``default_frame``."""
     if not isinstance(pushes, list):

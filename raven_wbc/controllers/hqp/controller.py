@@ -272,7 +272,7 @@ class HQPController:
         qddot, tau, f = x[:nv], x[nv : nv + na], x[nv + na : nv + na + cons.size]
         required = problem.mass_matrix @ qddot - problem.eom_rhs  # M qddot + h - f_ext
         diagnostics.consistency_gap = consistency_gap(
-            cons.jacobian, self.robot.selection, tau, required
+            cons.force_map, self.robot.selection, tau, required
         )
         diagnostics.normal_forces, diagnostics.friction_ratio, diagnostics.point_normal_forces = (
             contact_force_figures(cons, f, range(len(self.robot.feet)), state.contact, self.mu)
