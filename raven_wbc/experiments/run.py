@@ -22,6 +22,7 @@ import numpy as np
 
 from raven_wbc.controllers.base import ControlCommand, RobotState
 from raven_wbc.controllers.definition import ControllerDefinition, build_controller
+from raven_wbc.core.actuators import ActuatorModel
 from raven_wbc.core.contact import ContactState, with_body_contacts
 from raven_wbc.core.model import RobotModel
 from raven_wbc.experiments.scenario import Scenario
@@ -29,6 +30,7 @@ from raven_wbc.experiments.summary import Summary, summarize
 from raven_wbc.io import OutputLock, output_folder, write_json_atomic
 from raven_wbc.robots.stance import check_balanced
 from raven_wbc.sim.log import SimLog
+from raven_wbc.sim.sensors import NoisySensors
 from raven_wbc.sim.simulator import Simulator
 
 GAVE_WAY = 0.1
@@ -218,26 +220,47 @@ def run(
     q0, v0, contact0 = sc.setup.initial_state(robot)
     check_start(robot, q0, contact0)
     definition, built = build(sc, robot, controller, q0, contact0, verify=verify)
-    recorder = RecordingController(built)
+    truth = sc.truth
+    measured = (
+        NoisySensors(
+            built,
+            robot,
+            std_q=truth.sensor_noise_q,
+            std_v=truth.sensor_noise_v,
+            seed=truth.noise_seed,
+        )
+        if truth.noisy
+        else built
+    )
+    recorder = RecordingController(measured)
+    # The simulated world: the controller's model unless [truth] says otherwise.
+    sim_setup = sc.setup.truth(dict(truth.params), sc.source) if truth.params else sc.setup
+    sim_robot = robot if sim_setup is sc.setup else sim_setup.build(sc.friction)
     settings = replace(sc.settings, progress=progress)
-    if sc.friction is not None:
-        settings = replace(settings, friction=sc.friction)
+    ground = truth.friction if truth.friction is not None else sc.friction
+    if ground is not None:
+        settings = replace(settings, friction=ground)
     sim = Simulator(
-        robot, settings, controller=recorder, forces=sc.setup.forces(robot), pushes=sc.pushes
+        sim_robot,
+        settings,
+        controller=recorder,
+        forces=sim_setup.forces(sim_robot),
+        pushes=sc.pushes,
+        actuator=ActuatorModel(sim_robot, torque_scale=truth.torque_scale),
     )
     log = sim.run(q0, v0, contact0)
     log.meta.update({"scenario": sc.name, "controller": definition.name})
     act = sc.behaviour_object
     summary = summarize(
-        robot,
+        sim_robot,
         log,
         scenario=sc.name,
         behaviour=sc.behaviour,
         controller=definition.name,
         recorder=recorder,
-        metrics=act.metrics(robot, log, sc.spec, recorder),
+        metrics=act.metrics(sim_robot, log, sc.spec, recorder),
     )
-    return Run(sc, robot, definition.name, log, summary, recorder.ticks)
+    return Run(sc, sim_robot, definition.name, log, summary, recorder.ticks)
 
 
 def write_outputs(

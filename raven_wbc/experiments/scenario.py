@@ -34,7 +34,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from raven_wbc.config import check_keys, read_toml
+from raven_wbc.config import check_keys, get_number, read_toml
 from raven_wbc.controllers.definition import BASE
 from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import ConfigError, RavenError
@@ -46,9 +46,71 @@ from raven_wbc.sim.scenario import parse_friction, parse_pushes, parse_settings
 from raven_wbc.sim.simulator import ExternalPush, SimSettings
 
 TOP_KEYS = frozenset(
-    {"name", "description", "robot", "behaviour", "controller", "push", "contact", "sim"}
+    {"name", "description", "robot", "behaviour", "controller", "push", "contact", "sim", "truth"}
 )
 """Top-level keys every scenario may have (robots and behaviours add their tables)."""
+
+
+TRUTH_KEYS = frozenset(
+    {"params", "friction", "torque_scale", "sensor_noise_q", "sensor_noise_v", "noise_seed"}
+)
+"""Keys of the ``[truth]`` table."""
+
+
+@dataclass(frozen=True)
+class Truth:
+    """How the simulated world differs from what the controller knows (``[truth]``).
+
+    Attributes:
+        params: robot parameters of the simulated robot only, by name (the controller keeps
+            the scenario's model), as (name, value) pairs.
+        friction: the ground's friction coefficient (None: the one the controller is told,
+            ``[contact] friction`` or the robot's).
+        torque_scale: the simulated motors' torque envelope as a fraction of the model's.
+        sensor_noise_q, sensor_noise_v: standard deviations of the Gaussian noise on the q
+            (m, rad) and v (m/s, rad/s) the controller sees.
+        noise_seed: the seed of that noise.
+    """
+
+    params: tuple[tuple[str, Any], ...] = ()
+    friction: float | None = None
+    torque_scale: float = 1.0
+    sensor_noise_q: float = 0.0
+    sensor_noise_v: float = 0.0
+    noise_seed: int = 0
+
+    @property
+    def noisy(self) -> bool:
+        """True if the controller's measurements are noisy."""
+        return self.sensor_noise_q > 0 or self.sensor_noise_v > 0
+
+
+def parse_truth(table: Mapping[str, Any], source: str | None) -> Truth:
+    """The ``[truth]`` table, validated (its ``params`` by the robot's setup, later)."""
+    check_keys(table, TRUTH_KEYS, "truth", source)
+    params = table.get("params", {})
+    if not isinstance(params, Mapping):
+        raise ConfigError(
+            f'[truth] params must be a table {{"group.name" = value}}, got {params!r}',
+            source=source,
+        )
+    friction = table.get("friction")
+    scale = get_number(table, "torque_scale", 1.0, "truth", source, minimum=0.0, maximum=1.0)
+    if scale <= 0.0:
+        raise ConfigError("[truth] torque_scale must be in (0, 1], got 0", source=source)
+    seed = table.get("noise_seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        raise ConfigError(f"[truth] noise_seed must be an integer, got {seed!r}", source=source)
+    return Truth(
+        params=tuple(params.items()),
+        friction=None
+        if friction is None
+        else get_number(table, "friction", 0.0, "truth", source, minimum=0.0),
+        torque_scale=scale,
+        sensor_noise_q=get_number(table, "sensor_noise_q", 0.0, "truth", source, minimum=0.0),
+        sensor_noise_v=get_number(table, "sensor_noise_v", 0.0, "truth", source, minimum=0.0),
+        noise_seed=seed,
+    )
 
 
 def resolve_push_frames(
@@ -82,6 +144,7 @@ class Scenario:
         pushes: external forces the controller does not know about.
         friction: friction coefficient (None: the robot's).
         settings: integrator settings.
+        truth: how the simulated world differs from the controller's knowledge.
         source: the file it came from.
     """
 
@@ -95,6 +158,7 @@ class Scenario:
     pushes: tuple[ExternalPush, ...] = ()
     friction: float | None = None
     settings: SimSettings = field(default_factory=SimSettings)
+    truth: Truth = field(default_factory=Truth)
     source: str | None = None
     behaviour_given: Behaviour | None = None
 
@@ -131,6 +195,7 @@ class Scenario:
         setup = plugin.parse(name, table, source)
         spec = chosen.parse(table.get(chosen.section, {}) if chosen.section else {}, source)
         pushes = parse_pushes(table.get("push", []), source, default_frame=setup.default_push_frame)
+        truth = parse_truth(table.get("truth", {}), source)
         scenario = cls(
             name=str(table["name"]),
             robot=name,
@@ -142,8 +207,11 @@ class Scenario:
             pushes=pushes,
             friction=parse_friction(contact, source),
             settings=settings,
+            truth=truth,
             source=source,
         )
+        if truth.params:
+            setup.truth(dict(truth.params), source)  # names, types and ranges checked now
         try:  # the robot is built once here: frames, options and behaviour checked now
             robot = setup.build(scenario.friction)
             scenario = replace(scenario, pushes=resolve_push_frames(robot, pushes))

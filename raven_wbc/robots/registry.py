@@ -56,6 +56,23 @@ class RobotSetup:
         """The run's external forces (the controllers know them; pushes they do not)."""
         return robot.forces
 
+    def truth(self, params: Mapping[str, Any], source: str | None = None) -> RobotSetup:
+        """The simulated robot's setup, ``params`` changed (``[truth] params``, by name).
+
+        The simulated robot may differ from the controllers' model; this base robot declares
+        no parameters.
+
+        Raises:
+            ConfigError: a parameter the robot does not have.
+        """
+        if params:
+            raise ConfigError(
+                f"[truth] params: robot {self.name!r} declares no parameters to change "
+                f"(got {sorted(params)})",
+                source=source,
+            )
+        return self
+
 
 class ModelSetup(RobotSetup):
     """A robot model built in Python (e.g. by :func:`~raven_wbc.robots.legged.legged_robot`).

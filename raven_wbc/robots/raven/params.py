@@ -46,11 +46,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 from raven_wbc.core.values import GRAVITY, assumed, given
-from raven_wbc.exceptions import ConfigError
+from raven_wbc.exceptions import ConfigError, UnknownNameError
 
 __all__ = ["GRAVITY", "RavenParams", "assumed", "deg", "paper", "parameter_table"]
 
@@ -325,6 +326,51 @@ class RavenParams:
         """A copy with whole groups replaced: ``replace(contact=ContactParams(...))``."""
         return dataclasses.replace(self, **groups)
 
+    def names(self) -> list[str]:
+        """Every parameter's dotted name (``group.field``), e.g. ``actuator.gear_ratio``."""
+        return [row.name for row in parameter_table(self)]
+
+    def value(self, name: str) -> Any:
+        """The value of ``group.field`` or of one element ``group.field[i]`` of a tuple.
+
+        Raises:
+            ConfigError: an unknown name (the message lists the valid ones) or index.
+        """
+        group, field_name, index = _split_name(name, self.names())
+        value = getattr(getattr(self, group), field_name)
+        if index is None:
+            return value
+        if not isinstance(value, tuple) or not 0 <= index < len(value):
+            raise ConfigError(f"parameter {group}.{field_name} has no element [{index}]")
+        return value[index]
+
+    def with_values(self, values: Mapping[str, Any]) -> RavenParams:
+        """A copy with parameters set by dotted name: ``{"body.mass": 0.6}``.
+
+        A tuple's element is set with ``"body.com_from_hip[0]"``; the new values are checked
+        like the defaults (:func:`check_parameters`).
+
+        Raises:
+            ConfigError: an unknown name (the message lists the valid ones), a value of the
+                wrong type, or a value out of its physical range.
+        """
+        groups: dict[str, dict[str, Any]] = {}
+        for name, new in values.items():
+            group, field_name, index = _split_name(str(name), self.names())
+            current = groups.setdefault(group, {}).get(
+                field_name, getattr(getattr(self, group), field_name)
+            )
+            if index is not None:
+                if not isinstance(current, tuple) or not 0 <= index < len(current):
+                    raise ConfigError(f"parameter {group}.{field_name} has no element [{index}]")
+                new = (*current[:index], new, *current[index + 1 :])
+            groups[group][field_name] = _coerce(f"{group}.{field_name}", current, new)
+        changed = {
+            group: dataclasses.replace(getattr(self, group), **fields)
+            for group, fields in groups.items()
+        }
+        return dataclasses.replace(self, **changed)
+
 
 _POSITIVE = (
     "mass",
@@ -344,6 +390,40 @@ _POSITIVE = (
 )
 _FRACTION = ("efficiency", "figure_of_merit", "oswald")
 _NON_NEGATIVE = ("stiffness", "friction", "thrust")
+
+
+def _split_name(name: str, valid: list[str]) -> tuple[str, str, int | None]:
+    """(group, field, element index or None) of ``group.field`` or ``group.field[i]``."""
+    base, index = name, None
+    if name.endswith("]") and "[" in name:
+        base, _, rest = name.partition("[")
+        try:
+            index = int(rest[:-1])
+        except ValueError:
+            raise ConfigError(f"parameter {name!r}: the element index must be an integer") from None
+    if base not in valid:
+        raise ConfigError(str(UnknownNameError("parameter", base, valid)))
+    group, _, field_name = base.partition(".")
+    return group, field_name, index
+
+
+def _coerce(name: str, current: Any, new: Any) -> Any:
+    """``new`` as the type of ``current`` (a number for a number, a tuple for a tuple)."""
+    if isinstance(current, bool) or isinstance(current, str):
+        if type(new) is not type(current):
+            raise ConfigError(f"parameter {name} must be a {type(current).__name__}, got {new!r}")
+        return new
+    if isinstance(current, int | float):
+        if isinstance(new, bool) or not isinstance(new, int | float):
+            raise ConfigError(f"parameter {name} must be a number, got {new!r}")
+        return float(new) if isinstance(current, float) else new
+    if isinstance(current, tuple):
+        items = list(new) if isinstance(new, list | tuple) else None
+        if items is None or len(items) != len(current):
+            raise ConfigError(f"parameter {name} must be {len(current)} values, got {new!r}")
+        pairs = enumerate(zip(current, items, strict=True))
+        return tuple(_coerce(f"{name}[{i}]", c, x) for i, (c, x) in pairs)
+    return new
 
 
 def check_parameters(params: RavenParams) -> None:

@@ -57,7 +57,7 @@ from raven_wbc.sim.scenario import get_bool, numbers
 
 ROBOT_NAMES = {"raven_planar": "planar", "raven_3d": "3d"}
 """RAVEN's scenario robot names and their model kinds."""
-ROBOT_OPTIONS = frozenset({"body_com_offset_m", "torque_scale"})
+ROBOT_OPTIONS = frozenset({"body_com_offset_m", "torque_scale", "params"})
 INITIAL_KEYS = frozenset(
     {"pose", "height", "phase", "pitch_deg", "hip_deg", "ankle_deg", "toe_deg"}
 )
@@ -80,6 +80,8 @@ class RavenSetup(RobotSetup):
         ground_height: ground height under each foot (m), one value or one per foot.
         body_com_offset: added to the body's CoM (m, body frame).
         torque_scale: weakened actuators {joint: fraction of the stall torque}.
+        params: parameters changed by dotted name (``[robot] params = {"body.mass" = 0.6}``),
+            as (name, value) pairs; applied after the CoM offset.
     """
 
     name: str = "raven_planar"
@@ -93,6 +95,7 @@ class RavenSetup(RobotSetup):
     ground_height: float | tuple[float, ...] = 0.0
     body_com_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     torque_scale: tuple[tuple[str, float], ...] = ()
+    params: tuple[tuple[str, Any], ...] = ()
     default_controller: str = "hqp"
     default_push_frame: str = "body_com"
 
@@ -112,7 +115,21 @@ class RavenSetup(RobotSetup):
             (cx, cy, cz), (dx, dy, dz) = body.com_from_hip, self.body_com_offset
             com = (cx + dx, cy + dy, cz + dz)
             params = params.replace(body=replace(body, com_from_hip=com))
+        if self.params:
+            params = params.with_values(dict(self.params))
         return load_raven(self.model, params, torque_scale=dict(self.torque_scale))
+
+    def truth(self, params: Mapping[str, Any], source: str | None = None) -> RavenSetup:
+        """The simulated robot's setup: ``params`` (``[truth] params``) on top of these.
+
+        Raises:
+            ConfigError: an unknown parameter, a wrong type or an out-of-range value.
+        """
+        try:
+            RavenParams().with_values({**dict(self.params), **dict(params)})  # validated
+        except ConfigError as exc:
+            raise ConfigError(f"[truth] params: {exc}", source=source) from None
+        return replace(self, params=(*self.params, *tuple(dict(params).items())))
 
     def feet_ground_heights(self, n_feet: int) -> tuple[float, ...]:
         """Ground height under each foot (m)."""
@@ -224,9 +241,20 @@ class RavenPlugin(RobotPlugin):
                 'the planar model cannot represent; use robot "raven_3d" or set it to 0',
                 source=source,
             )
+        given = options.get("params", {})
+        if not isinstance(given, Mapping):
+            raise ConfigError(
+                f'[robot] params must be a table {{"group.name" = value}}, got {given!r}',
+                source=source,
+            )
+        try:
+            RavenParams().with_values(given)
+        except ConfigError as exc:
+            raise ConfigError(f"[robot] params: {exc}", source=source) from None
         return RavenSetup(
             name=name,
             model=model,
+            params=tuple(given.items()),
             initial_overrides=overrides,
             initial_height=get_number(initial, "height", 0.0, "initial", source),
             initial_phase=phase,
