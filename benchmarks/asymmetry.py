@@ -60,9 +60,9 @@ def run_case(scenario: str, controller: str) -> dict[str, Any]:
         "yaw_rate_radps": s.metrics.takeoff_yaw_rate_radps,
         "first_foot_off": s.metrics.first_foot_off,
         "feet_liftoff_s": s.metrics.feet_liftoff_s,
-        "torque_limit_excess_Nm": s.torque_limit_excess_Nm,
+        "torque_limit_excess_Nm": s.metrics.torque_limit_excess_Nm,  # up to take-off
         "joint_limit_excess_deg": s.metrics.joint_limit_excess_deg,
-        "max_friction_ratio": s.max_friction_ratio,
+        "max_friction_ratio": s.metrics.max_friction_ratio,
         "slip_events": s.slip_events,
         "relaxed_ticks": d.get("relaxed_ticks"),
         "commanded_min_normal_force_N": d.get("commanded_min_normal_force_N"),

@@ -1,20 +1,24 @@
 """Controllers head to head on a jumping take-off (issue 6, table 1).
 
-Each controller flies the same scenario in closed loop (``--repeats`` times; timings pooled,
-outcomes from the first run, which is deterministic). Reported per controller:
+Each controller flies the same scenario in closed loop through
+:func:`raven_wbc.experiments.run.run` (``--repeats`` times, timings pooled). Outcomes and the
+controllers' diagnostics come from one more run per HQP with ``verify=True`` (the HQP then
+reports its commanded figures; the solution is the same), and from the first run of the
+null-space cascades (their shipped ``diagnostics = true``). Reported per controller:
 
-* step time: wall time around ``compute()`` over the push-off ticks (reference phase PUSH,
-  in contact, before take-off), min / median / p95, and its ratio to the null-space cascade
-  (standard recursion) of the same invocation; all-ticks figures too;
+* step time: wall time around ``compute()`` (the simulator's ``control_step_us``) over the
+  push-off ticks (reference phase PUSH, feet on the ground), min / median / p95, and its
+  ratio to the null-space cascade (standard recursion) of the same invocation; all ticks too;
 * task error RMS per priority level over the push-off, from the controller's own
   ``task_errors`` (its own stack), and on a *common* set of tasks (pitch, com_x, com_z,
-  along, cross) evaluated identically for every controller on the true state;
-* dynamic-consistency gap: the null-space reports ``|| S_u Q^T (S^T tau - (M qddot_d + h -
-  f_ext)) ||``; for the HQP the same quantity is *computed from its own outputs* (qddot, tau)
-  -- not assumed zero -- together with the full residual ``|| M qddot + h - S^T tau - G^T f -
-  f_ext ||``;
-* constraint violations: commanded torque over the (simulator's) envelope, commanded normal
-  force < 0, commanded friction ratio > mu; and what the simulator realized;
+  along, cross): a controller's own error where it has the task, else the task evaluated on
+  the logged state with the same take-off reference;
+* dynamic-consistency gap ``|| S_u Q^T (S^T tau - (M qddot + h - f_ext)) ||`` as the
+  controllers report it (``StepDiagnostics.consistency_gap``: the cascade for its qddot_d,
+  the verified HQP for its qddot and tau), with the verified HQP's equation-of-motion residual;
+* constraint violations: torque over the simulator's envelope (up to take-off), commanded
+  normal force < 0 (per foot and per contact point), commanded friction ratio > mu (the HQP's
+  planned forces; the forces the cascade's torques produce), and what the simulator realized;
 * take-off outcome: speed error against the commanded 2.5 m/s, pitch rate at take-off.
 
     python benchmarks/compare_controllers.py [--quick] [--repeats N]
@@ -26,14 +30,20 @@ import argparse
 import warnings
 from typing import Any
 
+import numpy as np
+
 try:
-    from benchmarks import common
+    from benchmarks import common, variants
 except ImportError:  # run as a script: benchmarks/ is on sys.path
     import common  # type: ignore[no-redef]
+    import variants  # type: ignore[no-redef]
 
+from raven_wbc.controllers.base import RobotState
 from raven_wbc.controllers.definition import build_task
+from raven_wbc.core.dynamics import compute_terms
+from raven_wbc.exceptions import RavenError
+from raven_wbc.experiments.run import Run, run
 from raven_wbc.experiments.scenario import Scenario
-from raven_wbc.robots.raven.takeoff import TakeoffReference
 
 CONTROLLERS = (
     "nullspace_printed",
@@ -64,121 +74,153 @@ def short(error: str | None, width: int = 44) -> str:
     return error if len(error) <= width else error[: width - 3] + "..."
 
 
-def evaluator(scenario: Scenario) -> tuple[list, TakeoffReference]:
-    """The common tasks and their own reference object (same state machine as a run's)."""
-    robot = scenario.setup.build(None)
-    q0, _, _ = scenario.setup.initial_state(robot)
-    directions = {"takeoff": scenario.spec.direction, "takeoff_normal": scenario.spec.normal}
-    tasks = [build_task(spec, robot, directions) for spec in COMMON_TASKS]
-    return tasks, TakeoffReference(robot, scenario.spec, q0)
+def attempt(scenario: Scenario, label: str, verify: bool | None = None) -> Run | str:
+    """One closed-loop run of variant ``label``, or why it failed."""
+    with warnings.catch_warnings(), common.quiet_c_stdout():
+        warnings.simplefilter("ignore")
+        try:
+            return run(scenario, variants.definition(label), verify=verify)
+        except (RavenError, np.linalg.LinAlgError, FloatingPointError) as exc:
+            return f"{type(exc).__name__}: {exc}"
 
 
-def analyse(label: str, runs: list[common.BenchRun], scenario: Scenario) -> dict[str, Any]:
-    """The table-1 entry of one controller from its runs."""
-    first = runs[0]
-    spec = common.controller_spec(label)
+def common_task_errors(result: Run, push: list[int]) -> dict[str, list[np.ndarray]]:
+    """Errors of the common tasks over the push-off ticks, evaluated identically for all.
+
+    A task the controller has (same name and definition, gains aside) is its own reported
+    error; another is evaluated on the logged state with its own take-off reference (in PUSH
+    its references depend on the time alone, as the controller's reference did).
+    """
+    sc, robot, log = result.scenario, result.robot, result.log
+    act = sc.behaviour_object
+    q0, _, contact0 = sc.setup.initial_state(robot)
+    tasks = [build_task(spec, robot, act.directions(sc.spec)) for spec in COMMON_TASKS]
+    names = [t.name for t in tasks]
+    reference = act.reference(robot, sc.spec, q0, forces=sc.setup.forces(robot), tasks=names)
+    own = {t["name"]: t for t in variants.definition(result.controller_name).tasks}
+
+    def same(spec: dict[str, Any]) -> bool:
+        mine = {k: v for k, v in own.get(spec["name"], {}).items() if k not in ("kp", "kd")}
+        return mine == spec
+
+    data = robot.model.createData()
+    out: dict[str, list[np.ndarray]] = {name: [] for name in names}
+    for k in push:
+        t, info = result.ticks[k]
+        i = int(np.searchsorted(log.t, t - 1e-12))
+        q, v = log.q[i], log.v[i]
+        refs = reference(t, RobotState(q, v, contact0))
+        if reference.phase != "PUSH":  # left the push where the controller did not
+            break
+        compute_terms(robot, data, q, v)
+        for spec, task in zip(COMMON_TASKS, tasks, strict=True):
+            if same(spec):
+                out[task.name].append(info.task_errors[task.name])
+            else:
+                eq = task.compute_equation(robot, data, q, v, refs[task.name])
+                out[task.name].append(eq.error.copy())
+    return out
+
+
+def analyse(label: str, runs: list[Run | str], diag: Run | str) -> dict[str, Any]:
+    """The table-1 entry of one controller from its timing runs and its diagnostic run."""
+    d = variants.definition(label)
+    ok = [r for r in runs if isinstance(r, Run)]
+    failed = next((r for r in (*runs, diag) if isinstance(r, str)), None)
     entry: dict[str, Any] = {
-        "note": spec.note,
-        "kind": spec.definition.kind,
-        "backend": spec.definition.backend if spec.definition.kind == "hqp" else None,
-        "error": first.error,
+        "note": variants.note(label),
+        "kind": d.kind,
+        "backend": d.backend if d.kind == "hqp" else None,
+        "error": failed,
         "runs": len(runs),
+        "diagnostics_run": "verify=True" if d.kind == "hqp" else "the first timing run",
     }
-    t_off = first.summary.metrics.takeoff_time_s if first.summary else None
     push_walls, all_walls, internal = [], [], []
-    for run in runs:
-        t_run = run.summary.metrics.takeoff_time_s if run.summary else None
-        push_walls += [k.wall_us for k in run.recorder.push_off(t_run)]
-        internal += [
-            k.info_step_us for k in run.recorder.push_off(t_run) if k.info_step_us is not None
-        ]
-        all_walls += [k.wall_us for k in run.recorder.ticks]
+    for r in ok:
+        walls = r.log.meta["control_step_us"]
+        push = common.push_off(r.ticks)
+        push_walls += [walls[k] for k in push]
+        internal += [r.ticks[k][1].step_us for k in push]
+        all_walls += list(walls)
     entry["step_us"] = common.stats(push_walls)
     entry["step_us_internal"] = common.stats(internal)
     entry["step_us_all_ticks"] = common.stats(all_walls)
-    push = first.recorder.push_off(t_off)
+    if not isinstance(diag, Run):
+        entry.update(push_off_ticks=0, task_rms=None, consistency_gap=None)
+        entry.update(violations=None, takeoff=None)
+        return entry
+    push = common.push_off(diag.ticks)
+    infos = [diag.ticks[k][1] for k in push]
     entry["push_off_ticks"] = len(push)
-    # Task RMS per priority level (own stack, in priority order), and on the common tasks.
-    own = [t["name"] for t in spec.definition.tasks]
+    errors = common_task_errors(diag, push)
     entry["task_rms"] = {
         "levels": [
             {
                 "level": i + 1,
-                "task": name,
-                "rms": common.rms([k.task_errors[name] for k in push if name in k.task_errors]),
+                "task": t["name"],
+                "rms": common.rms([x.task_errors[t["name"]] for x in infos]),
             }
-            for i, name in enumerate(own)
+            for i, t in enumerate(d.tasks)
         ],
-        "common": {
-            t["name"]: common.rms(
-                [
-                    k.task_errors[f"common:{t['name']}"]
-                    for k in push
-                    if f"common:{t['name']}" in k.task_errors
-                ]
-            )
-            for t in COMMON_TASKS
-        },
+        "common": {name: common.rms(e) for name, e in errors.items()},
         "units": "m for positions, rad for pitch and joint posture (posture: norm over joints)",
-        "partial": first.error is not None,
     }
-    gaps = [k.commanded["consistency_gap"] for k in push if "consistency_gap" in k.commanded]
-    eom = [k.commanded["eom_residual"] for k in push if "eom_residual" in k.commanded]
+    gaps = [x.consistency_gap for x in infos if x.consistency_gap is not None]
+    eom = [x.eom_residual for x in infos if x.eom_residual is not None]
     entry["consistency_gap"] = {
-        "source": (
-            "reported by the controller (info['consistency_gap'])"
-            if spec.definition.kind == "nullspace"
-            else "computed from the controller's own outputs (qddot, tau): "
-            "||S_u Q^T (S^T tau - (M qddot + h - f_ext))||"
-        ),
+        "source": "StepDiagnostics.consistency_gap (cascade: its qddot_d; HQP with "
+        "verify=True: its qddot and tau)",
         "push_off": common.stats(gaps),
         "eom_residual_push_off": common.stats(eom) if eom else None,
-        "units": "N or N m (generalized force)",
+        "units": "N or N m (generalized force); eom_residual relative (HQP verification)",
     }
-    s = first.summary
-    if s is None:
-        entry["violations"] = None
-        entry["takeoff"] = None
-        return entry
-    diag = s.controller_diagnostics
+    s = diag.summary
+    m = s.metrics
+    cd = s.controller_diagnostics
     mu = s.friction_coefficient
-    min_fn = diag.get("commanded_min_normal_force_N")
-    max_fr = diag.get("commanded_max_friction_ratio")
+    points = [min(i.point_normal_forces) for _, i in diag.ticks if i.point_normal_forces]
+    min_fn = cd.get("commanded_min_normal_force_N")
+    max_fr = cd.get("commanded_max_friction_ratio")
     entry["violations"] = {
-        "torque_envelope_excess_Nm": s.torque_limit_excess_Nm,
-        "commanded_torque_excess_Nm": diag.get("commanded_torque_excess_Nm"),
+        "torque_envelope_excess_Nm": m.torque_limit_excess_Nm,
+        "commanded_torque_excess_Nm": cd.get("commanded_torque_excess_Nm"),
         "commanded_min_normal_force_N": min_fn,
         "negative_commanded_normal_force": bool(min_fn is not None and min_fn < -TOL),
-        "commanded_min_point_normal_force_N": diag.get("commanded_min_point_normal_force_N"),
+        "commanded_min_point_normal_force_N": min(points) if points else None,
         "commanded_max_friction_ratio": max_fr,
         "friction_coefficient": mu,
-        "commanded_friction_ratio_over_mu": (max(0.0, max_fr - mu) if max_fr is not None else None),
-        "realized_min_normal_force_N": s.min_normal_force_N,
-        "realized_max_friction_ratio": s.max_friction_ratio,
+        "commanded_friction_ratio_over_mu": max(0.0, max_fr - mu) if max_fr is not None else None,
+        "realized_min_normal_force_N": m.min_normal_force_N,
+        "realized_max_friction_ratio": m.max_friction_ratio,
         "slip_events": s.slip_events,
-        "relaxed_ticks": diag.get("relaxed_ticks"),
-        "max_hard_violation": diag.get("max_hard_violation"),
-        "failed_level_ticks": diag.get("failed_level_ticks"),
-        "joint_limit_excess_deg": s.metrics.joint_limit_excess_deg,
+        "relaxed_ticks": cd.get("relaxed_ticks"),
+        "max_hard_violation": cd.get("max_hard_violation"),
+        "failed_level_ticks": sum(bool(i.failed_levels) for _, i in diag.ticks)
+        if d.kind == "hqp"
+        else None,
+        "joint_limit_excess_deg": m.joint_limit_excess_deg,
         "notes": "torque excess: commanded vs the simulator's envelope, per motor, up to "
-        "take-off (summary); commanded forces: HQP its f, null-space the forces "
-        "its torques produce under the contact (its own diagnostics)",
+        "take-off (summary); commanded figures: the controller's StepDiagnostics (HQP its "
+        "planned f, null-space the forces its torques produce under the contact), aggregated "
+        "by RecordingController over every tick",
     }
-    target = scenario.spec.speed
-    speeds = [r.summary.metrics.takeoff_speed_mps for r in runs if r.summary is not None]
+    target = diag.scenario.spec.speed
+    speeds = [r.summary.metrics.takeoff_speed_mps for r in (*ok, diag)]
     entry["outcome_identical_across_repeats"] = bool(
-        len(speeds) == len(runs) and max(speeds) - min(speeds) <= 1e-9
+        None not in speeds and len(ok) == len(runs) and max(speeds) - min(speeds) <= 1e-9
     )
     entry["takeoff"] = {
-        "took_off": s.metrics.took_off,
-        "time_s": s.metrics.takeoff_time_s,
-        "speed_mps": s.metrics.takeoff_speed_mps,
+        "took_off": m.took_off,
+        "time_s": m.takeoff_time_s,
+        "speed_mps": m.takeoff_speed_mps,
         "target_speed_mps": target,
-        "speed_error_mps": s.metrics.takeoff_speed_mps - target,
-        "speed_error_rel": (s.metrics.takeoff_speed_mps - target) / target,
-        "pitch_deg": s.metrics.takeoff_pitch_deg,
-        "pitch_rate_radps": s.metrics.takeoff_pitch_rate_radps,
-        "velocity_mps": s.metrics.takeoff_velocity_mps,
+        "speed_error_mps": None if m.takeoff_speed_mps is None else m.takeoff_speed_mps - target,
+        "speed_error_rel": None
+        if m.takeoff_speed_mps is None
+        else (m.takeoff_speed_mps - target) / target,
+        "pitch_deg": m.takeoff_pitch_deg,
+        "pitch_rate_radps": m.takeoff_pitch_rate_radps,
+        "velocity_mps": m.takeoff_velocity_mps,
     }
     return entry
 
@@ -200,20 +242,20 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     repeats = 1 if args.quick else max(1, args.repeats)
     labels = CONTROLLERS + (() if args.no_extras else EXTRAS)
     scenario = Scenario.load(args.scenario)
-    runs: dict[str, list[common.BenchRun]] = {label: [] for label in labels}
-    progress = common.Progress(repeats * len(labels), "compare_controllers")
+    runs: dict[str, list[Run | str]] = {label: [] for label in labels}
+    diag: dict[str, Run | str] = {}
+    progress = common.Progress(repeats * len(labels) + len(labels), "compare_controllers")
     for r in range(repeats):
         order = labels[r % len(labels) :] + labels[: r % len(labels)]
         for label in order:
-            with warnings.catch_warnings(), common.quiet_c_stdout():
-                warnings.simplefilter("ignore")
-                run = common.simulate(
-                    scenario, common.controller_spec(label), evaluate=evaluator(scenario)
-                )
-            runs[label].append(run)
+            runs[label].append(attempt(scenario, label))
             progress.update(1, label)
+    for label in labels:  # the diagnostics: the verified HQP, the cascade's first run
+        hqp = variants.definition(label).kind == "hqp"
+        diag[label] = attempt(scenario, label, verify=True) if hqp else runs[label][0]
+        progress.update(1, f"{label} diagnostics")
     progress.close()
-    results = {label: analyse(label, runs[label], scenario) for label in labels}
+    results = {label: analyse(label, runs[label], diag[label]) for label in labels}
     base = results[BASELINE]["step_us"]
     for entry in results.values():
         entry["ratio_to_nullspace"] = common.ratio_stats(entry["step_us"], base)

@@ -28,9 +28,10 @@ import numpy as np
 import pinocchio as pin
 
 try:
-    from benchmarks import common
+    from benchmarks import common, variants
 except ImportError:  # run as a script: benchmarks/ is on sys.path
     import common  # type: ignore[no-redef]
+    import variants  # type: ignore[no-redef]
 
 from raven_wbc.experiments.scenario import Scenario
 
@@ -48,46 +49,28 @@ BASELINE = "nullspace"
 FAIR_BASELINE = "nullspace_nodiag"
 
 
-def record_states(scenario: Scenario) -> tuple[list, common.BenchRun]:
-    """The (t, RobotState) sequence seen by the HQP-ProxQP controller along a take-off."""
-    run = common.simulate(scenario, common.controller_spec("hqp_proxqp"), record_states=True)
-    if run.error:
-        raise SystemExit(f"the recording run failed: {run.error}")
-    return run.recorder.states, run
-
-
 def replay(
     controllers: dict[str, Any], states: list, passes: int, progress: common.Progress
 ) -> dict[str, list[dict[str, Any]]]:
-    """Replay ``states`` through every controller ``passes`` times; per-tick samples."""
+    """Replay ``states`` through every controller ``passes`` times; per-tick samples (the
+    wall time and the controller's own StepDiagnostics)."""
     samples: dict[str, list[dict[str, Any]]] = {name: [] for name in controllers}
     names = list(controllers)
     for p in range(passes):
         order = names[p % len(names) :] + names[: p % len(names)]  # rotate: no fixed order bias
         for name in order:
-            ctrl = controllers[name]
-            ctrl.reset()
-            rows = samples[name]
-            with common.gc_paused():
-                for k, (t, state) in enumerate(states):
-                    tic = time.perf_counter()
-                    command = ctrl.compute(state, t)
-                    wall = (time.perf_counter() - tic) * 1e6
-                    info = command.info
-                    rows.append(
-                        {
-                            "pass": p,
-                            "tick": k,
-                            "wall_us": wall,
-                            "info_step_us": info.get("step_us"),
-                            "push_off": bool(
-                                state.contact.in_contact and ctrl.reference.phase == "PUSH"
-                            ),
-                            "timing_us": info.get("timing_us"),
-                            "levels": [(lr.name, lr.status) for lr in info.get("levels", [])],
-                            "diagnosed": "acceleration_gap" in info or "dynamics_error" in info,
-                        }
-                    )
+            for wall, info in common.time_pass(controllers[name], states):
+                samples[name].append(
+                    {
+                        "wall_us": wall,
+                        "info_step_us": info.step_us,
+                        "push_off": info.reference_phase == "PUSH",
+                        "timing_us": info.timing_us,
+                        "levels": [(lr.name, lr.status) for lr in info.levels or ()],
+                        "diagnosed": info.acceleration_gap is not None
+                        or info.dynamics_error is not None,
+                    }
+                )
             progress.update(1, name)
     return samples
 
@@ -135,21 +118,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parser.parse_args(argv)
 
     scenario = Scenario.load(args.scenario)
-    states, rec_run = record_states(scenario)
+    # The states one HQP-ProxQP take-off sees, and its push-off ticks (reference in PUSH).
+    recorder, rec_metrics = common.record_states(scenario, variants.definition("hqp_proxqp"))
+    states = recorder.states
     n_ticks = len(states)
-    robot = scenario.setup.build(None)
+    push = len(common.push_off(recorder.ticks))
+    robot = scenario.setup.build(scenario.friction)
     q0, _, contact0 = scenario.setup.initial_state(robot)
     controllers = {
-        name: common.build(common.controller_spec(name), scenario, robot, q0, contact0)
-        for name in CONTROLLERS
+        name: variants.controller(name, scenario, robot, q0, contact0) for name in CONTROLLERS
     }
-    # Push-off ticks per pass (reference phase PUSH while in contact), from one HQP pass.
-    probe = controllers["hqp_proxqp"]
-    probe.reset()
-    push = 0
-    for t, st in states:
-        probe.compute(st, t)
-        push += bool(st.contact.in_contact and probe.reference.phase == "PUSH")
     if args.quick:
         passes = max(1, -(-1000 // n_ticks))
     else:
@@ -163,7 +141,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         rows = samples[name]
         push_rows = [r for r in rows if r["push_off"]]
         entry = {
-            "note": common.controller_spec(name).note,
+            "note": variants.note(name),
             "step_us": common.stats([r["wall_us"] for r in rows]),
             "step_us_push_off": common.stats([r["wall_us"] for r in push_rows]),
             "internal_step_us": common.stats(
@@ -343,8 +321,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "passes": passes,
         "quick": args.quick,
         "recording_run": {
-            "takeoff_speed_mps": rec_run.summary.metrics.takeoff_speed_mps,
-            "takeoff_time_s": rec_run.summary.metrics.takeoff_time_s,
+            "takeoff_speed_mps": getattr(rec_metrics, "takeoff_speed_mps", None),
+            "takeoff_time_s": getattr(rec_metrics, "takeoff_time_s", None),
         },
         "notes": [
             "nullspace and nullspace_printed are timed as shipped (diagnostic constrained "
@@ -353,7 +331,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             "internal_step_us is the controller's own info['step_us'].",
             "in flight the null-space controllers run a joint PD only, so all-ticks ratios "
             "favour them; compare push-off figures for the cascade itself.",
-            "HQP internal_step_us includes the final residual check (verify).",
+            "HQP internal_step_us includes the cheap solution check (verify is off).",
         ],
         "controllers": results,
         "ratios": ratios,

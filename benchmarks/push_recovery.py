@@ -20,13 +20,13 @@ except ImportError:  # run as a script: benchmarks/ is on sys.path
     import common  # type: ignore[no-redef]
 
 from raven_wbc.experiments.run import run as run_scenario
-from raven_wbc.experiments.scenario import Scenario as LeggedScenario
+from raven_wbc.experiments.scenario import Scenario
 from raven_wbc.sim.simulator import ExternalPush
 
 FORCES = (40.0, 60.0, 80.0, 100.0, 120.0, 150.0)
 
 
-def run_case(scenario: LeggedScenario, force: float) -> dict[str, Any]:
+def run_case(scenario: Scenario, force: float) -> dict[str, Any]:
     """One push of ``force`` N (0.1 s, +y, pelvis) and its outcome."""
     base = scenario.pushes[0]
     push = ExternalPush(base.frame, (0.0, force, 0.0), base.start, base.duration)
@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="three forces only")
     args = parser.parse_args(argv)
-    scenario = LeggedScenario.load("talos_legs_push")
+    scenario = Scenario.load("talos_legs_push")
     forces = (60.0, 100.0, 150.0) if args.quick else FORCES
     progress = common.Progress(len(forces), "push_recovery")
     cases = []

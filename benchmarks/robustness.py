@@ -17,8 +17,14 @@ A seeded random set of perturbed jumping take-offs; every controller flies the *
 Success: took off within 5 % of the commanded speed and no violated limit (commanded torque
 inside the simulator's envelope, commanded normal force >= 0 for each foot and at each contact
 point, commanded friction ratio <= mu, no controller failure). Secondary success: took off
-with |pitch rate| <= 0.1 rad/s and no violated limit (informative while the HQP take-off is
-range-limited to about 1.06 m/s).
+with |pitch rate| <= 0.1 rad/s and no violated limit.
+
+The commanded figures are the controllers' own diagnostics (StepDiagnostics: the HQP's
+planned forces, with ``verify=True``; the forces the cascade's torques produce), aggregated
+by RecordingController. :func:`raven_wbc.experiments.run.run` simulates the robot its
+controller believes, so each case composes the same parts itself: the controller built on the
+nominal model (``experiments.run.build``), a simulator of the perturbed robot with its own
+torque envelope, and the package's summary.
 
     python benchmarks/robustness.py [--runs N | --quick] [--workers 2] [--seed 0]
 """
@@ -33,23 +39,31 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import argparse  # noqa: E402
 import dataclasses  # noqa: E402
 import multiprocessing  # noqa: E402
+import time  # noqa: E402
 import warnings  # noqa: E402
 from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 try:
-    from benchmarks import common
+    from benchmarks import common, variants
 except ImportError:  # run as a script: benchmarks/ is on sys.path
     import common  # type: ignore[no-redef]
+    import variants  # type: ignore[no-redef]
 
 import pinocchio as pin  # noqa: E402
 
+from raven_wbc.controllers.base import ControlCommand, RobotState  # noqa: E402
+from raven_wbc.core.actuators import ActuatorModel  # noqa: E402
+from raven_wbc.exceptions import RavenError  # noqa: E402
+from raven_wbc.experiments.run import RecordingController, build  # noqa: E402
+from raven_wbc.experiments.scenario import Scenario  # noqa: E402
+from raven_wbc.experiments.summary import Summary, summarize  # noqa: E402
 from raven_wbc.robots.raven.forces import thrust_force  # noqa: E402
 from raven_wbc.robots.raven.model import load_raven  # noqa: E402
 from raven_wbc.robots.raven.params import RavenParams  # noqa: E402
 from raven_wbc.robots.raven.push_bound import push_friction_bound  # noqa: E402
-from raven_wbc.experiments.scenario import Scenario  # noqa: E402
+from raven_wbc.sim import Simulator  # noqa: E402
 
 CONTROLLERS = ("hqp_proxqp", "nullspace")
 SPEED_TOL = 0.05
@@ -75,13 +89,73 @@ def draw_case(seed: int, index: int) -> dict[str, Any]:
     }
 
 
+class Noisy:
+    """Gaussian noise on the q and v a controller sees (seeded; reset restarts the draws)."""
+
+    def __init__(self, controller: Any, sigma_q: float, sigma_v: float, seed: int) -> None:
+        self.controller, self.sigma, self.seed = controller, (sigma_q, sigma_v), seed
+        self.rng = np.random.default_rng(seed)
+        self.model = controller.robot.model
+
+    def reset(self) -> None:
+        self.controller.reset()
+        self.rng = np.random.default_rng(self.seed)
+
+    def compute(self, state: RobotState, t: float) -> ControlCommand:
+        nv = self.model.nv
+        dq, dv = (self.rng.normal(0.0, s, nv) for s in self.sigma)
+        q = pin.integrate(self.model, state.q, dq)
+        return self.controller.compute(RobotState(q, state.v + dv, state.contact), t)
+
+
+def simulate(
+    label: str, scenario: Scenario, params: RavenParams, case: dict[str, Any]
+) -> tuple[Summary | None, list, str | None]:
+    """The case's run: (summary, ticks, error). The controller keeps the nominal model."""
+    nominal = scenario.setup.build(scenario.friction)
+    q0, v0, contact0 = scenario.setup.initial_state(nominal)
+    plant = load_raven(scenario.setup.model, params)
+    # The HQP reports its commanded figures when it verifies its solutions.
+    hqp = variants.definition(label).kind == "hqp"
+    _, ctrl = build(scenario, nominal, variants.definition(label, verify=hqp), q0, contact0)
+    recorder = RecordingController(
+        Noisy(ctrl, case["noise_q"], case["noise_v"], case["noise_seed"])
+    )
+    settings = dataclasses.replace(scenario.settings, friction=case["friction"])
+    torque_scale = 0.7 if case["torque_tightened"] else 1.0
+    sim = Simulator(
+        plant,
+        settings,
+        recorder,
+        scenario.setup.forces(plant),
+        actuator=ActuatorModel(plant, torque_scale=torque_scale),
+    )
+    try:
+        log = sim.run(q0, v0, contact0)
+    except (RavenError, np.linalg.LinAlgError, FloatingPointError) as exc:
+        last = recorder.ticks[-1][0] if recorder.ticks else 0.0
+        return None, recorder.ticks, f"{type(exc).__name__} at t = {last:.3f} s: {exc}"
+    act = scenario.behaviour_object
+    metrics = act.metrics(plant, log, scenario.spec, recorder)
+    summary = summarize(
+        plant,
+        log,
+        scenario=scenario.name,
+        behaviour=scenario.behaviour,
+        controller=label,
+        recorder=recorder,
+        metrics=metrics,
+    )
+    return summary, recorder.ticks, None
+
+
 def run_case(job: tuple[str, dict[str, Any], str, bool]) -> dict[str, Any]:
     """Simulate one case with one controller; the per-run record."""
     label, case, scenario_name, friction_known = job
     base = Scenario.load(scenario_name)
     scenario = dataclasses.replace(
         base,
-        throttle=THROTTLE_ON if case["thrust"] else 0.0,
+        setup=dataclasses.replace(base.setup, throttle=THROTTLE_ON if case["thrust"] else 0.0),
         friction=case["friction"] if friction_known else None,
     )
     nominal = RavenParams()
@@ -93,61 +167,58 @@ def run_case(job: tuple[str, dict[str, Any], str, bool]) -> dict[str, Any]:
             com_from_hip=(x + case["com_dx_m"], y, z + case["com_dz_m"]),
         )
     )
+    tic = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        run = common.simulate(
-            scenario,
-            common.controller_spec(label),
-            sim_params=params,
-            torque_scale=0.7 if case["torque_tightened"] else 1.0,
-            noise=(case["noise_q"], case["noise_v"]),
-            seed=case["noise_seed"],
-            sim_friction=case["friction"],
-        )
-    record: dict[str, Any] = {"controller": label, **case, "error": run.error, "wall_s": run.wall_s}
+        s, ticks, error = simulate(label, scenario, params, case)
+    wall = time.perf_counter() - tic
+    record: dict[str, Any] = {"controller": label, **case, "error": error, "wall_s": wall}
     record.update(reachability(scenario, params, case))
-    s = run.summary
     if s is None:
         record.update(
             took_off=False, success=False, success_secondary=False, violations=[], violated=True
         )
         return record
     diag = s.controller_diagnostics
+    m = s.metrics
     mu = s.friction_coefficient
     violations = []
-    if s.torque_limit_excess_Nm > TOL:
+    if m.torque_limit_excess_Nm > TOL:
         violations.append("torque")
     min_fn = diag.get("commanded_min_normal_force_N")
     if min_fn is not None and min_fn < -TOL:
         violations.append("normal_force")
-    min_point = diag.get("commanded_min_point_normal_force_N")
+    points = [min(i.point_normal_forces) for _, i in ticks if i.point_normal_forces]
+    min_point = min(points) if points else None
     if min_point is not None and min_point < -TOL:
         violations.append("point_normal_force")
     ratio = diag.get("commanded_max_friction_ratio")
     if ratio is not None and ratio > mu + TOL:
         violations.append("friction")
     target = scenario.spec.speed
-    speed_ok = s.metrics.took_off and abs(s.metrics.takeoff_speed_mps - target) <= SPEED_TOL * target
-    pitch_ok = s.metrics.took_off and abs(s.metrics.takeoff_pitch_rate_radps) <= PITCH_RATE_TOL
+    speed = m.takeoff_speed_mps
+    speed_ok = m.took_off and abs(speed - target) <= SPEED_TOL * target
+    pitch_ok = m.took_off and abs(m.takeoff_pitch_rate_radps) <= PITCH_RATE_TOL
+    relaxed = [t for t, i in ticks if i.relaxed]
     record.update(
-        took_off=s.metrics.took_off,
-        takeoff_speed_mps=s.metrics.takeoff_speed_mps,
-        takeoff_direction_deg=s.metrics.takeoff_direction_deg,
-        speed_error_rel=(s.metrics.takeoff_speed_mps - target) / target,
-        pitch_rate_radps=s.metrics.takeoff_pitch_rate_radps,
-        pitch_deg=s.metrics.takeoff_pitch_deg,
-        torque_excess_Nm=s.torque_limit_excess_Nm,
+        took_off=m.took_off,
+        takeoff_speed_mps=speed,
+        takeoff_direction_deg=m.takeoff_direction_deg,
+        speed_error_rel=None if speed is None else (speed - target) / target,
+        pitch_rate_radps=m.takeoff_pitch_rate_radps,
+        pitch_deg=m.takeoff_pitch_deg,
+        torque_excess_Nm=m.torque_limit_excess_Nm,
         commanded_torque_excess_Nm=diag.get("commanded_torque_excess_Nm"),
         commanded_min_normal_force_N=min_fn,
         commanded_min_point_normal_force_N=min_point,
         commanded_max_friction_ratio=ratio,
         friction_coefficient=mu,
-        realized_max_friction_ratio=s.max_friction_ratio,
+        realized_max_friction_ratio=m.max_friction_ratio,
         slip_events=s.slip_events,
         relaxed_ticks=diag.get("relaxed_ticks"),
-        first_relaxed_t_s=diag.get("first_relaxed_t_s"),
-        failed_level_ticks=diag.get("failed_level_ticks"),
-        takeoff_time_s=s.metrics.takeoff_time_s,
+        first_relaxed_t_s=relaxed[0] if relaxed else None,
+        failed_level_ticks=sum(bool(i.failed_levels) for _, i in ticks),
+        takeoff_time_s=m.takeoff_time_s,
         violations=violations,
         violated=bool(violations),
         success=bool(speed_ok and not violations),
@@ -168,9 +239,7 @@ def reachability(scenario: Scenario, params: RavenParams, case: dict[str, Any]) 
     data = robot.model.createData()
     pin.framesForwardKinematics(robot.model, data, q0)
     thrust = thrust_force(robot, data, THROTTLE_ON)[1] if case["thrust"] else np.zeros(3)
-    bound = push_friction_bound(
-        robot, q0, scenario.spec.direction, scenario.spec.speed, thrust
-    )
+    bound = push_friction_bound(robot, q0, scenario.spec.direction, scenario.spec.speed, thrust)
     return {
         "needed_friction_ratio": bound.friction_ratio,
         "reachable": bool(bound.friction_ratio <= case["friction"]),
@@ -250,7 +319,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     n_runs = 10 if args.quick else args.runs
     labels = [x.strip() for x in args.controllers.split(",") if x.strip()]
     for label in labels:
-        common.controller_spec(label)  # fail early on a bad name
+        variants.definition(label)  # fail early on a bad name
     cases = [draw_case(args.seed, i) for i in range(n_runs)]
     jobs = [
         (label, case, args.scenario, not args.friction_unknown)
@@ -371,9 +440,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             "violated_limit": "commanded torque outside the simulator's (possibly tightened) "
             "envelope, commanded normal force < 0 (per foot, or at any contact point), "
             "commanded friction ratio > mu, or the controller raised an error",
-            "commanded_forces": "HQP: its planned contact forces f; null-space: the forces "
-            "its torques produce under the contact (constrained forward dynamics on the "
-            "nominal model)",
+            "commanded_forces": "the controllers' StepDiagnostics: HQP (verify=True) its "
+            "planned contact forces f; null-space the forces its torques produce under the "
+            "contact (its diagnostic constrained forward dynamics on the nominal model)",
         },
         "perturbations": {
             "mass_scale": "U(0.8, 1.2) on the body mass (simulated robot only)",

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import time
 import warnings
 from typing import Any
 
@@ -29,18 +28,21 @@ import numpy as np
 import pinocchio as pin
 
 try:
-    from benchmarks import common
+    from benchmarks import common, variants
 except ImportError:  # run as a script: benchmarks/ is on sys.path
     import common  # type: ignore[no-redef]
+    import variants  # type: ignore[no-redef]
 
 from raven_wbc.controllers.base import RobotState
 from raven_wbc.controllers.definition import ControllerDefinition, build_controller
 from raven_wbc.core.contact import initial_contact, max_constraint_rows
 from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import RavenError
-from raven_wbc.experiments.run import build as make_controller
-from raven_wbc.robots.raven.model import load_raven
+from raven_wbc.experiments.run import build
+from raven_wbc.experiments.run import run as run_scenario
 from raven_wbc.experiments.scenario import Scenario
+from raven_wbc.references.base import Reference
+from raven_wbc.robots.raven.model import load_raven
 from raven_wbc.sim import SimSettings, Simulator
 from raven_wbc.tasks.base import constant_reference
 
@@ -77,41 +79,20 @@ def time_replay(
     progress: common.Progress,
     failures: dict[str, Any] | None = None,
 ) -> list[dict[str, Any]]:
-    """Replay ``states`` through ``controller`` (reset per pass); per-tick samples.
-
-    With ``failures`` given, a tick whose compute() raises is counted there (with the first
-    message and time) and skipped; without it the error propagates.
-    """
+    """Replay ``states`` through ``controller`` (reset per pass); per-tick samples from its
+    StepDiagnostics. With ``failures`` given, ticks that raise are counted there, not timed."""
     rows = []
     for _ in range(passes):
-        controller.reset()
-        with common.gc_paused():
-            for t, state in states:
-                tic = time.perf_counter()
-                try:
-                    command = controller.compute(state, t)
-                except RavenError as exc:
-                    if failures is None:
-                        raise
-                    failures["failed_ticks"] = failures.get("failed_ticks", 0) + 1
-                    failures.setdefault(
-                        "first_error", f"t = {t:.3f} s: {type(exc).__name__}: {exc}"
-                    )
-                    continue
-                wall = (time.perf_counter() - tic) * 1e6
-                info = command.info
-                ref = getattr(controller, "reference", None)
-                rows.append(
-                    {
-                        "wall_us": wall,
-                        "timing_us": info.get("timing_us"),
-                        "levels": [(lr.name, lr.status, lr.dim) for lr in info.get("levels", [])],
-                        "push_off": bool(
-                            state.contact.in_contact and getattr(ref, "phase", "PUSH") == "PUSH"
-                        ),
-                        "failed_levels": bool(info.get("failed_levels")),
-                    }
-                )
+        for wall, info in common.time_pass(controller, states, failures):
+            rows.append(
+                {
+                    "wall_us": wall,
+                    "timing_us": info.timing_us,
+                    "levels": [(lr.name, lr.status, lr.dim) for lr in info.levels or ()],
+                    "push_off": info.reference_phase == "PUSH",
+                    "failed_levels": bool(info.failed_levels),
+                }
+            )
         progress.update(1, label)
     return rows
 
@@ -145,11 +126,9 @@ def summarize_rows(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 def levels_scaling(passes: int, progress: common.Progress) -> dict[str, Any]:
     scenario = Scenario.load("jumping_takeoff")
-    rec = common.simulate(scenario, common.controller_spec("hqp_proxqp"), record_states=True)
-    if rec.error:
-        raise SystemExit(f"recording run failed: {rec.error}")
-    states = rec.recorder.states
-    robot = scenario.setup.build(None)
+    recorder, _ = common.record_states(scenario, variants.definition("hqp_proxqp"))
+    states = recorder.states
+    robot = scenario.setup.build(scenario.friction)
     q0, _, contact0 = scenario.setup.initial_state(robot)
     base = ControllerDefinition.load("hqp")
     out: dict[str, Any] = {
@@ -165,7 +144,7 @@ def levels_scaling(passes: int, progress: common.Progress) -> dict[str, Any]:
         )
         entry: dict[str, Any] = {"levels": k, "tasks": [t["name"] for t in LEVEL_TASKS[:k]]}
         for shortcut in (True, False):
-            _, ctrl = make_controller(scenario, robot, definition, q0, contact0)
+            _, ctrl = build(scenario, robot, definition, q0, contact0)
             ctrl.shortcut = shortcut
             key = "shortcut_on" if shortcut else "shortcut_off"
             try:
@@ -191,7 +170,7 @@ def levels_scaling(passes: int, progress: common.Progress) -> dict[str, Any]:
 # ---------------------------------------------------------------------------- DOF
 
 
-class SwayReference:
+class SwayReference(Reference):
     """Balance at q0: constant pitch and posture, CoM swaying 5 mm in x and z (task refs)."""
 
     def __init__(self, robot: RobotModel, q0: np.ndarray) -> None:
@@ -206,10 +185,7 @@ class SwayReference:
         act_q = np.array([i for f in robot.feet for i in (f.hip_q, f.ankle_q)])
         self.posture0 = q0[act_q].copy()
         self.axes = [0, 2] if robot.kind == "planar" else [0, 1, 2]
-        self.phase = "PUSH"
-
-    def reset(self) -> None:
-        self.phase = "PUSH"
+        self.phase = "STAND"
 
     def __call__(self, t: float, state: RobotState) -> dict[str, Any]:
         w = 2 * np.pi * 2.0
@@ -248,7 +224,6 @@ def dof_case(kind: str, passes: int, duration: float, progress: common.Progress)
             robot,
             SwayReference(robot, q0),
             baumgarte=settings.baumgarte,
-            aero=settings.aero,
         )
 
     entry: dict[str, Any] = {
@@ -258,11 +233,9 @@ def dof_case(kind: str, passes: int, duration: float, progress: common.Progress)
         "motors": len(robot.actuated_v),
         "tasks": [t["name"] for t in tasks],
     }
-    # States from a closed loop under the DAQP-native back-end: on 3D RAVEN the ProxQP
-    # back-end currently fails on some ticks (reported per variant below).
-    recorder = common.BenchRecorder(
-        make(RECORD_BACKEND), robot, record_states=True, diagnostics=False
-    )
+    # States from a closed loop under the DAQP-native back-end (ProxQP used to fail on some
+    # 3D ticks; a replayed tick that raises is counted per variant below).
+    recorder = common.StateRecorder(make(RECORD_BACKEND))
     try:
         log = Simulator(robot, settings, controller=recorder).run(q0, np.zeros(robot.nv), contact0)
     except RavenError as exc:
@@ -306,28 +279,27 @@ def takeoff_case(name: str, repeats: int, progress: common.Progress) -> dict[str
         return {"scenario": name, "error": f"{type(exc).__name__}: {exc}"}
     walls: list[float] = []
     push: list[float] = []
-    entry: dict[str, Any] = {"scenario": name, "model": scenario.setup.model}
+    entry: dict[str, Any] = {"scenario": name, "model": scenario.setup.model, "error": None}
     for _ in range(repeats):
-        spec = common.ControllerSpec(
-            scenario.controller, ControllerDefinition.load(scenario.controller)
-        )  # the scenario's own HQP (hqp planar, hqp_3d in 3D)
-        run = common.simulate(scenario, spec)
+        try:  # the scenario's own HQP (hqp planar, hqp_3d in 3D)
+            result = run_scenario(scenario)
+        except RavenError as exc:
+            progress.update(1, "error")
+            entry["error"] = f"{type(exc).__name__}: {exc}"
+            continue
         progress.update(1, name)
-        walls += [k.wall_us for k in run.recorder.ticks]
-        t_off = run.summary.metrics.takeoff_time_s if run.summary else None
-        push += [k.wall_us for k in run.recorder.push_off(t_off)]
-        entry["error"] = run.error
-        if run.summary is not None:
-            s = run.summary
-            entry["outcome"] = {
-                "took_off": s.metrics.took_off,
-                "takeoff_speed_mps": s.metrics.takeoff_speed_mps,
-                "takeoff_pitch_rate_radps": s.metrics.takeoff_pitch_rate_radps,
-                "failed_level_ticks": s.controller_diagnostics.get("failed_level_ticks"),
-                "relaxed_ticks": s.controller_diagnostics.get("relaxed_ticks"),
-            }
-    robot = scenario.setup.build(None)
-    entry.update(nv=robot.nv, motors=len(robot.actuated_v))
+        steps = result.log.meta["control_step_us"]
+        walls += steps
+        push += [steps[k] for k in common.push_off(result.ticks)]
+        s = result.summary
+        entry.update(nv=result.robot.nv, motors=len(result.robot.actuated_v))
+        entry["outcome"] = {
+            "took_off": s.metrics.took_off,
+            "takeoff_speed_mps": s.metrics.takeoff_speed_mps,
+            "takeoff_pitch_rate_radps": s.metrics.takeoff_pitch_rate_radps,
+            "failed_level_ticks": sum(bool(i.failed_levels) for _, i in result.ticks),
+            "relaxed_ticks": s.relaxed_ticks,
+        }
     entry["step_us"] = common.stats(walls)
     entry["step_us_push_off"] = common.stats(push)
     return entry
@@ -346,13 +318,9 @@ def status_text(entry: dict[str, Any]) -> str:
 def legged_case(name: str, repeats: int, progress: common.Progress) -> dict[str, Any]:
     """Closed-loop runs of a legged scenario with its HQP on ProxQP and on DAQP-native,
     alternated run by run: step times, their ratio, and the ProxQP run's outcome."""
-    from raven_wbc.controllers.definition import ControllerDefinition
-    from raven_wbc.experiments.run import run as run_scenario
-from raven_wbc.experiments.scenario import Scenario as LeggedScenario
-
     steps: dict[str, list[float]] = {"proxqp": [], "daqp-native": []}
     entry: dict[str, Any] = {"scenario": name}
-    definition = ControllerDefinition.load(LeggedScenario.load(name).controller)
+    definition = ControllerDefinition.load(Scenario.load(name).controller)
     for k in range(repeats):
         order = ("proxqp", "daqp-native") if k % 2 == 0 else ("daqp-native", "proxqp")
         for backend in order:
@@ -558,7 +526,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         rows.append(
             [
                 x["scenario"],
-                x["nv"],
+                x.get("nv"),
                 x["step_us"]["min"],
                 x["step_us"]["median"],
                 x["step_us"]["p95"],

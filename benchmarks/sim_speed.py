@@ -1,16 +1,16 @@
 """Simulator speed: simulated seconds per wall-clock second, and what a step costs.
 
-Two 1 s cases at the default integration settings (``SimSettings()``: dt, 1 ms control
+Three 1 s cases at the default integration settings (``SimSettings()``: dt, 1 ms control
 period, aerodynamics on):
 
 * ``passive_drop``: the shipped scenario (dropped from 0.3 m, FLIGHT) with its ``hold``
-  controller, built exactly as :func:`raven_wbc.experiments.run.run_takeoff` builds it;
+  controller, built as :func:`raven_wbc.experiments.run.run` builds it (``build``);
 * ``open_loop_push``: standing at the paper's pose (FLAT), a JointHold (kp 5 N m/rad,
   kd 0.1 N m s/rad, static feed-forward) pulls the ankle towards its initial flexion
   - 0.6 rad (extension); no thrust. The robot pushes off, takes off at about 1 m/s, flies
   and lands again, so the second exercises stance, release, flight and touchdown;
 * ``hqp_takeoff``: the shipped jumping take-off in closed loop with its HQP (``hqp``), built
-  as :func:`raven_wbc.experiments.run.run_takeoff` builds it, run for the whole duration (push,
+  as :func:`raven_wbc.experiments.run.run` builds it, run for the whole duration (push,
   release, flight), its controller's cost included.
 
 Only ``Simulator.run`` is timed (the controller's own cost is inside it; building the
@@ -29,8 +29,6 @@ from __future__ import annotations
 import argparse
 import cProfile
 import dataclasses
-import gc
-import os
 import pstats
 import sys
 import time
@@ -40,21 +38,19 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+try:
+    from benchmarks import common
+except ImportError:  # run as a script: benchmarks/ is on sys.path
+    import common  # type: ignore[no-redef]
 
-from common import format_table, jsonable, machine_info, now_iso  # noqa: E402
+from raven_wbc import initial_contact
+from raven_wbc.controllers import JointHold
+from raven_wbc.core.dynamics import static_torques
+from raven_wbc.experiments.run import build as make_controller
+from raven_wbc.experiments.scenario import Scenario
+from raven_wbc.robots.raven.model import load_raven
+from raven_wbc.sim import SimSettings, Simulator
 
-from raven_wbc import initial_contact  # noqa: E402
-from raven_wbc.controllers import JointHold  # noqa: E402
-from raven_wbc.core.dynamics import static_torques  # noqa: E402
-from raven_wbc.experiments.run import build as make_controller  # noqa: E402
-from raven_wbc.io import write_json_atomic  # noqa: E402
-from raven_wbc.robots.raven.forces import spring_torques  # noqa: E402
-from raven_wbc.robots.raven.model import load_raven  # noqa: E402
-from raven_wbc.experiments.scenario import Scenario  # noqa: E402
-from raven_wbc.sim import SimSettings, Simulator  # noqa: E402
-
-RESULT = Path(__file__).resolve().parent / "results" / "sim_speed.json"
 PUSH = {"kp": 5.0, "kd": 0.1, "ankle_offset_rad": -0.6}
 
 Case = Callable[[], tuple[Simulator, tuple[Any, Any, Any]]]
@@ -75,7 +71,7 @@ def passive_drop_case(duration: float) -> Case:
         robot = sc.setup.build(None)
         q0, v0, contact0 = sc.setup.initial_state(robot)
         _, controller = make_controller(sc, robot, "hold", q0, contact0)
-        sim = Simulator(robot, settings, controller=controller, throttle=sc.setup.throttle_schedule())
+        sim = Simulator(robot, settings, controller=controller, forces=sc.setup.forces(robot))
         return sim, (q0, v0, contact0)
 
     return build
@@ -87,9 +83,8 @@ def open_loop_push_case(duration: float) -> Case:
     def build() -> tuple[Simulator, tuple[Any, Any, Any]]:
         robot = load_raven("planar")
         contact0 = initial_contact(robot, robot.q0, "FLAT")
-        tau0, _, _ = static_torques(
-            robot, robot.model.createData(), robot.q0, contact0, spring_torques(robot, robot.q0)
-        )
+        springs = robot.forces.spring_torques(robot.q0)
+        tau0, _, _ = static_torques(robot, robot.model.createData(), robot.q0, contact0, springs)
         target = robot.q0[[robot.feet[0].hip_q, robot.feet[0].ankle_q]] + [
             0.0,
             PUSH["ankle_offset_rad"],
@@ -115,11 +110,7 @@ def hqp_takeoff_case(duration: float) -> Case:
         q0, v0, contact0 = sc.setup.initial_state(robot)
         _, controller = make_controller(sc, robot, None, q0, contact0)
         sim = Simulator(
-            robot,
-            settings,
-            controller=controller,
-            throttle=sc.setup.throttle_schedule(),
-            pushes=sc.pushes,
+            robot, settings, controller=controller, forces=sc.setup.forces(robot), pushes=sc.pushes
         )
         return sim, (q0, v0, contact0)
 
@@ -132,14 +123,10 @@ def time_case(build: Case, repeats: int) -> dict[str, Any]:
     log = None
     for _ in range(repeats):
         sim, args = build()
-        gc.collect()
-        gc.disable()
-        try:
+        with common.gc_paused():
             tic = time.perf_counter()
             log = sim.run(*args)
             walls.append(time.perf_counter() - tic)
-        finally:
-            gc.enable()
     assert log is not None
     settings = sim.settings
     simulated = float(log.t[-1])
@@ -154,7 +141,7 @@ def time_case(build: Case, repeats: int) -> dict[str, Any]:
         "steps": steps,
         "dt": settings.dt,
         "control_period": settings.control_period,
-        "aero": settings.aero,
+        "aero": getattr(sim.forces, "aero", None),  # the force model's aerodynamics
         "repeats": repeats,
         "wall_s": {"min": wall_min, "median": wall_median, "all": walls},
         "realtime_factor": simulated / wall_median,
@@ -221,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
         for name, r in results.items()
     ]
     print(
-        format_table(
+        common.format_table(
             [
                 "case",
                 "sim s",
@@ -241,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
         prof = r["profile_top8_tottime"]
         print()
         print(
-            format_table(
+            common.format_table(
                 ["function", "tottime s", "share", "calls"],
                 [
                     [f["function"], f["tottime_s"], f"{100 * f['share']:.1f} %", f["ncalls"]]
@@ -251,17 +238,9 @@ def main(argv: list[str] | None = None) -> int:
                 f"profiled; controller {100 * r['controller_share_of_wall']:.0f} % of wall)",
             )
         )
-    machine = machine_info()
-    machine["nproc"] = os.cpu_count()
-    doc = {
-        "benchmark": "sim_speed",
-        "date": now_iso(),
-        "machine": machine,
-        "push": PUSH,
-        "duration_s": duration,
-        "cases": results,
-    }
-    path = write_json_atomic(RESULT, jsonable(doc))
+    path = common.write_result(
+        "sim_speed", {"push": PUSH, "duration_s": duration, "cases": results}
+    )
     print(f"\nwrote {path}")
     return 0
 

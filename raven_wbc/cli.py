@@ -331,6 +331,39 @@ def cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """Run a sweep (resuming it in its folder), print its outcome, write its plot."""
+    from raven_wbc.experiments.sweep import SweepDefinition, outcome_table, plot_sweep, run_sweep
+    from raven_wbc.io import write_json_atomic
+
+    definition = SweepDefinition.load(args.sweep, runs=args.runs)
+    out = Path(args.out) if args.out else Path("out") / "sweeps" / definition.name
+    result = run_sweep(
+        definition, out, workers=args.workers, dask=args.dask, progress=not args.quiet
+    )
+    metrics = definition.plot[1]
+    print(outcome_table(result, metrics))
+    figure = plot_sweep(result, out / "sweep.png")
+    ok = [r for r in result.rows if r["status"] == "ok"]
+    write_json_atomic(
+        out / "outcome.json",
+        {
+            "name": definition.name,
+            "digest": definition.digest,
+            "runs": len(result.rows),
+            "ok": len(ok),
+            "failed": len(result.rows) - len(ok),
+            "wall_s": result.wall_s,
+            "workers": args.workers,
+            "dask": args.dask,
+        },
+    )
+    print(f"  rows in {out / 'rows'} (Parquet), definition in {out / 'sweep.json'}")
+    if figure is not None:
+        print(f"  wrote plot       {figure}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``raven-wbc``."""
     parser = argparse.ArgumentParser(
@@ -404,6 +437,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_demo)
     run_verb("legged", "alias of run (solo12_jump, talos_legs_push, ...)")
+    p = sub.add_parser("sweep", help="a study: many runs with parameters changed by path")
+    p.add_argument("sweep", help="shipped sweep name (sweeps/*.toml) or a TOML path")
+    p.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
+    p.add_argument(
+        "--dask",
+        default=None,
+        help="a Dask scheduler address (tcp://host:8786) or local:N for a LocalCluster",
+    )
+    p.add_argument("--runs", type=int, default=None, help="runs of a random or lhs design")
+    p.add_argument("--out", default=None, help="folder (default out/sweeps/<name>)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_sweep)
     p = sub.add_parser("info", help="a robot's model summary")
     p.add_argument("robot", help="a robot's name (as a scenario names it)")
     p.add_argument("--parameters", action="store_true", help="also list every parameter")

@@ -1,6 +1,7 @@
 """Locate the shipped robot descriptions, controller definitions and scenarios.
 
-The files live at the repository's top level (``urdf/``, ``controllers/``, ``sim/``); a wheel
+The files live at the repository's top level (``urdf/``, ``controllers/``, ``sim/``,
+``sweeps/``); a wheel
 installs them as the package data ``raven_wbc.data.<kind>`` (pyproject's package-dir
 mapping), so they are found from a clone, an editable install and a wheel alike.
 """
@@ -11,7 +12,7 @@ from pathlib import Path
 
 from raven_wbc.exceptions import UnknownNameError
 
-KINDS = {"urdf": ".urdf", "controllers": ".toml", "sim": ".toml"}
+KINDS = {"urdf": ".urdf", "controllers": ".toml", "sim": ".toml", "sweeps": ".toml"}
 
 
 def _folder(kind: str) -> Path:

@@ -58,7 +58,12 @@ def installed(tmp_path_factory):
 def test_wheel_ships_urdf_controllers_and_scenarios(installed):
     wheel, _ = installed
     names = set(zipfile.ZipFile(wheel).namelist())
-    for kind, ext in (("urdf", ".urdf"), ("controllers", ".toml"), ("sim", ".toml")):
+    for kind, ext in (
+        ("urdf", ".urdf"),
+        ("controllers", ".toml"),
+        ("sim", ".toml"),
+        ("sweeps", ".toml"),
+    ):
         shipped = {p.name for p in (ROOT / kind).glob(f"*{ext}")}
         packaged = {Path(n).name for n in names if n.startswith(f"raven_wbc/data/{kind}/")}
         assert shipped and shipped <= packaged, (kind, shipped - packaged)

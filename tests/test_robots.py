@@ -282,7 +282,7 @@ def test_robot_assumptions_list_the_solo12_values() -> None:
     assert all(note for _, _, note in rows.values())
     assert rows["bolt.torque_limit"][:2] == (2.7, "N m")  # ERD's are placeholders there too
     assert "anymal.torque_limit" not in rows and "go1.torque_limit" not in rows  # real ones
-    assert set(ROBOTS) == {"anymal", "bolt", "go1", "solo12", "talos_legs"}
+    assert set(ROBOTS) == {"anymal", "bolt", "go1", "solo12", "talos_legs", "talos_legs_sole"}
 
 
 # ---------------------------------------------------------------------- dynamics
@@ -441,7 +441,7 @@ def test_unknown_robot_name_lists_the_valid_ones() -> None:
     with pytest.raises(UnknownNameError) as err:
         load_robot("atlas")
     assert isinstance(err.value, RavenError)
-    assert err.value.valid == ["anymal", "bolt", "go1", "solo12", "talos_legs"]
+    assert err.value.valid == ["anymal", "bolt", "go1", "solo12", "talos_legs", "talos_legs_sole"]
     message = str(err.value)
     assert "atlas" in message and "solo12" in message and "talos_legs" in message
 
