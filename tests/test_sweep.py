@@ -1,0 +1,192 @@
+"""Sweeps: designs, parameter paths, one row per run, local pool = Dask, resume, failures."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from raven_wbc.exceptions import ConfigError, OutputError
+from raven_wbc.experiments.sweep import (
+    ResultStore,
+    SweepDefinition,
+    apply_case,
+    jobs,
+    run_sweep,
+)
+
+MINI = """\
+name = "mini"
+scenario = "solo12_stand"
+[design]
+kind = "grid"
+[[parameter]]
+path = "scenario.sim.duration_s"
+values = [0.05, 0.1, 0.15]
+[[parameter]]
+path = "controller.tasks.com.kp"
+values = [100.0, 400.0]
+"""
+TIMING = ("wall_s", "control_step_us.")
+
+
+def definition(tmp_path: Path, text: str = MINI) -> SweepDefinition:
+    path = tmp_path / "sweep.toml"
+    path.write_text(text)
+    return SweepDefinition.load(path)
+
+
+def comparable(rows: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if not k.startswith(TIMING)} for r in rows]
+
+
+def test_a_grid_is_the_product_of_its_values_and_paths_reach_their_tables(tmp_path):
+    d = definition(tmp_path)
+    cases = list(d.cases())
+    assert len(cases) == 6 and cases[0] == {
+        "scenario.sim.duration_s": 0.05,
+        "controller.tasks.com.kp": 100.0,
+    }
+    scenario, controller = apply_case(d, cases[-1])
+    assert scenario["sim"]["duration_s"] == 0.15
+    assert next(t for t in controller["tasks"] if t["name"] == "com")["kp"] == 400.0
+    assert len({j.run_id for j in jobs(d)}) == 6  # one id per run
+
+
+def test_the_local_pool_and_a_dask_cluster_give_the_same_rows(tmp_path):
+    d = definition(tmp_path)
+    local = run_sweep(d, tmp_path / "local", workers=2)
+    dask = run_sweep(d, tmp_path / "dask", workers=2, dask="local:2")
+    assert len(local.rows) == 6 and local.ran == 6 and not local.failed
+    assert comparable(local.rows) == comparable(dask.rows)
+    assert local.rows[0]["metrics.max_com_deviation_m"] < 1e-6
+    assert {r["param:scenario.sim.duration_s"] for r in local.rows} == {0.05, 0.1, 0.15}
+    again = run_sweep(d, tmp_path / "local", workers=2)  # everything already done
+    assert (
+        again.ran == 0 and again.skipped == 6 and comparable(again.rows) == comparable(local.rows)
+    )
+
+
+def test_a_killed_sweep_resumes_without_redoing_its_rows(tmp_path):
+    d = definition(tmp_path, MINI.replace("[0.05, 0.1, 0.15]", "[0.3, 0.4, 0.5]"))
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "raven_wbc.cli",
+            "sweep",
+            str(d.source),
+            "--out",
+            str(out),
+            "--quiet",
+        ],
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    rows = out / "rows"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and len(list(rows.glob("part-*.parquet"))) < 2:
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its workers, mid-run
+    proc.wait()
+    before = {p.name: p.read_bytes() for p in rows.glob("part-*.parquet")}
+    assert 2 <= len(before) < 6, "the sweep should have been killed part-way"
+    result = run_sweep(d, out)
+    assert result.skipped == len(before) and result.ran == 6 - len(before)
+    assert sorted(r["index"] for r in result.rows) == list(range(6))  # no duplicate
+    for name, data in before.items():  # the first run's rows are untouched
+        assert (rows / name).read_bytes() == data
+
+
+def test_a_run_that_raises_is_a_failed_row_not_a_stopped_sweep(tmp_path):
+    text = MINI.replace(
+        'path = "scenario.sim.duration_s"\nvalues = [0.05, 0.1, 0.15]',
+        'path = "scenario.sim.dt"\nvalues = [5e-4, 0.5]',
+    )
+    result = run_sweep(definition(tmp_path, text), tmp_path / "out")
+    statuses = sorted(r["status"] for r in result.rows)
+    assert statuses == ["failed", "failed", "ok", "ok"]
+    assert all("dt" in r["error"] for r in result.failed)
+
+
+def test_an_unknown_path_lists_the_valid_ones(tmp_path):
+    with pytest.raises(ConfigError) as err:
+        definition(tmp_path, MINI.replace("controller.tasks.com.kp", "controller.tasks.cm.kp"))
+    message = str(err.value)
+    assert "controller.tasks.cm.kp" in message and "controller.tasks.com.kp" in message
+    with pytest.raises(ConfigError, match="robot.actuator.gear_ratio"):  # RAVEN's parameters
+        definition(
+            tmp_path,
+            MINI.replace('scenario = "solo12_stand"', 'scenario = "jumping_takeoff"').replace(
+                "controller.tasks.com.kp", "robot.actuator.gear_rati"
+            ),
+        )
+
+
+@pytest.mark.parametrize(
+    "change, word",
+    [
+        (('kind = "grid"', 'kind = "sobol"'), "sobol"),
+        (('path = "scenario.sim.duration_s"', 'path = "world.gravity"'), "path must start"),
+        (("values = [100.0, 400.0]", "values = 5"), "values must be a list"),
+        (('kind = "grid"', 'kind = "random"\nruns = -1'), "runs"),
+        (("values = [100.0, 400.0]", "low = 1.0"), "low <= high"),
+    ],
+)
+def test_bad_sweep_definitions(tmp_path, change, word):
+    with pytest.raises(ConfigError, match=word):
+        definition(tmp_path, MINI.replace(*change))
+
+
+def test_random_designs_draw_in_declaration_order_and_lhs_fills_every_stratum():
+    robustness = SweepDefinition.load("robustness")
+    first = next(robustness.cases())
+    rng = np.random.default_rng([0, 0])
+    assert first["truth.body.mass"] == rng.uniform(0.8, 1.2)
+    assert first["truth.body.com_from_hip[0]"] == rng.uniform(-0.01, 0.01)
+    assert first["truth.body.com_from_hip[2]"] == rng.uniform(-0.01, 0.01)
+    assert first["truth.friction"] == rng.uniform(0.3, 1.0)
+    assert first["scenario.thrust.throttle"] == (0.9 if rng.random() < 0.5 else 0.0)
+    scenario, _ = apply_case(robustness, first)
+    assert scenario["contact"]["friction"] == scenario["truth"]["friction"]  # told the truth
+    assert scenario["truth"]["params"]["body.mass"] == pytest.approx(0.5 * first["truth.body.mass"])
+    lhs = SweepDefinition.from_dict(
+        {
+            "name": "lhs",
+            "scenario": "solo12_stand",
+            "design": {"kind": "lhs", "runs": 8, "seed": 1},
+            "parameter": [{"path": "scenario.sim.duration_s", "low": 0.1, "high": 0.9}],
+        }
+    )
+    values = sorted(c["scenario.sim.duration_s"] for c in lhs.cases())
+    strata = [int((v - 0.1) / 0.1) for v in values]
+    assert strata == list(range(8))  # one run in each eighth of the range
+
+
+def test_a_folder_with_other_files_or_another_sweep_is_refused(tmp_path):
+    d = definition(tmp_path)
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    with pytest.raises(OutputError, match="other files"):
+        ResultStore(other, d).prepare()
+    out = tmp_path / "sweep"
+    ResultStore(out, d).prepare()
+    changed = definition(tmp_path, MINI.replace("400.0", "300.0"))
+    with pytest.raises(OutputError, match="another sweep definition"):
+        ResultStore(out, changed).prepare()
+
+
+def test_the_shipped_studies_load():
+    for name, runs in (("gear_ratio", 12), ("springs", 12), ("robustness", 100)):
+        d = SweepDefinition.load(name)
+        assert len(jobs(d)) == runs
+    assert SweepDefinition.load("robustness", runs=7).runs == 7
