@@ -1,163 +1,157 @@
 """Robustness of the take-off to model errors, friction, thrust, weaker motors and noise
-(issue 6, table 2).
+(issue 6, table 2): a thin wrapper over the ``robustness`` sweep (``sweeps/robustness.toml``).
 
-A seeded random set of perturbed jumping take-offs; every controller flies the *same* cases
-(paired comparison). Each case draws:
-
-* body mass x U(0.8, 1.2) and body CoM offset U(-1, 1) cm in x and in z -- in the simulated
-  robot only: the controller keeps the nominal model;
-* ground friction U(0.3, 1.0) -- the controller is told it (``--friction-unknown``: it
-  assumes the nominal value instead);
-* thrust on (90 % throttle) or off, 50/50 -- the controller knows the throttle;
-* torque limits tightened 30 % (simulator envelope x 0.7) or not, 50/50 -- unknown to the
-  controller;
-* Gaussian sensor noise on the q and v the controller sees, std U(0, 1e-3) (m, rad) and
-  U(0, 1e-2) (m/s, rad/s), seeded per case.
+The sweep draws each case from ``numpy.random.default_rng([seed, index])`` -- the body's mass
+x U(0.8, 1.2) and CoM offset U(-1, 1) cm in x and z (simulated robot only), ground friction
+U(0.3, 1.0) (told to the controller; ``--friction-unknown``: it assumes the nominal value),
+thrust on (90 %) or off 50/50 (known), motors 30 % weaker 50/50 (unknown), sensor noise std
+U(0, 1e-3) and U(0, 1e-2) on the q and v the controller sees -- and runs once per controller
+(paired: every controller flies the same cases). This script reads the sweep's rows and
+applies the success rule.
 
 Success: took off within 5 % of the commanded speed and no violated limit (commanded torque
 inside the simulator's envelope, commanded normal force >= 0 for each foot and at each contact
 point, commanded friction ratio <= mu, no controller failure). Secondary success: took off
-with |pitch rate| <= 0.1 rad/s and no violated limit.
-
-The commanded figures are the controllers' own diagnostics (StepDiagnostics: the HQP's
-planned forces, with ``verify=True``; the forces the cascade's torques produce), aggregated
-by RecordingController. :func:`raven_wbc.experiments.run.run` simulates the robot its
-controller believes, so each case composes the same parts itself: the controller built on the
-nominal model (``experiments.run.build``), a simulator of the perturbed robot with its own
-torque envelope, and the package's summary.
+with |pitch rate| <= 0.1 rad/s and no violated limit. The commanded figures are the
+controllers' own diagnostics (the HQP's planned forces with ``[solver] verify = true``; the
+forces the cascade's torques produce), aggregated by RecordingController.
 
     python benchmarks/robustness.py [--runs N | --quick] [--workers 2] [--seed 0]
 """
 
 from __future__ import annotations
 
-import os
+import argparse
+import dataclasses
+import shutil
+from typing import Any
 
-os.environ.setdefault("OMP_NUM_THREADS", "1")  # before numpy: one BLAS thread per worker
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
-import argparse  # noqa: E402
-import dataclasses  # noqa: E402
-import multiprocessing  # noqa: E402
-import time  # noqa: E402
-import warnings  # noqa: E402
-from typing import Any  # noqa: E402
-
-import numpy as np  # noqa: E402
+import numpy as np
+import pinocchio as pin
 
 try:
-    from benchmarks import common, variants
+    from benchmarks import common
 except ImportError:  # run as a script: benchmarks/ is on sys.path
     import common  # type: ignore[no-redef]
-    import variants  # type: ignore[no-redef]
 
-import pinocchio as pin  # noqa: E402
+from raven_wbc.config import read_toml
+from raven_wbc.experiments.scenario import Scenario
+from raven_wbc.experiments.sweep import SweepDefinition, run_sweep
+from raven_wbc.resources import resolve
+from raven_wbc.robots.raven.forces import thrust_force
+from raven_wbc.robots.raven.model import load_raven
+from raven_wbc.robots.raven.params import RavenParams
+from raven_wbc.robots.raven.push_bound import push_friction_bound
 
-from raven_wbc.controllers.base import ControlCommand, RobotState  # noqa: E402
-from raven_wbc.core.actuators import ActuatorModel  # noqa: E402
-from raven_wbc.exceptions import RavenError  # noqa: E402
-from raven_wbc.experiments.run import RecordingController, build  # noqa: E402
-from raven_wbc.experiments.scenario import Scenario  # noqa: E402
-from raven_wbc.experiments.summary import Summary, summarize  # noqa: E402
-from raven_wbc.robots.raven.forces import thrust_force  # noqa: E402
-from raven_wbc.robots.raven.model import load_raven  # noqa: E402
-from raven_wbc.robots.raven.params import RavenParams  # noqa: E402
-from raven_wbc.robots.raven.push_bound import push_friction_bound  # noqa: E402
-from raven_wbc.sim import Simulator  # noqa: E402
-
-CONTROLLERS = ("hqp_proxqp", "nullspace")
+CONTROLLERS = {"hqp_proxqp": "hqp", "nullspace": "nullspace"}
+"""Benchmark label: the controller definition its sweep runs."""
 SPEED_TOL = 0.05
 PITCH_RATE_TOL = 0.1
 TOL = 1e-6
 THROTTLE_ON = 0.9
 
 
-def draw_case(seed: int, index: int) -> dict[str, Any]:
-    """The perturbation of case ``index`` (independent of the controller)."""
-    rng = np.random.default_rng([seed, index])
-    return {
-        "index": index,
-        "mass_scale": float(rng.uniform(0.8, 1.2)),
-        "com_dx_m": float(rng.uniform(-0.01, 0.01)),
-        "com_dz_m": float(rng.uniform(-0.01, 0.01)),
-        "friction": float(rng.uniform(0.3, 1.0)),
-        "thrust": bool(rng.random() < 0.5),
-        "torque_tightened": bool(rng.random() < 0.5),
-        "noise_q": float(rng.uniform(0.0, 1e-3)),
-        "noise_v": float(rng.uniform(0.0, 1e-2)),
-        "noise_seed": int(rng.integers(2**31)),
+def sweep_definition(controller: str, runs: int, seed: int, friction_known: bool) -> Any:
+    """The robustness sweep for one controller (its rows are this benchmark's cases)."""
+    table = read_toml(resolve("sweeps", "robustness"))
+    table["name"] = f"robustness_{controller}"
+    table["controller"] = controller
+    table["design"] = {**table["design"], "runs": runs, "seed": seed}
+    parameters = [dict(p) for p in table["parameter"]]
+    if not friction_known:  # the ground's friction only: the controller keeps the nominal
+        for p in parameters:
+            if p["path"] == "truth.friction":
+                p.pop("also", None)
+    if controller.startswith("hqp"):  # last: the draws of the cases above are unchanged
+        parameters.append({"path": "controller.solver.verify", "values": [True]})
+    table["parameter"] = parameters
+    return SweepDefinition.from_dict(table, source=str(resolve("sweeps", "robustness")))
+
+
+CASE_COLUMNS = {
+    "mass_scale": "param:truth.body.mass",
+    "com_dx_m": "param:truth.body.com_from_hip[0]",
+    "com_dz_m": "param:truth.body.com_from_hip[2]",
+    "friction": "param:truth.friction",
+    "throttle": "param:scenario.thrust.throttle",
+    "torque_scale": "param:truth.torque_scale",
+    "noise_q": "param:truth.sensor_noise_q",
+    "noise_v": "param:truth.sensor_noise_v",
+}
+
+
+def record(label: str, row: dict[str, Any], target: float) -> dict[str, Any]:
+    """One sweep row as this benchmark's record: the case, the outcome, the success rule."""
+    case: dict[str, Any] = {k: row[c] for k, c in CASE_COLUMNS.items()}
+    case.update(
+        index=row["index"],
+        thrust=case["throttle"] > 0,
+        torque_tightened=case["torque_scale"] < 1.0,
+    )
+    rec: dict[str, Any] = {
+        "controller": label,
+        **case,
+        "error": row["error"] or None,
+        "wall_s": row["wall_s"],
     }
-
-
-class Noisy:
-    """Gaussian noise on the q and v a controller sees (seeded; reset restarts the draws)."""
-
-    def __init__(self, controller: Any, sigma_q: float, sigma_v: float, seed: int) -> None:
-        self.controller, self.sigma, self.seed = controller, (sigma_q, sigma_v), seed
-        self.rng = np.random.default_rng(seed)
-        self.model = controller.robot.model
-
-    def reset(self) -> None:
-        self.controller.reset()
-        self.rng = np.random.default_rng(self.seed)
-
-    def compute(self, state: RobotState, t: float) -> ControlCommand:
-        nv = self.model.nv
-        dq, dv = (self.rng.normal(0.0, s, nv) for s in self.sigma)
-        q = pin.integrate(self.model, state.q, dq)
-        return self.controller.compute(RobotState(q, state.v + dv, state.contact), t)
-
-
-def simulate(
-    label: str, scenario: Scenario, params: RavenParams, case: dict[str, Any]
-) -> tuple[Summary | None, list, str | None]:
-    """The case's run: (summary, ticks, error). The controller keeps the nominal model."""
-    nominal = scenario.setup.build(scenario.friction)
-    q0, v0, contact0 = scenario.setup.initial_state(nominal)
-    plant = load_raven(scenario.setup.model, params)
-    # The HQP reports its commanded figures when it verifies its solutions.
-    hqp = variants.definition(label).kind == "hqp"
-    _, ctrl = build(scenario, nominal, variants.definition(label, verify=hqp), q0, contact0)
-    recorder = RecordingController(
-        Noisy(ctrl, case["noise_q"], case["noise_v"], case["noise_seed"])
+    rec.update(reachability(case))
+    if row["status"] != "ok":
+        rec.update(
+            took_off=False, success=False, success_secondary=False, violations=[], violated=True
+        )
+        return rec
+    mu = row["friction_coefficient"]
+    violations = []
+    if row["metrics.torque_limit_excess_Nm"] > TOL:
+        violations.append("torque")
+    min_fn = row.get("controller_diagnostics.commanded_min_normal_force_N")
+    if min_fn is not None and min_fn < -TOL:
+        violations.append("normal_force")
+    min_point = row.get("controller_diagnostics.commanded_min_point_normal_force_N")
+    if min_point is not None and min_point < -TOL:
+        violations.append("point_normal_force")
+    ratio = row.get("controller_diagnostics.commanded_max_friction_ratio")
+    if ratio is not None and ratio > mu + TOL:
+        violations.append("friction")
+    took_off = bool(row["metrics.took_off"])
+    speed = row.get("metrics.takeoff_speed_mps")
+    pitch_rate = row.get("metrics.takeoff_pitch_rate_radps")
+    speed_ok = took_off and abs(speed - target) <= SPEED_TOL * target
+    pitch_ok = took_off and abs(pitch_rate) <= PITCH_RATE_TOL
+    rec.update(
+        took_off=took_off,
+        takeoff_speed_mps=speed,
+        takeoff_direction_deg=row.get("metrics.takeoff_direction_deg"),
+        speed_error_rel=None if speed is None else (speed - target) / target,
+        pitch_rate_radps=pitch_rate,
+        pitch_deg=row.get("metrics.takeoff_pitch_deg"),
+        torque_excess_Nm=row["metrics.torque_limit_excess_Nm"],
+        commanded_torque_excess_Nm=row.get("controller_diagnostics.commanded_torque_excess_Nm"),
+        commanded_min_normal_force_N=min_fn,
+        commanded_min_point_normal_force_N=min_point,
+        commanded_max_friction_ratio=ratio,
+        friction_coefficient=mu,
+        realized_max_friction_ratio=row["metrics.max_friction_ratio"],
+        slip_events=row["slip_events"],
+        relaxed_ticks=row.get("controller_diagnostics.relaxed_ticks"),
+        first_relaxed_t_s=row.get("controller_diagnostics.first_relaxed_t_s"),
+        takeoff_time_s=row.get("metrics.takeoff_time_s"),
+        violations=violations,
+        violated=bool(violations),
+        success=bool(speed_ok and not violations),
+        success_secondary=bool(pitch_ok and not violations),
     )
-    settings = dataclasses.replace(scenario.settings, friction=case["friction"])
-    torque_scale = 0.7 if case["torque_tightened"] else 1.0
-    sim = Simulator(
-        plant,
-        settings,
-        recorder,
-        scenario.setup.forces(plant),
-        actuator=ActuatorModel(plant, torque_scale=torque_scale),
-    )
-    try:
-        log = sim.run(q0, v0, contact0)
-    except (RavenError, np.linalg.LinAlgError, FloatingPointError) as exc:
-        last = recorder.ticks[-1][0] if recorder.ticks else 0.0
-        return None, recorder.ticks, f"{type(exc).__name__} at t = {last:.3f} s: {exc}"
-    act = scenario.behaviour_object
-    metrics = act.metrics(plant, log, scenario.spec, recorder)
-    summary = summarize(
-        plant,
-        log,
-        scenario=scenario.name,
-        behaviour=scenario.behaviour,
-        controller=label,
-        recorder=recorder,
-        metrics=metrics,
-    )
-    return summary, recorder.ticks, None
+    return rec
 
 
-def run_case(job: tuple[str, dict[str, Any], str, bool]) -> dict[str, Any]:
-    """Simulate one case with one controller; the per-run record."""
-    label, case, scenario_name, friction_known = job
-    base = Scenario.load(scenario_name)
-    scenario = dataclasses.replace(
-        base,
-        setup=dataclasses.replace(base.setup, throttle=THROTTLE_ON if case["thrust"] else 0.0),
-        friction=case["friction"] if friction_known else None,
-    )
+def reachability(case: dict[str, Any]) -> dict[str, Any]:
+    """Whether the commanded speed along the commanded direction is within physical reach.
+
+    The point-mass bound of :func:`raven_wbc.robots.raven.push_bound.push_friction_bound` on
+    the simulated robot (its mass and CoM) with this case's thrust: if the least friction ratio
+    a push needs exceeds the case's mu, no controller can succeed.
+    """
+    scenario = Scenario.load("jumping_takeoff")
     nominal = RavenParams()
     x, y, z = nominal.body.com_from_hip
     params = nominal.replace(
@@ -167,73 +161,6 @@ def run_case(job: tuple[str, dict[str, Any], str, bool]) -> dict[str, Any]:
             com_from_hip=(x + case["com_dx_m"], y, z + case["com_dz_m"]),
         )
     )
-    tic = time.perf_counter()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        s, ticks, error = simulate(label, scenario, params, case)
-    wall = time.perf_counter() - tic
-    record: dict[str, Any] = {"controller": label, **case, "error": error, "wall_s": wall}
-    record.update(reachability(scenario, params, case))
-    if s is None:
-        record.update(
-            took_off=False, success=False, success_secondary=False, violations=[], violated=True
-        )
-        return record
-    diag = s.controller_diagnostics
-    m = s.metrics
-    mu = s.friction_coefficient
-    violations = []
-    if m.torque_limit_excess_Nm > TOL:
-        violations.append("torque")
-    min_fn = diag.get("commanded_min_normal_force_N")
-    if min_fn is not None and min_fn < -TOL:
-        violations.append("normal_force")
-    points = [min(i.point_normal_forces) for _, i in ticks if i.point_normal_forces]
-    min_point = min(points) if points else None
-    if min_point is not None and min_point < -TOL:
-        violations.append("point_normal_force")
-    ratio = diag.get("commanded_max_friction_ratio")
-    if ratio is not None and ratio > mu + TOL:
-        violations.append("friction")
-    target = scenario.spec.speed
-    speed = m.takeoff_speed_mps
-    speed_ok = m.took_off and abs(speed - target) <= SPEED_TOL * target
-    pitch_ok = m.took_off and abs(m.takeoff_pitch_rate_radps) <= PITCH_RATE_TOL
-    relaxed = [t for t, i in ticks if i.relaxed]
-    record.update(
-        took_off=m.took_off,
-        takeoff_speed_mps=speed,
-        takeoff_direction_deg=m.takeoff_direction_deg,
-        speed_error_rel=None if speed is None else (speed - target) / target,
-        pitch_rate_radps=m.takeoff_pitch_rate_radps,
-        pitch_deg=m.takeoff_pitch_deg,
-        torque_excess_Nm=m.torque_limit_excess_Nm,
-        commanded_torque_excess_Nm=diag.get("commanded_torque_excess_Nm"),
-        commanded_min_normal_force_N=min_fn,
-        commanded_min_point_normal_force_N=min_point,
-        commanded_max_friction_ratio=ratio,
-        friction_coefficient=mu,
-        realized_max_friction_ratio=m.max_friction_ratio,
-        slip_events=s.slip_events,
-        relaxed_ticks=diag.get("relaxed_ticks"),
-        first_relaxed_t_s=relaxed[0] if relaxed else None,
-        failed_level_ticks=sum(bool(i.failed_levels) for _, i in ticks),
-        takeoff_time_s=m.takeoff_time_s,
-        violations=violations,
-        violated=bool(violations),
-        success=bool(speed_ok and not violations),
-        success_secondary=bool(pitch_ok and not violations),
-    )
-    return record
-
-
-def reachability(scenario: Scenario, params: RavenParams, case: dict[str, Any]) -> dict[str, Any]:
-    """Whether the commanded speed along the commanded direction is within physical reach.
-
-    The point-mass bound of :func:`raven_wbc.robots.raven.push_bound.push_friction_bound` on
-    the simulated robot (its mass and CoM) with this case's thrust: if the least friction ratio
-    a push needs exceeds the case's mu, no controller can succeed.
-    """
     robot = load_raven(scenario.setup.model, params)
     q0, _, _ = scenario.setup.initial_state(robot)
     data = robot.model.createData()
@@ -307,39 +234,36 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument(
         "--controllers",
         default=",".join(CONTROLLERS),
-        help=f"comma-separated (default {','.join(CONTROLLERS)})",
+        help=f"comma-separated of {', '.join(CONTROLLERS)} (default all)",
     )
     parser.add_argument(
         "--friction-unknown",
         action="store_true",
         help="the controller assumes the nominal friction, not the ground's",
     )
-    parser.add_argument("--scenario", default="jumping_takeoff")
     args = parser.parse_args(argv)
     n_runs = 10 if args.quick else args.runs
     labels = [x.strip() for x in args.controllers.split(",") if x.strip()]
     for label in labels:
-        variants.definition(label)  # fail early on a bad name
-    cases = [draw_case(args.seed, i) for i in range(n_runs)]
-    jobs = [
-        (label, case, args.scenario, not args.friction_unknown)
-        for case in cases
-        for label in labels
-    ]
-    progress = common.Progress(len(jobs), "robustness")
+        if label not in CONTROLLERS:
+            raise SystemExit(f"unknown controller {label!r}; valid: {', '.join(CONTROLLERS)}")
+    target = Scenario.load("jumping_takeoff").spec.speed
     records: list[dict[str, Any]] = []
-    if args.workers > 1:
-        ctx = multiprocessing.get_context("fork")
-        with ctx.Pool(args.workers) as pool:
-            for rec in pool.imap_unordered(run_case, jobs, chunksize=1):
-                records.append(rec)
-                progress.update(1, f"{rec['controller']} #{rec['index']}")
-    else:
-        for job in jobs:
-            rec = run_case(job)
-            records.append(rec)
-            progress.update(1, f"{rec['controller']} #{rec['index']}")
-    progress.close()
+    sweeps: dict[str, Any] = {}
+    for label in labels:
+        definition = sweep_definition(
+            CONTROLLERS[label], n_runs, args.seed, not args.friction_unknown
+        )
+        folder = common.RESULTS_DIR / "robustness-sweeps" / label
+        if folder.exists():  # a benchmark measures afresh: no rows of an earlier run
+            shutil.rmtree(folder)
+        result = run_sweep(definition, folder, workers=args.workers, progress=True)
+        sweeps[label] = {
+            "folder": str(folder),
+            "wall_s": result.wall_s,
+            "digest": definition.digest,
+        }
+        records += [record(label, row, target) for row in result.rows]
     records.sort(key=lambda r: (r["controller"], r["index"]))
     per = {label: aggregate([r for r in records if r["controller"] == label]) for label in labels}
 
@@ -427,7 +351,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         )
     )
     payload = {
-        "scenario": args.scenario,
+        "scenario": "jumping_takeoff (sweeps/robustness.toml)",
         "runs_per_controller": n_runs,
         "seed": args.seed,
         "quick": args.quick,
@@ -453,6 +377,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             "noise": "Gaussian on q, v seen by the controller: std U(0, 1e-3), U(0, 1e-2)",
         },
         "controllers": per,
+        "sweeps": sweeps,
         "records": records,
     }
     path = common.write_result("robustness", payload)

@@ -24,6 +24,7 @@ SCRIPTS = (
     "asymmetry",
     "push_recovery",
     "sim_speed",
+    "sweep_speed",
 )
 
 

@@ -247,12 +247,14 @@ def test_push_on_the_planar_model(planar):
 # ----------------------------------------------------------------------------- parsing
 def test_parse_pushes_defaults_and_values():
     pushes = parse_pushes(
-        [{"force_n": [0.0, 0.3, 0.0], "start_s": 0.02, "duration_s": 0.05}, {"force_n": [1, 2, 3]}]
+        [{"force_n": [0.0, 0.3, 0.0], "start_s": 0.02, "duration_s": 0.05}, {"force_n": [1, 2, 3]}],
+        None,
+        default_frame="body_com",
     )
     assert pushes[0] == ExternalPush("body_com", (0.0, 0.3, 0.0), 0.02, 0.05)
     assert pushes[1] == ExternalPush("body_com", (1.0, 2.0, 3.0), 0.0, 0.0)
-    assert parse_pushes([{"force_n": [0, 0, 1]}], default_frame="base")[0].frame == "base"
-    assert parse_pushes([]) == ()
+    assert parse_pushes([{"force_n": [0, 0, 1]}], None, default_frame="base")[0].frame == "base"
+    assert parse_pushes([], None, default_frame="base") == ()
 
 
 def test_gust_scenario_parses_its_push():

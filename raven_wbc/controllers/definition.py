@@ -88,6 +88,18 @@ _LIMIT_KEYS = {
 }
 
 
+TABLE_KEYS = {
+    "solver": frozenset({"backend", "eps_abs", "max_iter", "on_infeasible", "weights", "verify"}),
+    "limits": frozenset(_LIMIT_KEYS),
+    "regularization": frozenset({"qddot", "torque", "force", "epsilon"}),
+    "nullspace": frozenset({"damping", "recursion", "flight_hold", "diagnostics"}),
+    "hold": frozenset({"kp", "kd", "feedforward"}),
+}
+"""The keys of a definition's tables (besides ``[[tasks]]``, whose keys are per type)."""
+TASK_KEYS = {kind: frozenset(keys) for kind, keys in _TASK_KEYS.items()}
+"""The keys of a task table, per task type."""
+
+
 def _check_task_types(task: Mapping[str, Any], where: str, source: str | None) -> None:
     """The types of a task table's values (the keys were checked already)."""
 
@@ -189,7 +201,7 @@ class ControllerDefinition:
                     source=source,
                 )
             hold = table.get("hold", {})
-            check_keys(hold, {"kp", "kd", "feedforward"}, "hold", source)
+            check_keys(hold, TABLE_KEYS["hold"], "hold", source)
             feedforward = hold.get("feedforward", "static")
             if feedforward not in ("static", "none"):
                 raise ConfigError("[hold] feedforward must be 'static' or 'none'", source=source)
@@ -226,12 +238,7 @@ class ControllerDefinition:
                     get_number(task, gain, 0.0, where, source, minimum=0.0)
         kwargs: dict[str, Any] = {}
         solver = table.get("solver", {})
-        check_keys(
-            solver,
-            {"backend", "eps_abs", "max_iter", "on_infeasible", "weights", "verify"},
-            "solver",
-            source,
-        )
+        check_keys(solver, TABLE_KEYS["solver"], "solver", source)
         if "verify" in solver:
             if not isinstance(solver["verify"], bool):
                 raise ConfigError(
@@ -261,7 +268,7 @@ class ControllerDefinition:
         if "weights" in solver:
             kwargs["weights"] = get_numbers(solver, "weights", (), "solver", source, minimum=0.0)
         limits = table.get("limits", {})
-        check_keys(limits, _LIMIT_KEYS, "limits", source)
+        check_keys(limits, TABLE_KEYS["limits"], "limits", source)
         lim_kwargs: dict[str, Any] = {}
         for key, value in limits.items():
             if key in ("torque", "unilateral", "friction", "joint_position", "joint_speed"):
@@ -275,12 +282,12 @@ class ControllerDefinition:
         except ConfigError as exc:
             raise ConfigError(str(exc), source=source) from None
         reg = table.get("regularization", {})
-        check_keys(reg, {"qddot", "torque", "force", "epsilon"}, "regularization", source)
+        check_keys(reg, TABLE_KEYS["regularization"], "regularization", source)
         kwargs["regularization"] = Regularization(
             **{k: get_number(reg, k, 0.0, "regularization", source, minimum=0.0) for k in reg}
         )
         ns = table.get("nullspace", {})
-        check_keys(ns, {"damping", "recursion", "flight_hold", "diagnostics"}, "nullspace", source)
+        check_keys(ns, TABLE_KEYS["nullspace"], "nullspace", source)
         if "diagnostics" in ns:
             if not isinstance(ns["diagnostics"], bool):
                 raise ConfigError(

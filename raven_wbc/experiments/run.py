@@ -91,6 +91,11 @@ class RecordingController:
         normals = [min(i["normal_forces"]) for _, i in self.ticks if i.get("normal_forces")]
         if normals:
             out["commanded_min_normal_force_N"] = float(np.min(normals))
+        points = [
+            min(i["point_normal_forces"]) for _, i in self.ticks if i.get("point_normal_forces")
+        ]
+        if points:
+            out["commanded_min_point_normal_force_N"] = float(np.min(points))
         ratios = [i["friction_ratio"] for _, i in self.ticks if "friction_ratio" in i]
         if ratios:
             finite = [r for r in ratios if np.isfinite(r)]
@@ -101,6 +106,9 @@ class RecordingController:
         relaxed = [i.get("relaxed", False) for _, i in self.ticks if "levels" in i]
         if relaxed:
             out["relaxed_ticks"] = float(np.sum(relaxed))
+            first = [t for t, i in self.ticks if i.get("relaxed")]
+            if first:
+                out["first_relaxed_t_s"] = float(first[0])
             out["max_hard_violation"] = float(
                 max(i.get("hard_violation", 0.0) for _, i in self.ticks if "levels" in i)
             )

@@ -360,13 +360,18 @@ def valid_paths(definition: SweepDefinition) -> set[str]:
         ("sim", ("dt", "control_period", "duration_s")),
     ):
         paths |= {f"scenario.{table}.{k}" for k in keys}
+    from raven_wbc.controllers.definition import TABLE_KEYS, TASK_KEYS
+
     controller = definition.controller or _controller_table(scenario.controller)
     for key, value in controller.items():
         if key == "tasks" and isinstance(value, list):
             for task in value:
-                paths |= {f"controller.tasks.{task.get('name')}.{k}" for k in task}
+                task_keys = TASK_KEYS.get(str(task.get("type")), frozenset()) | set(task)
+                paths |= {f"controller.tasks.{task.get('name')}.{k}" for k in task_keys}
             continue
         paths |= set(_leaves(value, f"controller.{key}"))
+    for table, table_keys in TABLE_KEYS.items():
+        paths |= {f"controller.{table}.{k}" for k in table_keys}
     return paths
 
 
