@@ -28,7 +28,8 @@ from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import ConfigError
 from raven_wbc.experiments.behaviour import Behaviour
 from raven_wbc.experiments.summary import feet_liftoff_times, takeoff_instant
-from raven_wbc.references.balance import BalanceReference, JumpSpec, VerticalJumpReference
+from raven_wbc.references.balance import BalanceReference
+from raven_wbc.references.jump import JumpSpec, VerticalJumpReference
 from raven_wbc.sim.log import SimLog
 
 if TYPE_CHECKING:

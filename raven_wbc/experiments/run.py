@@ -25,7 +25,7 @@ from raven_wbc.controllers.definition import ControllerDefinition, build_control
 from raven_wbc.core.actuators import ActuatorModel
 from raven_wbc.core.contact import ContactState, with_body_contacts
 from raven_wbc.core.model import RobotModel
-from raven_wbc.experiments.scenario import Scenario
+from raven_wbc.experiments.scenario import RobotBuilder, Scenario, default_build
 from raven_wbc.experiments.summary import Summary, summarize
 from raven_wbc.io import OutputLock, output_folder, write_json_atomic
 from raven_wbc.robots.stance import check_balanced
@@ -208,6 +208,7 @@ def run(
     *,
     progress: bool = False,
     verify: bool | None = None,
+    robot_builder: RobotBuilder | None = None,
 ) -> Run:
     """Simulate a scenario with a controller (default: the scenario's) and summarize it.
 
@@ -217,6 +218,9 @@ def run(
         progress: show a progress bar on stderr.
         verify: override the definition's: an HQP then re-checks every solution against the
             unreduced problem and the summary reports the largest equation-of-motion residual.
+        robot_builder: ``robot_builder(setup, friction) -> RobotModel`` for the controller's
+            model and the simulated robot (default a new one from the setup; a sweep reuses
+            robots across runs).
 
     Raises:
         ConfigError: a bad scenario or definition (before any simulation).
@@ -224,7 +228,8 @@ def run(
         SimulationError: the simulation met an impossible state.
     """
     sc = scenario if isinstance(scenario, Scenario) else Scenario.load(scenario)
-    robot = sc.setup.build(sc.friction)
+    make = robot_builder or default_build
+    robot = make(sc.setup, sc.friction)
     q0, v0, contact0 = sc.setup.initial_state(robot)
     check_start(robot, q0, contact0)
     definition, built = build(sc, robot, controller, q0, contact0, verify=verify)
@@ -243,7 +248,7 @@ def run(
     recorder = RecordingController(measured)
     # The simulated world: the controller's model unless [truth] says otherwise.
     sim_setup = sc.setup.truth(dict(truth.params), sc.source) if truth.params else sc.setup
-    sim_robot = robot if sim_setup is sc.setup else sim_setup.build(sc.friction)
+    sim_robot = robot if sim_setup is sc.setup else make(sim_setup, sc.friction)
     settings = replace(sc.settings, progress=progress)
     ground = truth.friction if truth.friction is not None else sc.friction
     if ground is not None:

@@ -29,7 +29,7 @@ an unknown one is an error naming the valid ones, before any simulation starts.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -113,6 +113,15 @@ def parse_truth(table: Mapping[str, Any], source: str | None) -> Truth:
     )
 
 
+RobotBuilder = Callable[[RobotSetup, "float | None"], RobotModel]
+"""Builds a setup's robot: ``build(setup, friction) -> RobotModel``."""
+
+
+def default_build(setup: RobotSetup, friction: float | None) -> RobotModel:
+    """A new robot from its setup (``setup.build(friction)``)."""
+    return setup.build(friction)
+
+
 def resolve_push_frames(
     robot: RobotModel, pushes: Sequence[ExternalPush]
 ) -> tuple[ExternalPush, ...]:
@@ -170,8 +179,18 @@ class Scenario:
         return behaviour(self.behaviour, self.source)
 
     @classmethod
-    def from_dict(cls, table: Mapping[str, Any], source: str | None = None) -> Scenario:
-        """Validate a parsed scenario table (robot, behaviour, every key and frame)."""
+    def from_dict(
+        cls,
+        table: Mapping[str, Any],
+        source: str | None = None,
+        *,
+        robot_builder: RobotBuilder | None = None,
+    ) -> Scenario:
+        """Validate a parsed scenario table (robot, behaviour, every key and frame).
+
+        ``robot_builder(setup, friction)`` builds the robot the checks use (default
+        ``setup.build(friction)``); a sweep passes one that reuses robots across runs.
+        """
         if not isinstance(table, Mapping):
             raise ConfigError(f"a scenario is a table, got {type(table).__name__}", source=source)
         name = robot_name(table, source)
@@ -213,7 +232,7 @@ class Scenario:
         if truth.params:
             setup.truth(dict(truth.params), source)  # names, types and ranges checked now
         try:  # the robot is built once here: frames, options and behaviour checked now
-            robot = setup.build(scenario.friction)
+            robot = (robot_builder or default_build)(setup, scenario.friction)
             scenario = replace(scenario, pushes=resolve_push_frames(robot, pushes))
             chosen.check(robot, spec, source)
         except ConfigError:

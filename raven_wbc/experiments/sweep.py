@@ -491,7 +491,34 @@ def flatten(value: Any, prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def run_job(job: Job) -> dict[str, Any]:
+class RobotCache:
+    """Robots built once per setup and reused by the next runs of the same worker.
+
+    Building a robot can cost as much as simulating it (example-robot-data parses its URDF
+    and meshes: 0.37 s for solo12); the runs of a sweep mostly share a setup. A robot is only
+    read by a run (controllers and the simulator make their own Pinocchio data).
+    """
+
+    def __init__(self) -> None:
+        self._robots: dict[str, Any] = {}
+
+    def __call__(self, setup: Any, friction: float | None) -> Any:
+        """The robot of ``setup`` (built on first use)."""
+        if not hasattr(type(setup), "__dataclass_fields__"):
+            return setup.build(friction)  # no value identity: build each time
+        key = json.dumps([type(setup).__name__, repr(setup), friction])
+        if key not in self._robots:
+            self._robots[key] = setup.build(friction)
+        return self._robots[key]
+
+
+def run_jobs(jobs: Sequence[Job]) -> list[dict[str, Any]]:
+    """Run a chunk of jobs in one worker, reusing robots between them; their rows."""
+    cache = RobotCache()
+    return [run_job(job, cache) for job in jobs]
+
+
+def run_job(job: Job, robot_builder: Callable[..., Any] | None = None) -> dict[str, Any]:
     """Run one job; its row. A run that raises is a ``failed`` row with the error's text."""
     from raven_wbc.controllers.definition import ControllerDefinition
     from raven_wbc.experiments.run import run
@@ -501,11 +528,13 @@ def run_job(job: Job) -> dict[str, Any]:
     row.update({f"param:{k}": _cell(v) for k, v in job.case.items()})
     tic = time.perf_counter()
     try:
-        scenario = Scenario.from_dict(job.scenario, source=job.scenario_source)
+        scenario = Scenario.from_dict(
+            job.scenario, source=job.scenario_source, robot_builder=robot_builder
+        )
         definition = (
             None if job.controller is None else ControllerDefinition.from_dict(job.controller)
         )
-        summary = run(scenario, definition).summary.to_dict()
+        summary = run(scenario, definition, robot_builder=robot_builder).summary.to_dict()
         row.update(status="ok", error="")
         row.update(flatten(summary))
         events: dict[str, int] = {}
@@ -706,7 +735,7 @@ def run_sweep(
     workers: int = 1,
     dask: str | None = None,
     progress: bool = False,
-    batch: int = 1,
+    chunk: int | None = None,
     on_row: Callable[[dict[str, Any]], None] | None = None,
 ) -> SweepResult:
     """Run a sweep's unfinished rows into ``out`` (resuming a previous run of it there).
@@ -717,7 +746,9 @@ def run_sweep(
         workers: local worker processes (or the size of ``dask="local"``).
         dask: a Dask scheduler address or ``local:N`` (see :func:`executor`).
         progress: a progress bar with rate and ETA on stderr.
-        batch: rows written per Parquet file (1: every row as it finishes).
+        chunk: runs per task sent to a worker (it reuses their robots; its rows are written
+            as one Parquet file when it finishes); default about a quarter of each worker's
+            share, at most 8.
         on_row: called with every finished row (in the order they finish).
 
     Raises:
@@ -730,21 +761,23 @@ def run_sweep(
     done = store.finished()
     todo = [j for j in every if j.run_id not in done]
     tic = time.perf_counter()
-    pending: list[dict[str, Any]] = []
+    size = chunk or max(1, min(8, math.ceil(len(todo) / (4 * workers))))
+    if isinstance(size, bool) or not isinstance(size, int) or size < 1:
+        raise ConfigError(f"chunk must be an integer >= 1, got {chunk!r}")
     if todo:
+        chunks = [todo[i : i + size] for i in range(0, len(todo), size)]
         with executor(workers, dask) as pool:
-            futures: list[Future] = [pool.submit(run_job, job) for job in todo]
-            for count, future in enumerate(as_completed(futures), 1):
-                row = future.result()
-                pending.append(row)
-                if len(pending) >= batch:
-                    store.append(pending)
-                    pending = []
-                if on_row is not None:
-                    on_row(row)
+            futures: list[Future] = [pool.submit(run_jobs, c) for c in chunks]
+            count = 0
+            for future in as_completed(futures):
+                rows = future.result()
+                store.append(rows)  # as each chunk finishes: a crash loses one chunk at most
+                count += len(rows)
+                for row in rows:
+                    if on_row is not None:
+                        on_row(row)
                 if progress:
                     _progress(count, len(todo), time.perf_counter() - tic)
-        store.append(pending)
         if progress:
             sys.stderr.write("\n")
     rows = store.read()
@@ -813,6 +846,11 @@ def plot_sweep(result: SweepResult, path: str | Path) -> Path | None:
             order = np.argsort(xs)
             ax.plot(xs[order], values[order], "o-", ms=4)
         ax.set(xlabel=x, ylabel=y)
+        ax.ticklabel_format(axis="y", useOffset=False)
+        finite = values[np.isfinite(values)]
+        if finite.size and np.ptp(finite) <= 1e-6 * max(abs(finite).max(), 1e-12):
+            middle = float(finite.mean())  # a constant: show it as one, not its round-off
+            ax.set_ylim(middle - 0.05 * abs(middle) - 1e-9, middle + 0.05 * abs(middle) + 1e-9)
         ax.grid(alpha=0.3)
     fig.suptitle(f"{result.definition.name}: {len(ok)} runs")
     fig.tight_layout()

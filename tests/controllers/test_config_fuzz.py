@@ -14,7 +14,7 @@ from raven_wbc.controllers.definition import ControllerDefinition
 from raven_wbc.exceptions import RavenError
 from raven_wbc.experiments.scenario import Scenario
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 WRONG = ("x", ["x"], True, {"k": 1}, -1e300, [1.0, "x"])
 
 

@@ -14,7 +14,7 @@ from raven_wbc.core.model import wrap_angle
 from raven_wbc.robots.raven.model import BODY_FRAMES, LEG_FRAMES, load_raven
 from raven_wbc.robots.raven.urdf import raven_urdf
 
-COMMITTED = Path(__file__).resolve().parents[1] / "urdf" / "raven.urdf"
+COMMITTED = Path(__file__).resolve().parents[3] / "urdf" / "raven.urdf"
 DEG = math.pi / 180.0
 
 

@@ -14,7 +14,7 @@ from raven_wbc.robots.raven.model import BODY_FRAMES, LEG_FRAMES, LEG_JOINTS
 from raven_wbc.robots.raven.params import LegParams, RavenParams
 from raven_wbc.robots.raven.urdf import body_inertia, default_urdf_path, main, raven_urdf
 
-COMMITTED = Path(__file__).resolve().parents[1] / "urdf" / "raven.urdf"
+COMMITTED = Path(__file__).resolve().parents[3] / "urdf" / "raven.urdf"
 SIDES = ("left", "right")
 
 

@@ -16,13 +16,8 @@ from raven_wbc.controllers.base import RobotState
 from raven_wbc.core.contact import ContactState, FootContact, initial_contact
 from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import ConfigError, RavenError
-from raven_wbc.references.balance import (
-    JUMP_PHASES,
-    LEGGED_TASKS,
-    BalanceReference,
-    JumpSpec,
-    VerticalJumpReference,
-)
+from raven_wbc.references.balance import LEGGED_TASKS, BalanceReference
+from raven_wbc.references.jump import JUMP_PHASES, JumpSpec, VerticalJumpReference
 from raven_wbc.robots.erd import load_robot
 
 SPEC = JumpSpec(stand=0.1, speed=0.6, push_height=0.05)

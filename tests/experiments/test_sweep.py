@@ -93,14 +93,15 @@ def test_a_killed_sweep_resumes_without_redoing_its_rows(tmp_path):
     )
     rows = out / "rows"
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and len(list(rows.glob("part-*.parquet"))) < 2:
-        time.sleep(0.2)
+    while time.monotonic() < deadline and not list(rows.glob("part-*.parquet")):
+        time.sleep(0.1)
     os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its workers, mid-run
     proc.wait()
     before = {p.name: p.read_bytes() for p in rows.glob("part-*.parquet")}
-    assert 2 <= len(before) < 6, "the sweep should have been killed part-way"
+    done = len(ResultStore(out, d).read())
+    assert 1 <= done < 6, "the sweep should have been killed part-way"
     result = run_sweep(d, out)
-    assert result.skipped == len(before) and result.ran == 6 - len(before)
+    assert result.skipped == done and result.ran == 6 - done
     assert sorted(r["index"] for r in result.rows) == list(range(6))  # no duplicate
     for name, data in before.items():  # the first run's rows are untouched
         assert (rows / name).read_bytes() == data
@@ -190,3 +191,16 @@ def test_the_shipped_studies_load():
         d = SweepDefinition.load(name)
         assert len(jobs(d)) == runs
     assert SweepDefinition.load("robustness", runs=7).runs == 7
+
+
+def test_a_worker_builds_a_setups_robot_once_and_reuses_it():
+    from raven_wbc.experiments.scenario import Scenario
+    from raven_wbc.experiments.sweep import RobotCache
+
+    cache = RobotCache()
+    setup = Scenario.load("solo12_stand").setup
+    first = cache(setup, None)
+    assert cache(setup, None) is first  # the same setup: the same robot
+    assert cache(setup, 0.5) is not first  # another friction: another robot
+    same_value = Scenario.load("solo12_stand").setup  # an equal setup from another load
+    assert cache(same_value, None) is first
