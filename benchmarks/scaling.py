@@ -8,8 +8,9 @@
   stack pitch > CoM > posture ("actuated"), feet FLAT from the robot's q0, a slow CoM sway as
   the reference. Each model is simulated in closed loop and its states replayed for timing.
 * **Other robots** (example-robot-data, :mod:`raven_wbc.robots`): the same HQP in closed loop
-  on the legged scenarios ``solo12_jump`` (nv 18, 12 motors, 4 point feet) and
-  ``talos_legs_push`` (nv 18, 12 motors, 2 heel-toe soles), with ``hqp_legged`` /
+  on the legged scenarios ``solo12_jump`` (nv 18, 12 motors, 4 point feet),
+  ``talos_legs_push`` (nv 18, 12 motors, 2 heel-toe soles) and ``talos_legs_sole_push`` (one
+  foot down, its sole's four corners, pushed sideways), with ``hqp_legged`` /
   ``hqp_talos`` on ProxQP and on DAQP-native (runs alternated): step time over every control
   tick, its ratio to planar RAVEN's median in the same run, ProxQP / DAQP-native, and the
   ProxQP run's outcome.
@@ -61,7 +62,7 @@ LEVEL_TASKS = (
         "kd": 40.0,
     },
 )
-LEGGED_SCENARIOS = ("solo12_jump", "talos_legs_push")
+LEGGED_SCENARIOS = ("solo12_jump", "talos_legs_push", "talos_legs_sole_push")
 RECORD_BACKEND = "daqp-native"
 TAKEOFF_SCENARIOS = ("jumping_takeoff", "jumping_takeoff_3d")
 DOF_VARIANTS = (
