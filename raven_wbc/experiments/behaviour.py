@@ -14,7 +14,6 @@ register further behaviours under the ``raven_wbc.behaviours`` entry-point group
 from __future__ import annotations
 
 from collections.abc import Collection, Mapping
-from importlib.metadata import entry_points
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -23,6 +22,7 @@ import numpy as np
 from raven_wbc.core.forces import ExternalForceModel
 from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import ConfigError, UnknownNameError
+from raven_wbc.plugins import registered
 from raven_wbc.references.base import Reference
 from raven_wbc.sim.log import SimLog
 
@@ -103,19 +103,7 @@ def behaviours() -> dict[str, Behaviour]:
     from raven_wbc.experiments.legged import BALANCE, JUMP
 
     found: dict[str, Behaviour] = {BALANCE.name: BALANCE, JUMP.name: JUMP}
-    for entry in entry_points(group=ENTRY_POINT_GROUP):
-        try:
-            behaviour = entry.load()
-        except Exception as exc:  # a broken third-party package: say which one
-            raise ConfigError(
-                f"the behaviour {entry.name!r} ({entry.value}) of {ENTRY_POINT_GROUP!r} "
-                f"cannot be loaded: {type(exc).__name__}: {exc}"
-            ) from exc
-        if not isinstance(behaviour, Behaviour):
-            raise ConfigError(
-                f"entry point {entry.name!r} of {ENTRY_POINT_GROUP!r} is {behaviour!r}, "
-                "not a Behaviour"
-            )
+    for behaviour in registered(ENTRY_POINT_GROUP, Behaviour):
         if behaviour.name in found and found[behaviour.name] is not behaviour:
             raise ConfigError(f"two behaviours are called {behaviour.name!r}")
         found[behaviour.name] = behaviour

@@ -14,7 +14,6 @@ the ``raven_wbc.robots`` entry-point group (``pyproject.toml``), each entry a
 from __future__ import annotations
 
 from collections.abc import Mapping
-from importlib.metadata import entry_points
 from typing import Any
 
 import numpy as np
@@ -23,6 +22,7 @@ from raven_wbc.core.contact import ContactState
 from raven_wbc.core.forces import ExternalForceModel
 from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import ConfigError, UnknownNameError
+from raven_wbc.plugins import registered
 
 ENTRY_POINT_GROUP = "raven_wbc.robots"
 """Entry-point group under which robot packages register their :class:`RobotPlugin`."""
@@ -191,20 +191,7 @@ def robot_plugins() -> dict[str, RobotPlugin]:
 
     plugins: dict[str, RobotPlugin] = {}
     found: list[RobotPlugin] = [ERD_PLUGIN, URDF_PLUGIN]
-    for entry in entry_points(group=ENTRY_POINT_GROUP):
-        try:
-            plugin = entry.load()
-        except Exception as exc:  # a broken third-party package: say which one
-            raise ConfigError(
-                f"the robot plugin {entry.name!r} ({entry.value}) of {ENTRY_POINT_GROUP!r} "
-                f"cannot be loaded: {type(exc).__name__}: {exc}"
-            ) from exc
-        if not isinstance(plugin, RobotPlugin):
-            raise ConfigError(
-                f"entry point {entry.name!r} of {ENTRY_POINT_GROUP!r} is {plugin!r}, "
-                "not a RobotPlugin"
-            )
-        found.append(plugin)
+    found += registered(ENTRY_POINT_GROUP, RobotPlugin)
     for plugin in found:
         for name in plugin.names:
             if name in plugins and plugins[name] is not plugin:
