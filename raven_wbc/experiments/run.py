@@ -25,7 +25,7 @@ from raven_wbc.controllers.definition import ControllerDefinition, build_control
 from raven_wbc.core.actuators import ActuatorModel
 from raven_wbc.core.contact import ContactState, with_body_contacts
 from raven_wbc.core.model import RobotModel
-from raven_wbc.experiments.scenario import RobotBuilder, Scenario, default_build
+from raven_wbc.experiments.scenario import RobotBuilder, RobotCache, Scenario
 from raven_wbc.experiments.summary import Summary, summarize
 from raven_wbc.io import OutputLock, output_folder, write_json_atomic
 from raven_wbc.robots.stance import check_balanced
@@ -227,8 +227,8 @@ def run(
         StateError: a start that cannot stand.
         SimulationError: the simulation met an impossible state.
     """
-    sc = scenario if isinstance(scenario, Scenario) else Scenario.load(scenario)
-    make = robot_builder or default_build
+    make = robot_builder or RobotCache()  # the load's checks and the run share one robot
+    sc = scenario if isinstance(scenario, Scenario) else Scenario.load(scenario, robot_builder=make)
     robot = make(sc.setup, sc.friction)
     q0, v0, contact0 = sc.setup.initial_state(robot)
     check_start(robot, q0, contact0)

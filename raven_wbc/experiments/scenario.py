@@ -29,6 +29,7 @@ an unknown one is an error naming the valid ones, before any simulation starts.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -120,6 +121,28 @@ RobotBuilder = Callable[[RobotSetup, "float | None"], RobotModel]
 def default_build(setup: RobotSetup, friction: float | None) -> RobotModel:
     """A new robot from its setup (``setup.build(friction)``)."""
     return setup.build(friction)
+
+
+class RobotCache:
+    """Robots built once per setup and reused by the next runs of the same worker.
+
+    Building a robot can cost as much as simulating it (example-robot-data parses its URDF
+    and meshes: 0.37 s for solo12); a scenario's checks and its run, and the runs of a sweep,
+    mostly share a setup. A robot is only read by a run (controllers and the simulator make
+    their own Pinocchio data). Use it as a ``robot_builder``.
+    """
+
+    def __init__(self) -> None:
+        self._robots: dict[str, Any] = {}
+
+    def __call__(self, setup: Any, friction: float | None) -> Any:
+        """The robot of ``setup`` (built on first use)."""
+        if not hasattr(type(setup), "__dataclass_fields__"):
+            return setup.build(friction)  # no value identity: build each time
+        key = json.dumps([type(setup).__name__, repr(setup), friction])
+        if key not in self._robots:
+            self._robots[key] = setup.build(friction)
+        return self._robots[key]
 
 
 def resolve_push_frames(
@@ -320,7 +343,9 @@ class Scenario:
         return scenario
 
     @classmethod
-    def load(cls, name_or_path: str | Path) -> Scenario:
+    def load(
+        cls, name_or_path: str | Path, *, robot_builder: RobotBuilder | None = None
+    ) -> Scenario:
         """Load a shipped scenario by name (``jumping_takeoff``...) or a TOML path."""
         path = resolve("sim", name_or_path)
-        return cls.from_dict(read_toml(path), source=str(path))
+        return cls.from_dict(read_toml(path), source=str(path), robot_builder=robot_builder)

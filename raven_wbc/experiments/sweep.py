@@ -72,6 +72,7 @@ import numpy as np
 
 from raven_wbc.config import check_keys, read_toml
 from raven_wbc.exceptions import ConfigError, OutputError, RavenError, UnknownNameError
+from raven_wbc.experiments.scenario import RobotCache
 from raven_wbc.resources import resolve
 
 DESIGNS = ("grid", "random", "lhs")
@@ -489,27 +490,6 @@ def flatten(value: Any, prefix: str = "") -> dict[str, Any]:
     elif isinstance(value, bool | int | float | str) and prefix:
         out[prefix] = value
     return out
-
-
-class RobotCache:
-    """Robots built once per setup and reused by the next runs of the same worker.
-
-    Building a robot can cost as much as simulating it (example-robot-data parses its URDF
-    and meshes: 0.37 s for solo12); the runs of a sweep mostly share a setup. A robot is only
-    read by a run (controllers and the simulator make their own Pinocchio data).
-    """
-
-    def __init__(self) -> None:
-        self._robots: dict[str, Any] = {}
-
-    def __call__(self, setup: Any, friction: float | None) -> Any:
-        """The robot of ``setup`` (built on first use)."""
-        if not hasattr(type(setup), "__dataclass_fields__"):
-            return setup.build(friction)  # no value identity: build each time
-        key = json.dumps([type(setup).__name__, repr(setup), friction])
-        if key not in self._robots:
-            self._robots[key] = setup.build(friction)
-        return self._robots[key]
 
 
 def run_jobs(jobs: Sequence[Job]) -> list[dict[str, Any]]:

@@ -194,8 +194,7 @@ def test_the_shipped_studies_load():
 
 
 def test_a_worker_builds_a_setups_robot_once_and_reuses_it():
-    from raven_wbc.experiments.scenario import Scenario
-    from raven_wbc.experiments.sweep import RobotCache
+    from raven_wbc.experiments.scenario import RobotCache, Scenario
 
     cache = RobotCache()
     setup = Scenario.load("solo12_stand").setup
