@@ -24,14 +24,15 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
 from raven_wbc.controllers.base import ControlCommand, Controller, RobotState
-from raven_wbc.core.actuators import ActuatorModel
+from raven_wbc.core.actuators import ActuatorModel, TorqueBounds
 from raven_wbc.core.contact import (
     ContactElement,
     ContactState,
@@ -47,7 +48,7 @@ from raven_wbc.core.contact import (
 )
 from raven_wbc.core.dynamics import compute_terms, impact_map, unilateral_dynamics
 from raven_wbc.core.feet import point_slot
-from raven_wbc.core.forces import ExternalForceModel, check_force_model
+from raven_wbc.core.forces import ExternalForceModel, ExternalForces, check_force_model
 from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import SimulationError, StateError
 from raven_wbc.sim.log import Event, SimLog
@@ -219,6 +220,16 @@ class ExternalPush:
         if self.start - 1e-9 <= t < self.start + self.duration - 1e-9:
             return np.asarray(self.force_world, dtype=float)
         return np.zeros(3)
+
+
+class _AppliedForces(NamedTuple):
+    """The non-contact forces of one step."""
+
+    generalized: np.ndarray
+    tau: np.ndarray
+    bounds: TorqueBounds
+    external: ExternalForces
+    push_world: np.ndarray
 
 
 @dataclass
@@ -506,12 +517,10 @@ class Simulator:
         command = ControlCommand(tau_cmd)
         prev_force: dict[tuple[int, ContactElement], float] = {}
         phase_codes = {name: k for k, name in enumerate(PHASE_NAMES)}
-        width, slots = self._slot_width, self._slots
         takeoff_time: float | None = None
         was_in_contact = feet_in_contact(robot, state)
         control_us: list[float] = []
         started = time.perf_counter()
-        sel = robot.selection
         for k in range(n_steps + 1):
             t = k * s.dt
             if not math.isfinite(float(q.sum()) + float(v.sum())):  # NaN or inf anywhere
@@ -525,19 +534,7 @@ class Simulator:
                     control_us.append((time.perf_counter() - tic) * 1e6)
                     tau_cmd = robot.check_torque(command.tau, name="controller tau")
             terms = compute_terms(robot, self.data, q, v)
-            ext = self.forces.compute(self.data, q, t)
-            bounds = self.actuator.bounds(v)
-            tau = np.minimum(np.maximum(tau_cmd, bounds.lower), bounds.upper)
-            gen = sel.T @ tau + ext.total
-            if self.disturbance is not None:
-                gen = gen + robot.check_velocity(self.disturbance(t), name="torque_disturbance")
-            push_world = np.zeros(3)
-            for push, fid in zip(self.pushes, self._push_frames, strict=True):
-                force = push.force_at(t)
-                if force.any():
-                    jac = pin.getFrameJacobian(robot.model, self.data, fid, WORLD)[:3]
-                    gen = gen + jac.T @ force
-                    push_world = push_world + force
+            step = self._applied_forces(q, v, t, tau_cmd)
             state = self._update_sliding(v, state)
             heights = self._point_heights(state)
             prev_toe = [
@@ -552,48 +549,12 @@ class Simulator:
                 v,
                 terms,
                 state,
-                gen,
+                step.generalized,
                 baumgarte=s.baumgarte,
                 mu=self.mu,
                 cache=self._row_cache,
             )
-            for foot_i, element, reaction in released:
-                f_prev = prev_force.get((foot_i, element), 0.0)
-                frac = min(max(f_prev / (f_prev - reaction), 0.0), 1.0) if f_prev > 0.0 else 0.0
-                if element is Element.LIMIT:
-                    stop = robot.joint_stops[foot_i]
-                    engaged = max((e.time_s for e in events if e.element == stop.name), default=0.0)
-                    events.append(
-                        Event(
-                            max(t - s.dt + frac * s.dt, engaged, 0.0),
-                            "limit_released",
-                            "",
-                            stop.name,
-                            "joint stop reaction crossed zero",
-                        )
-                    )
-                    continue
-                kind = "stop_released" if element is Element.STOP else "liftoff"
-                rule = (
-                    "stop torque crossed zero"
-                    if element is Element.STOP
-                    else "normal force crossed zero"
-                )
-                # Never before the event that engaged the element (same or previous step).
-                foot_name = robot.contact_groups[foot_i].name
-                latest = max((e.time_s for e in events if e.foot == foot_name), default=-np.inf)
-                t_event = max(t - s.dt + frac * s.dt, latest, 0.0)  # not before the start
-                events.append(
-                    Event(
-                        t_event,
-                        kind,
-                        robot.contact_groups[foot_i].name,
-                        element.value,
-                        rule,
-                        state.feet[foot_i].phase_name,
-                        new_state.feet[foot_i].phase_name,
-                    )
-                )
+            self._release_events(events, released, prev_force, state, new_state, t)
             state = new_state
             cons = result.constraints
             prev_force = {
@@ -608,69 +569,9 @@ class Simulator:
                 t_release = max(lifts) if lifts else t  # a toe-stop release is not ground
                 events.append(Event(t_release, "takeoff", "", "", "last ground contact released"))
                 takeoff_time = t_release  # the latest lift-off: bounces restart the count
-            for i, fc in enumerate(state.feet):
-                if fc.sliding and not sliding_before[i]:
-                    events.append(
-                        Event(
-                            t,
-                            "slip",
-                            robot.contact_groups[i].name,
-                            "",
-                            "tangential force needed to stick left the friction cone",
-                            fc.phase_name,
-                            fc.phase_name,
-                        )
-                    )
+            self._slip_events(events, state, sliding_before, t)
             # Every step is logged: log_every thins only the saved file (SimLog.save).
-            forces = np.zeros(width * n_feet)
-            limit_forces = np.zeros(len(robot.joint_stops))
-            body_forces = np.zeros(3 * len(robot.body_contacts))
-            for j, kd in enumerate(cons.kinds):
-                if kd.element is Element.LIMIT:
-                    limit_forces[kd.foot] = result.forces[j]
-                    continue
-                if kd.foot >= n_feet:  # a body contact: world x, y, z
-                    axis = "xyz".index(kd.axis)
-                    body_forces[3 * (kd.foot - n_feet) + axis] = result.forces[j]
-                    direction = state.feet[kd.foot].friction_direction
-                    if kd.axis == "z" and direction is not None:
-                        for a in (0, 1):
-                            body_forces[3 * (kd.foot - n_feet) + a] = (
-                                self.mu * result.forces[j] * direction[a]
-                            )
-                    continue
-                forces[slots[(kd.foot, kd.element, kd.axis)]] = result.forces[j]
-                direction = state.feet[kd.foot].friction_direction
-                if kd.axis == "z" and direction is not None:  # a sliding point's friction
-                    for axis in (0, 1):
-                        slot = slots[(kd.foot, kd.element, "xy"[axis])]
-                        forces[slot] = self.mu * result.forces[j] * direction[axis]
-            buf.add(
-                t=t,
-                q=q.copy(),
-                v=v.copy(),
-                a=result.acceleration,
-                tau_command=tau_cmd.copy(),
-                tau_applied=tau,
-                contact_forces=forces,
-                limit_forces=limit_forces,
-                body_forces=body_forces,
-                phase_codes=np.array(
-                    [
-                        phase_codes.setdefault(f.phase_name, len(phase_codes))
-                        for f in state.feet[:n_feet]
-                    ]
-                ),
-                kinetic_energy=float(self.data.kinetic_energy),
-                potential_energy=float(self.data.potential_energy),
-                com=self.data.com[0].copy(),
-                com_velocity=self.data.vcom[0].copy(),
-                point_forces=ext.points_world,
-                generalized_external=ext.total,
-                push_world=push_world,
-                torque_lower=bounds.lower,
-                torque_upper=bounds.upper,
-            )
+            self._log_step(buf, t, q, v, tau_cmd, step, result, state, phase_codes)
             if k == n_steps:
                 break
             if (
@@ -694,6 +595,194 @@ class Simulator:
             _progress(1.0, time.perf_counter() - started)
             sys.stderr.write("\n")
         wall = time.perf_counter() - started
+        return self._finish_log(buf, events, phase_codes, control_us, wall, takeoff_time)
+
+    # ------------------------------------------------------------------ stepping
+    def _applied_forces(
+        self, q: np.ndarray, v: np.ndarray, t: float, tau_cmd: np.ndarray
+    ) -> _AppliedForces:
+        """Every force on the robot at (q, v, t) but the contacts'.
+
+        The motors' torques saturated by their envelope, the external-force model, a
+        disturbance and the pushes. Needs ``compute_terms`` (the kinematics of q, v in
+        ``self.data``) first.
+        """
+        robot = self.robot
+        ext = self.forces.compute(self.data, q, t)
+        bounds = self.actuator.bounds(v)
+        tau = np.minimum(np.maximum(tau_cmd, bounds.lower), bounds.upper)
+        gen = robot.selection.T @ tau + ext.total
+        if self.disturbance is not None:
+            gen = gen + robot.check_velocity(self.disturbance(t), name="torque_disturbance")
+        push_world = np.zeros(3)
+        for push, fid in zip(self.pushes, self._push_frames, strict=True):
+            force = push.force_at(t)
+            if force.any():
+                jac = pin.getFrameJacobian(robot.model, self.data, fid, WORLD)[:3]
+                gen = gen + jac.T @ force
+                push_world = push_world + force
+        return _AppliedForces(gen, tau, bounds, ext, push_world)
+
+    # ------------------------------------------------------------------ events
+    def _release_events(
+        self,
+        events: list[Event],
+        released: Sequence[tuple[int, ContactElement, float]],
+        prev_force: dict[tuple[int, ContactElement], float],
+        state: ContactState,
+        new_state: ContactState,
+        t: float,
+    ) -> None:
+        """Record the elements released this step.
+
+        Each at the instant its force crossed zero, interpolated between the last step and
+        this one, and never before the event that engaged it.
+        """
+        robot, s = self.robot, self.settings
+        for foot_i, element, reaction in released:
+            f_prev = prev_force.get((foot_i, element), 0.0)
+            frac = min(max(f_prev / (f_prev - reaction), 0.0), 1.0) if f_prev > 0.0 else 0.0
+            if element is Element.LIMIT:
+                stop = robot.joint_stops[foot_i]
+                engaged = max((e.time_s for e in events if e.element == stop.name), default=0.0)
+                events.append(
+                    Event(
+                        max(t - s.dt + frac * s.dt, engaged, 0.0),
+                        "limit_released",
+                        "",
+                        stop.name,
+                        "joint stop reaction crossed zero",
+                    )
+                )
+                continue
+            kind = "stop_released" if element is Element.STOP else "liftoff"
+            rule = (
+                "stop torque crossed zero"
+                if element is Element.STOP
+                else "normal force crossed zero"
+            )
+            # Never before the event that engaged the element (same or previous step).
+            foot_name = robot.contact_groups[foot_i].name
+            latest = max((e.time_s for e in events if e.foot == foot_name), default=-np.inf)
+            t_event = max(t - s.dt + frac * s.dt, latest, 0.0)  # not before the start
+            events.append(
+                Event(
+                    t_event,
+                    kind,
+                    robot.contact_groups[foot_i].name,
+                    element.value,
+                    rule,
+                    state.feet[foot_i].phase_name,
+                    new_state.feet[foot_i].phase_name,
+                )
+            )
+
+    def _slip_events(
+        self,
+        events: list[Event],
+        state: ContactState,
+        sliding_before: Sequence[bool],
+        t: float,
+    ) -> None:
+        """Record the feet that started to slide this step."""
+        robot = self.robot
+        for i, fc in enumerate(state.feet):
+            if fc.sliding and not sliding_before[i]:
+                events.append(
+                    Event(
+                        t,
+                        "slip",
+                        robot.contact_groups[i].name,
+                        "",
+                        "tangential force needed to stick left the friction cone",
+                        fc.phase_name,
+                        fc.phase_name,
+                    )
+                )
+
+    # ------------------------------------------------------------------ logging
+    def _log_step(
+        self,
+        buf: _Buffers,
+        t: float,
+        q: np.ndarray,
+        v: np.ndarray,
+        tau_cmd: np.ndarray,
+        step: _AppliedForces,
+        result: Any,
+        state: ContactState,
+        phase_codes: dict[str, int],
+    ) -> None:
+        """Append one step's row: state, torques, every contact force in its slot, energies."""
+        robot = self.robot
+        n_feet = len(robot.feet)
+        width, slots = self._slot_width, self._slots
+        cons = result.constraints
+        forces = np.zeros(width * n_feet)
+        limit_forces = np.zeros(len(robot.joint_stops))
+        body_forces = np.zeros(3 * len(robot.body_contacts))
+        for j, kd in enumerate(cons.kinds):
+            if kd.element is Element.LIMIT:
+                limit_forces[kd.foot] = result.forces[j]
+                continue
+            if kd.foot >= n_feet:  # a body contact: world x, y, z
+                axis = "xyz".index(kd.axis)
+                body_forces[3 * (kd.foot - n_feet) + axis] = result.forces[j]
+                direction = state.feet[kd.foot].friction_direction
+                if kd.axis == "z" and direction is not None:
+                    for a in (0, 1):
+                        body_forces[3 * (kd.foot - n_feet) + a] = (
+                            self.mu * result.forces[j] * direction[a]
+                        )
+                continue
+            forces[slots[(kd.foot, kd.element, kd.axis)]] = result.forces[j]
+            direction = state.feet[kd.foot].friction_direction
+            if kd.axis == "z" and direction is not None:  # a sliding point's friction
+                for axis in (0, 1):
+                    slot = slots[(kd.foot, kd.element, "xy"[axis])]
+                    forces[slot] = self.mu * result.forces[j] * direction[axis]
+        buf.add(
+            t=t,
+            q=q.copy(),
+            v=v.copy(),
+            a=result.acceleration,
+            tau_command=tau_cmd.copy(),
+            tau_applied=step.tau,
+            contact_forces=forces,
+            limit_forces=limit_forces,
+            body_forces=body_forces,
+            phase_codes=np.array(
+                [
+                    phase_codes.setdefault(f.phase_name, len(phase_codes))
+                    for f in state.feet[:n_feet]
+                ]
+            ),
+            kinetic_energy=float(self.data.kinetic_energy),
+            potential_energy=float(self.data.potential_energy),
+            com=self.data.com[0].copy(),
+            com_velocity=self.data.vcom[0].copy(),
+            point_forces=step.external.points_world,
+            generalized_external=step.external.total,
+            push_world=step.push_world,
+            torque_lower=step.bounds.lower,
+            torque_upper=step.bounds.upper,
+        )
+
+    def _finish_log(
+        self,
+        buf: _Buffers,
+        events: list[Event],
+        phase_codes: dict[str, int],
+        control_us: list[float],
+        wall: float,
+        takeoff_time: float | None,
+    ) -> SimLog:
+        """The run's :class:`SimLog`.
+
+        The rows, the per-step quantities computed at once (power, spring energy), the events
+        in time order and the run's metadata.
+        """
+        robot, s = self.robot, self.settings
         arrays = {name: buf.array(name) for name in buf.rows}
         # Per-step quantities that need no state of the loop are computed once, vectorized.
         arrays["power_legs"] = self.actuator.electrical_power_series(
