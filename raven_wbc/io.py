@@ -131,14 +131,16 @@ class OutputLock:
     :class:`OutputError` when another process holds the folder.
     """
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, *, check: bool = True) -> None:
         self.path = Path(path).absolute()
+        self.check = check  # False: the caller checks the folder itself (a sweep's)
         self.lock_path = self.path.with_name(self.path.name + LOCK_SUFFIX)
         self._fd: int | None = None
 
     def acquire(self) -> OutputLock:
         """Take the lock or raise :class:`OutputError`."""
-        check_output_folder(self.path)
+        if self.check:
+            check_output_folder(self.path)
         self.lock_path.parent.mkdir(parents=True, exist_ok=True)
         while True:
             fd = os.open(self.lock_path, os.O_CREAT | os.O_RDWR, 0o644)

@@ -100,8 +100,10 @@ def parse_truth(table: Mapping[str, Any], source: str | None) -> Truth:
     if scale <= 0.0:
         raise ConfigError("[truth] torque_scale must be in (0, 1], got 0", source=source)
     seed = table.get("noise_seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int):
-        raise ConfigError(f"[truth] noise_seed must be an integer, got {seed!r}", source=source)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(
+            f"[truth] noise_seed must be an integer >= 0, got {seed!r}", source=source
+        )
     return Truth(
         params=tuple(params.items()),
         friction=None

@@ -72,7 +72,8 @@ import numpy as np
 
 from raven_wbc.config import check_keys, read_toml
 from raven_wbc.exceptions import ConfigError, OutputError, RavenError, UnknownNameError
-from raven_wbc.experiments.scenario import RobotCache
+from raven_wbc.experiments.scenario import RobotCache, default_build
+from raven_wbc.io import OutputLock, write_json_atomic
 from raven_wbc.resources import resolve
 
 DESIGNS = ("grid", "random", "lhs")
@@ -150,11 +151,24 @@ class SweepDefinition:
     description: str = ""
     source: str | None = None
     text: str = ""
+    default_controller: dict[str, Any] | None = None
 
     @property
     def digest(self) -> str:
-        """A short hash of the definition: rows of another definition are never mixed in."""
+        """A short hash of what defines the rows: rows of another sweep are never mixed in.
+
+        The base scenario, the controller (the scenario's own when the sweep names none), the
+        design and the parameters; not the description, the plot, nor the number of runs of a
+        random design (its runs are keyed by index: more runs extend the same sweep).
+        """
         return hashlib.sha256(self.text.encode()).hexdigest()[:16]
+
+    @property
+    def controller_table(self) -> dict[str, Any]:
+        """The controller definition's table the runs start from."""
+        table = self.controller if self.controller is not None else self.default_controller
+        assert table is not None
+        return table
 
     @classmethod
     def load(cls, name_or_path: str | Path, *, runs: int | None = None) -> SweepDefinition:
@@ -200,7 +214,31 @@ class SweepDefinition:
         plot = table.get("plot", {})
         check_keys(plot, PLOT_KEYS, "plot", source)
         ys = plot.get("y", [])
-        ys = [ys] if isinstance(ys, str) else list(ys)
+        ys = [ys] if isinstance(ys, str) else ys
+        if not isinstance(ys, list) or not all(isinstance(y, str) for y in ys):
+            raise ConfigError(f"[plot] y must be metric names, got {ys!r}", source=source)
+        swept = {p.path for p in parameters}
+        for key in ("x", "color"):
+            if key in plot and plot[key] not in swept:
+                raise ConfigError(
+                    f"[plot] {key} must be a swept parameter's path ({', '.join(sorted(swept))}), "
+                    f"got {plot[key]!r}",
+                    source=source,
+                )
+        from raven_wbc.experiments.scenario import Scenario
+
+        base = Scenario.from_dict(scenario, source=str(scenario_path))
+        default_controller = controller or _controller_table(base.controller)
+        defining = {
+            "scenario": scenario,
+            "controller": default_controller,
+            "design": {
+                "kind": kind,
+                "seed": seed,
+                **({} if kind == "random" else {"runs": runs}),
+            },
+            "parameter": raw,
+        }
         definition = cls(
             name=str(table["name"]),
             description=str(table.get("description", "")),
@@ -213,11 +251,8 @@ class SweepDefinition:
             parameters=parameters,
             plot=(plot.get("x"), tuple(str(y) for y in ys), plot.get("color")),
             source=source,
-            text=json.dumps(
-                {"sweep": table, "scenario": scenario, "controller": controller},
-                sort_keys=True,
-                default=str,
-            ),
+            text=json.dumps(defining, sort_keys=True, default=str),
+            default_controller=default_controller,
         )
         valid = valid_paths(definition)
         for p in parameters:
@@ -227,8 +262,17 @@ class SweepDefinition:
                         str(UnknownNameError("parameter path", path, sorted(valid))),
                         source=source,
                     )
-        for case in itertools.islice(definition.cases(), 1):  # the first case builds
-            apply_case(definition, case)
+        for case in itertools.islice(definition.cases(), 1):  # the first case loads
+            first, first_controller = apply_case(definition, case)
+            try:
+                from raven_wbc.controllers.definition import ControllerDefinition
+
+                Scenario.from_dict(first, source=str(scenario_path))
+                ControllerDefinition.from_dict(first_controller or {}, source=source)
+            except ConfigError as exc:
+                raise ConfigError(
+                    f"the first run's inputs are invalid: {exc}", source=source
+                ) from None
         return definition
 
     def cases(self) -> Iterator[dict[str, Any]]:
@@ -295,6 +339,11 @@ def _parameter(raw: Any, index: int, design: str, source: str | None) -> SweepPa
         raise ConfigError(
             f"[{where}] a {design} design needs low and high, or values", source=source
         )
+    if kind == "seed" and (design == "grid" or low is not None or values):
+        raise ConfigError(
+            f"[{where}] a seed parameter is drawn by a random or lhs design (no values, low, high)",
+            source=source,
+        )
     if steps is not None and (isinstance(steps, bool) or not isinstance(steps, int) or steps < 1):
         raise ConfigError(f"[{where}] steps must be an integer >= 1", source=source)
     also = raw.get("also", [])
@@ -356,9 +405,13 @@ def valid_paths(definition: SweepDefinition) -> set[str]:
     paths = {f"robot.{n}" for n in names} | {f"truth.{n}" for n in names}
     paths |= {f"truth.{k}" for k in TRUTH_SCALARS}
     paths |= set(_leaves(definition.scenario, "scenario"))
+    from raven_wbc.robots.registry import robot_plugin
+    from raven_wbc.sim.scenario import SIM_KEYS
+
+    plugin = robot_plugin(scenario.robot)
     for table, keys in (
-        ("contact", ("friction",)),
-        ("sim", ("dt", "control_period", "duration_s")),
+        ("contact", {"friction", *plugin.contact_keys}),
+        ("sim", {*SIM_KEYS, *plugin.sim_keys}),
     ):
         paths |= {f"scenario.{table}.{k}" for k in keys}
     from raven_wbc.controllers.definition import TABLE_KEYS, TASK_KEYS
@@ -409,48 +462,61 @@ def _combine(op: str, base: Any, value: Any, path: str) -> Any:
 
 
 def apply_case(
-    definition: SweepDefinition, case: Mapping[str, Any]
-) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    definition: SweepDefinition,
+    case: Mapping[str, Any],
+    robots: RobotCache | None = None,
+) -> tuple[dict[str, Any], dict[str, Any]]:
     """The (scenario table, controller table) of one run of the sweep.
 
+    A ``scale`` or ``add`` of a robot parameter starts from the value this run's robot has so
+    far: for ``truth.*`` the true robot's (the base ``[truth] params``, then this case's
+    ``robot.*``, then the model's), for ``robot.*`` the model's. ``robots`` builds the base
+    robot once for every case.
+
     Raises:
-        ConfigError: an ``op`` on a value that is not a number.
+        ConfigError: an ``op`` on a value that is not a number, or on a ``[truth]`` scalar.
     """
     from raven_wbc.experiments.scenario import Scenario
 
     scenario = copy.deepcopy(definition.scenario)
-    controller = copy.deepcopy(definition.controller)
-    robot = None
+    controller = copy.deepcopy(definition.controller_table)
+    base_robot = None
     for p in definition.parameters:
         value = case[p.path]
         for path in p.paths:
             space, *rest = path.split(".")
-            if space in ("robot", "truth") and f"{space}.{rest[0]}" not in {
-                f"truth.{k}" for k in TRUTH_SCALARS
-            }:
+            if space == "truth" and rest[0] in TRUTH_SCALARS:
+                if p.op != "set":
+                    raise ConfigError(f"{path}: op {p.op!r} is for robot parameters; use set")
+                _set(scenario, ("truth", rest[0]), value)
+                continue
+            if space in ("robot", "truth"):
                 name = ".".join(rest)
-                if p.op != "set":  # relative to the base scenario's robot
-                    if robot is None:
-                        base_scenario = Scenario.from_dict(
-                            definition.scenario, source=definition.scenario_source
-                        )
-                        robot = base_scenario.setup.build(None)
-                    base = _robot_value(robot, name)
-                else:
-                    base = None
+                base = None
+                if p.op != "set":
+                    chain = [_get(scenario, ("robot", "params")) or {}]
+                    if space == "truth":
+                        chain.insert(0, _get(scenario, ("truth", "params")) or {})
+                    known = [table[name] for table in chain if name in table]
+                    if known:
+                        base = known[0]
+                    else:
+                        if base_robot is None:
+                            parsed = Scenario.from_dict(
+                                definition.scenario,
+                                source=definition.scenario_source,
+                                robot_builder=robots,
+                            )
+                            base_robot = (robots or default_build)(parsed.setup, None)
+                        base = _robot_value(base_robot, name)
                 table = "robot" if space == "robot" else "truth"
                 params = _get(scenario, (table, "params")) or {}
                 params = {**params, name: _combine(p.op, base, value, path)}
                 _set(scenario, (table, "params"), params)
                 continue
-            if space == "truth":
-                _set(scenario, ("truth", rest[0]), value)
-                continue
             if space == "scenario":
                 _set(scenario, rest, _combine(p.op, _get(scenario, rest), value, path))
                 continue
-            if controller is None:
-                controller = _controller_table(str(scenario.get("controller", "hqp")))
             if rest[0] == "tasks" and len(rest) == 3:
                 task = next(t for t in controller["tasks"] if t.get("name") == rest[1])
                 task[rest[2]] = _combine(p.op, task.get(rest[2]), value, path)
@@ -477,6 +543,8 @@ class Job:
     scenario: dict[str, Any]
     scenario_source: str | None
     controller: dict[str, Any] | None
+    cells: dict[str, Any] = field(default_factory=dict)
+    """The case's values as Parquet cells (``param:<path>`` columns)."""
 
 
 def flatten(value: Any, prefix: str = "") -> dict[str, Any]:
@@ -505,7 +573,7 @@ def run_job(job: Job, robot_builder: Callable[..., Any] | None = None) -> dict[s
     from raven_wbc.experiments.scenario import Scenario
 
     row: dict[str, Any] = {"index": job.index, "run_id": job.run_id}
-    row.update({f"param:{k}": _cell(v) for k, v in job.case.items()})
+    row.update(job.cells)
     tic = time.perf_counter()
     try:
         scenario = Scenario.from_dict(
@@ -530,15 +598,30 @@ def run_job(job: Job, robot_builder: Callable[..., Any] | None = None) -> dict[s
     return row
 
 
-def _cell(value: Any) -> Any:
-    return value if isinstance(value, bool | int | float | str) else json.dumps(value)
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _cells(cases: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Every case's values as Parquet cells, one type per column.
+
+    A parameter whose values are all numbers is a float column, any other a JSON-text column.
+    """
+    paths = list(cases[0]) if cases else []
+    numeric = {p: all(_is_number(c[p]) for c in cases) for p in paths}
+    return [
+        {f"param:{p}": float(c[p]) if numeric[p] else json.dumps(c[p]) for p in paths}
+        for c in cases
+    ]
 
 
 def jobs(definition: SweepDefinition) -> list[Job]:
     """Every run of the sweep as a :class:`Job` (its id: the definition's digest and the case)."""
     out = []
-    for index, case in enumerate(definition.cases()):
-        scenario, controller = apply_case(definition, case)
+    robots = RobotCache()
+    cases = list(definition.cases())
+    for index, (case, cells) in enumerate(zip(cases, _cells(cases), strict=True)):
+        scenario, controller = apply_case(definition, case, robots)
         key = json.dumps([definition.digest, index, case], sort_keys=True, default=str)
         out.append(
             Job(
@@ -548,6 +631,7 @@ def jobs(definition: SweepDefinition) -> list[Job]:
                 scenario=scenario,
                 scenario_source=definition.scenario_source,
                 controller=controller,
+                cells=cells,
             )
         )
     return out
@@ -579,7 +663,10 @@ class ResultStore:
             raise OutputError(
                 str(folder), "holds other files, not a sweep's rows: choose another folder"
             )
-        folder.mkdir(parents=True, exist_ok=True)
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OutputError(str(folder), f"cannot be created ({exc.strerror})") from None
         meta = folder / "sweep.json"
         if meta.exists():
             old = json.loads(meta.read_text())
@@ -591,21 +678,18 @@ class ResultStore:
                 )
         self.rows_folder.mkdir(exist_ok=True)
         (folder / MARKER).write_text(self.definition.digest + "\n")
-        meta.write_text(
-            json.dumps(
-                {
-                    "name": self.definition.name,
-                    "digest": self.definition.digest,
-                    "definition": json.loads(self.definition.text),
-                },
-                indent=1,
-                default=str,
-            )
+        write_json_atomic(
+            meta,
+            {
+                "name": self.definition.name,
+                "digest": self.definition.digest,
+                "definition": json.loads(self.definition.text),
+            },
         )
 
     def finished(self) -> set[str]:
-        """The run ids already recorded."""
-        return {row["run_id"] for row in self.read()}
+        """The run ids already recorded as ``ok`` (a failed run is tried again)."""
+        return {row["run_id"] for row in self.read() if row["status"] == "ok"}
 
     def append(self, rows: Sequence[dict[str, Any]]) -> None:
         """Write a batch of rows as one Parquet file, atomically."""
@@ -622,16 +706,18 @@ class ResultStore:
 
     def read(self) -> list[dict[str, Any]]:
         """Every recorded row (sorted by run index)."""
-        import pyarrow as pa
         import pyarrow.parquet as pq
 
         if not self.rows_folder.is_dir():
             return []
-        tables = [pq.read_table(p) for p in sorted(self.rows_folder.glob("part-*.parquet"))]
-        if not tables:
-            return []
-        rows = pa.concat_tables(tables, promote_options="permissive").to_pylist()
-        return sorted(rows, key=lambda r: r["index"])
+        best: dict[str, dict[str, Any]] = {}
+        for part in sorted(self.rows_folder.glob("part-*.parquet")):  # in the order written
+            for row in pq.read_table(part).to_pylist():  # parts may differ in their columns
+                row = {k: v for k, v in row.items() if v is not None}
+                old = best.get(row["run_id"])
+                if old is None or old["status"] != "ok":  # a later retry replaces a failure
+                    best[row["run_id"]] = row
+        return sorted(best.values(), key=lambda r: r["index"])
 
 
 # ------------------------------------------------------------------------------- executors
@@ -673,12 +759,16 @@ def executor(workers: int = 1, dask: str | None = None) -> Iterator[Executor]:
         return
     from distributed import Client, LocalCluster
 
+    if not isinstance(dask, str) or not dask:
+        raise ConfigError(f"dask must be a scheduler address or local:N, got {dask!r}")
     if dask == "local" or dask.startswith("local:"):
         n = workers if dask == "local" else dask.partition(":")[2]
         try:
             count = int(n)
         except ValueError:
             raise ConfigError(f"--dask local:N needs an integer N, got {dask!r}") from None
+        if count < 1:
+            raise ConfigError(f"--dask local:N needs N >= 1 workers, got {dask!r}")
         with one_thread_per_worker():
             cluster = LocalCluster(
                 n_workers=count, threads_per_worker=1, processes=True, dashboard_address=None
@@ -688,8 +778,11 @@ def executor(workers: int = 1, dask: str | None = None) -> Iterator[Executor]:
         return
     try:
         client = Client(dask, timeout=10)
-    except OSError as exc:
-        raise ConfigError(f"cannot reach the Dask scheduler at {dask!r}: {exc}") from exc
+    except (OSError, ValueError, TypeError) as exc:
+        raise ConfigError(
+            f"cannot reach the Dask scheduler at {dask!r} (an address like tcp://host:8786, "
+            f"or local:N): {exc}"
+        ) from exc
     with client:
         yield client.get_executor()
 
@@ -734,33 +827,48 @@ def run_sweep(
     Raises:
         OutputError: ``out`` holds something else, or another sweep's rows.
     """
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ConfigError(f"workers must be an integer >= 1, got {workers!r}")
+    if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1):
+        raise ConfigError(f"chunk must be an integer >= 1, got {chunk!r}")
     folder = Path(out)
     store = ResultStore(folder, definition)
-    store.prepare()
-    every = jobs(definition)
-    done = store.finished()
-    todo = [j for j in every if j.run_id not in done]
     tic = time.perf_counter()
-    size = chunk or max(1, min(8, math.ceil(len(todo) / (4 * workers))))
-    if isinstance(size, bool) or not isinstance(size, int) or size < 1:
-        raise ConfigError(f"chunk must be an integer >= 1, got {chunk!r}")
-    if todo:
-        chunks = [todo[i : i + size] for i in range(0, len(todo), size)]
-        with executor(workers, dask) as pool:
-            futures: list[Future] = [pool.submit(run_jobs, c) for c in chunks]
-            count = 0
-            for future in as_completed(futures):
-                rows = future.result()
-                store.append(rows)  # as each chunk finishes: a crash loses one chunk at most
-                count += len(rows)
-                for row in rows:
-                    if on_row is not None:
-                        on_row(row)
-                if progress:
-                    _progress(count, len(todo), time.perf_counter() - tic)
-        if progress:
-            sys.stderr.write("\n")
-    rows = store.read()
+    existing = next(p for p in (folder, *folder.absolute().parents) if p.exists())
+    if not existing.is_dir():
+        where = "is a file" if existing == folder else f"is under the file {existing}"
+        raise OutputError(str(folder), f"{where}, not a folder")
+    with OutputLock(folder, check=False):  # one process writes a sweep's rows at a time
+        store.prepare()
+        every = jobs(definition)
+        done = store.finished()
+        todo = [j for j in every if j.run_id not in done]
+        if todo:
+            with executor(workers, dask) as pool:
+                slots = _worker_count(pool, workers)
+                size = chunk or max(1, min(8, math.ceil(len(todo) / (4 * slots))))
+                chunks = [todo[i : i + size] for i in range(0, len(todo), size)]
+                futures: list[Future] = [pool.submit(run_jobs, c) for c in chunks]
+                try:
+                    count = 0
+                    for future in as_completed(futures):
+                        rows = future.result()
+                        store.append(rows)  # as each chunk finishes: a crash loses one chunk
+                        count += len(rows)
+                        for row in rows:
+                            if on_row is not None:
+                                on_row(row)
+                        if progress:
+                            _progress(count, len(todo), time.perf_counter() - tic)
+                except BaseException:  # Ctrl-C: stop at once, keep what is written
+                    for future in futures:
+                        future.cancel()
+                    if isinstance(pool, ProcessPoolExecutor):
+                        pool.shutdown(wait=False, cancel_futures=True)
+                    raise
+            if progress:
+                sys.stderr.write("\n")
+        rows = store.read()
     return SweepResult(
         definition,
         folder,
@@ -770,6 +878,17 @@ def run_sweep(
         wall_s=time.perf_counter() - tic,
         failed=[r for r in rows if r["status"] != "ok"],
     )
+
+
+def _worker_count(pool: Executor, default: int) -> int:
+    """How many workers ``pool`` has (a Dask cluster's, else ``default``)."""
+    client = getattr(pool, "_client", None)
+    if client is None:
+        return default
+    try:
+        return max(1, len(client.scheduler_info()["workers"]))
+    except Exception:  # noqa: BLE001 - a scheduler that does not say: the given count
+        return default
 
 
 def _progress(done: int, total: int, elapsed: float) -> None:

@@ -203,3 +203,84 @@ def test_a_worker_builds_a_setups_robot_once_and_reuses_it():
     assert cache(setup, 0.5) is not first  # another friction: another robot
     same_value = Scenario.load("solo12_stand").setup  # an equal setup from another load
     assert cache(same_value, None) is first
+
+
+def test_ops_start_from_the_runs_own_values_and_truth_scalars_only_set(tmp_path):
+    text = (
+        'name = "ops"\nscenario = "jumping_takeoff"\n[design]\nkind = "grid"\n'
+        '[[parameter]]\npath = "robot.body.mass"\nvalues = [1.0]\n'
+        '[[parameter]]\npath = "truth.body.mass"\nop = "scale"\nvalues = [1.1]\n'
+    )
+    d = definition(tmp_path, text)
+    scenario, controller = apply_case(d, next(d.cases()))
+    assert scenario["robot"]["params"]["body.mass"] == 1.0
+    assert scenario["truth"]["params"]["body.mass"] == pytest.approx(1.1)  # 10 % of 1.0
+    assert controller["name"] == "hqp"  # the scenario's own definition
+    bad = text.replace(
+        'path = "truth.body.mass"\nop = "scale"', 'path = "truth.friction"\nop = "scale"'
+    )
+    with pytest.raises(ConfigError, match="use set"):
+        definition(tmp_path, bad)
+
+
+@pytest.mark.parametrize(
+    "kwargs, word",
+    [({"workers": 0}, "workers"), ({"dask": "local:0"}, "N >= 1"), ({"dask": "nonsense"}, "Dask")],
+)
+def test_bad_executors_are_config_errors(tmp_path, kwargs, word):
+    with pytest.raises(ConfigError, match=word):
+        run_sweep(definition(tmp_path), tmp_path / "out", **kwargs)
+
+
+def test_more_bad_definitions_are_refused_at_load(tmp_path):
+    seed_grid = MINI + '[[parameter]]\npath = "truth.noise_seed"\nkind = "seed"\n'
+    with pytest.raises(ConfigError, match="seed parameter"):
+        definition(tmp_path, seed_grid)
+    with pytest.raises(ConfigError, match=r"\[plot\] x must be a swept"):
+        definition(tmp_path, MINI + '[plot]\nx = "scenario.sim.dt"\ny = ["a"]\n')
+    with pytest.raises(ConfigError, match=r"\[plot\] y"):
+        definition(tmp_path, MINI + "[plot]\ny = 5\n")
+    with pytest.raises(ConfigError, match="first run's inputs"):
+        definition(tmp_path, MINI.replace("values = [0.05, 0.1, 0.15]", 'values = ["long"]'))
+    with pytest.raises(OutputError, match="under the file"):
+        (tmp_path / "afile").write_text("x")
+        run_sweep(definition(tmp_path), tmp_path / "afile" / "sub")
+
+
+def test_failed_rows_are_retried_and_a_random_sweep_can_grow(tmp_path):
+    text = MINI.replace(
+        'path = "scenario.sim.duration_s"\nvalues = [0.05, 0.1, 0.15]',
+        'path = "scenario.sim.dt"\nvalues = [5e-4, 0.5]',
+    )
+    out = tmp_path / "out"
+    first = run_sweep(definition(tmp_path, text), out)
+    again = run_sweep(definition(tmp_path, text), out)
+    assert len(first.failed) == 2 and again.ran == 2 and len(again.rows) == 4  # no duplicates
+    grow = (
+        'name = "grow"\nscenario = "solo12_stand"\n[design]\nkind = "random"\nruns = 2\n'
+        '[[parameter]]\npath = "scenario.sim.duration_s"\nlow = 0.02\nhigh = 0.05\n'
+    )
+    path = tmp_path / "grow.toml"
+    path.write_text(grow)
+    run_sweep(SweepDefinition.load(path), tmp_path / "grow")
+    more = run_sweep(SweepDefinition.load(path, runs=3), tmp_path / "grow")
+    assert more.skipped == 2 and more.ran == 1 and len(more.rows) == 3
+
+
+def test_mixed_parameter_values_keep_one_column_type(tmp_path):
+    text = (
+        'name = "mixed"\nscenario = "jumping_takeoff_3d"\n[design]\nkind = "grid"\n'
+        '[[parameter]]\npath = "scenario.contact.ground_height"\nvalues = [[0.01, 0.0], 0.0]\n'
+        '[[parameter]]\npath = "scenario.sim.duration_s"\nvalues = [0.02]\n'
+    )
+    result = run_sweep(definition(tmp_path, text), tmp_path / "out", chunk=1)
+    cells = [r["param:scenario.contact.ground_height"] for r in result.rows]
+    assert cells == ["[0.01, 0.0]", "0.0"] and len(result.rows) == 2
+
+
+def test_two_processes_cannot_write_one_sweep(tmp_path):
+    from raven_wbc.io import OutputLock
+
+    out = tmp_path / "out"
+    with OutputLock(out, check=False), pytest.raises(OutputError, match="another run"):
+        run_sweep(definition(tmp_path), out)
