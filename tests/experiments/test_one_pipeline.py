@@ -5,8 +5,8 @@ scenario with its own controller, recorded with the two pipelines (take-off and 
 single :func:`raven_wbc.experiments.run.run` replaced. Each recorded value must come back
 unchanged, from the new summary's behaviour section or its generic part: floats to 1e-9
 relative or 1e-6 absolute (SI units: near-zero figures such as a held roll or a task residual
-at the solver's tolerance carry the noise below), and events that happen at the same instant
-in any order. (Two processes running
+at the solver's tolerance carry the noise below), and events less than 1 us apart in any
+order. (Two processes running
 the *same* code differ by about 1e-11 in the 3D take-offs -- memory alignment changes the
 order of floating-point sums in the vectorized kernels, and the symmetric 3D runs amplify it
 -- so bit identity across processes is not a property the old code had either.)
@@ -47,8 +47,13 @@ def same(a: object, b: object) -> bool:
 
 
 def events_in_order(events: list[dict]) -> list[dict]:
-    """Events sorted by time (to 1e-9 s), then kind, foot and element."""
-    return sorted(events, key=lambda e: (round(e["time_s"], 9), e["kind"], e["foot"], e["element"]))
+    """Events sorted by time (to 1 us), then kind, foot and element.
+
+    Events less than 1 us apart are one instant here (the step is 500 us): the mirrored feet
+    of the symmetric 3D take-off lift off 14 ns apart, in either order from one process to
+    the next.
+    """
+    return sorted(events, key=lambda e: (round(e["time_s"], 6), e["kind"], e["foot"], e["element"]))
 
 
 ADDED_SINCE = {"talos_legs_sole_push"}  # needs feet of four points, which came after
