@@ -399,8 +399,11 @@ def valid_paths(definition: SweepDefinition) -> set[str]:
     """Every path a parameter of this sweep may take (element indices aside)."""
     from raven_wbc.experiments.scenario import Scenario
 
-    scenario = Scenario.from_dict(definition.scenario, source=definition.scenario_source)
-    robot = scenario.setup.build(None)
+    robots = RobotCache()  # the load's checks and the parameter list share one robot
+    scenario = Scenario.from_dict(
+        definition.scenario, source=definition.scenario_source, robot_builder=robots
+    )
+    robot = robots(scenario.setup, scenario.friction)
     names = [row.name for row in robot.parameters()]
     paths = {f"robot.{n}" for n in names} | {f"truth.{n}" for n in names}
     paths |= {f"truth.{k}" for k in TRUTH_SCALARS}
