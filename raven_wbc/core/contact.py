@@ -842,9 +842,14 @@ def friction_pyramid(
     """Rows F with F f <= 0 approximating |sum f_t| <= mu sum f_n for every foot.
 
     With one tangential axis (planar) the two rows are exact. With two (3D) the pyramid has
-    :data:`PYRAMID_FACES` faces *inscribed* in the Coulomb cone that the simulator applies
-    (radius mu cos(pi / N)), so that every pyramid-feasible force sticks; a foot's two
-    tangential axes give N rows, one axis 2 rows.
+    :data:`PYRAMID_FACES` faces *inscribed* in the Coulomb cone that the simulator applies,
+    so that every pyramid-feasible force sticks. Its vertices lie on the cone along the
+    tangential axes x and y (face normals at angles (2k + 1) pi / N): a sagittal or lateral
+    force gets all of mu, and between vertices the radius falls to mu cos(pi / N) (7.6 % less
+    at N = 8). With the faces turned the other way (normals on the axes) a sagittal push was
+    planned 7.6 % tighter than the planar model's exact cone, which slowed a friction-limited
+    3D take-off by 1 % against the planar one. A foot's two tangential axes give N rows, one
+    axis 2 rows.
     """
     normals: dict[int, list[int]] = {}
     tangents: dict[tuple[int, str], list[int]] = {}
@@ -869,7 +874,7 @@ def friction_pyramid(
             continue
         radius = mu * math.cos(math.pi / PYRAMID_FACES)
         for face in range(PYRAMID_FACES):
-            angle = 2.0 * math.pi * face / PYRAMID_FACES
+            angle = math.pi * (2 * face + 1) / PYRAMID_FACES
             row = -radius * normal
             row[cols["x"]] += math.cos(angle)
             row[cols["y"]] += math.sin(angle)

@@ -109,35 +109,41 @@ def test_default_controller_of_the_3d_scenarios_is_hqp_3d(sym_run):
         assert (sc.setup.model, sc.controller) == ("3d", "hqp_3d"), name
 
 
-def test_symmetric_3d_takeoff_matches_the_planar_one(sym_run):
-    """The 3D model and the planar one agree when their controllers plan the same friction.
+def test_symmetric_3d_takeoff_matches_the_planar_one(planar_run, sym_run):
+    """The shipped hqp_3d on the 3D model and hqp on the planar model agree (within 0.5 %).
 
-    The planar HQP's friction cone is exact (two rows); the 3D HQP's is an 8-face pyramid
-    inscribed in the simulator's cone, 7.6 % tighter (cos(pi / 8)). In the toe-tip phase the
-    push runs at the friction limit, so the shipped hqp and hqp_3d differ (2.495 against 2.470
-    m/s). Planned with the same friction, the planar run reproduces the 3D one.
+    The planar HQP's friction cone is exact (two rows). The 3D HQP's 8-face pyramid is
+    inscribed in the simulator's cone with its vertices on the foot's sagittal and lateral
+    axes, so a sagittal force has the full cone: in the toe-tip phase the push runs at the
+    friction limit, and with the faces turned the other way (normals on the axes, 7.6 %
+    tighter along x) the two runs differed by 1.0 % (2.495 against 2.470 m/s).
     """
+    p, s = planar_run.summary.metrics, sym_run.summary
+    assert p.took_off and s.metrics.took_off
+    assert s.metrics.takeoff_speed_mps == pytest.approx(p.takeoff_speed_mps, rel=5e-3), (
+        s.metrics.takeoff_speed_mps,
+        p.takeoff_speed_mps,
+    )
+    assert abs(s.metrics.takeoff_pitch_rate_radps - p.takeoff_pitch_rate_radps) < 1e-3
+    assert s.metrics.takeoff_pitch_deg == pytest.approx(p.takeoff_pitch_deg, abs=0.05)
+    assert s.metrics.takeoff_time_s == pytest.approx(p.takeoff_time_s, abs=1e-3)
+    assert p.takeoff_speed_mps > 2.0  # a real jump happened
+
+
+def test_a_pyramid_tighter_along_x_separates_the_3d_run_from_the_planar_one(planar_run):
+    """The agreement above is the pyramid's orientation, not luck: planning the planar run with
+    the friction of a pyramid whose faces face the axes (mu cos(pi / 8)) slows it by ~1 %."""
     definition = ControllerDefinition.load("hqp")
-    inscribed = replace(
+    tighter = replace(
         definition.limits, friction_scale=definition.limits.friction_scale * math.cos(math.pi / 8)
     )
-    planar = run_scenario("jumping_takeoff", replace(definition, limits=inscribed)).summary.metrics
-    s = sym_run.summary
-    assert planar.took_off and s.metrics.took_off
-    assert s.metrics.takeoff_speed_mps == pytest.approx(planar.takeoff_speed_mps, rel=5e-3), (
-        s.metrics.takeoff_speed_mps,
-        planar.takeoff_speed_mps,
+    slowed = run_scenario("jumping_takeoff", replace(definition, limits=tighter)).summary.metrics
+    speed = planar_run.summary.metrics.takeoff_speed_mps
+    assert slowed.took_off
+    assert 0.003 < (speed - slowed.takeoff_speed_mps) / speed < 0.03, (
+        speed,
+        slowed.takeoff_speed_mps,
     )
-    assert abs(s.metrics.takeoff_pitch_rate_radps - planar.takeoff_pitch_rate_radps) < 1e-3
-    assert s.metrics.takeoff_pitch_deg == pytest.approx(planar.takeoff_pitch_deg, abs=0.05)
-    assert s.metrics.takeoff_time_s == pytest.approx(planar.takeoff_time_s, abs=1e-3)
-    assert planar.takeoff_speed_mps > 2.0  # a real jump happened
-
-
-def test_the_3d_pyramid_is_what_separates_hqp_and_hqp_3d(planar_run, sym_run):
-    """With their own friction models they differ by about 1 %: not a model mismatch."""
-    p, s = planar_run.summary.metrics, sym_run.summary
-    assert s.metrics.takeoff_speed_mps == pytest.approx(p.takeoff_speed_mps, rel=0.02)
 
 
 def test_symmetric_3d_takeoff_has_no_roll_or_yaw(sym_run):
@@ -158,11 +164,12 @@ def test_symmetric_3d_takeoff_has_no_roll_or_yaw(sym_run):
 
 def test_simultaneous_slip_of_mirrored_feet_gives_mirrored_friction(sym_run):
     """Both feet slipping in one step slide along mirror-image directions, whatever the feet's
-    order (at the logged state of the symmetric run's first slip, made exactly symmetric)."""
+    order (at a logged toe-tip state of the symmetric run, made exactly symmetric, on a ground
+    whose friction, 0.2, the push exceeds: the run itself no longer slips)."""
     log, robot = sym_run.log, sym_run.robot
-    slips = [e.time_s for e in log.events_of("slip")]
-    assert slips, "the symmetric run no longer slips: rewrite this reproduction"
-    i = int(np.searchsorted(log.t, slips[0] - 1e-9))
+    tip = [e.time_s for e in log.events if e.kind == "liftoff" and e.element == "joint_point"]
+    assert tip, "the symmetric run has no toe-tip phase: rewrite this reproduction"
+    i = int(np.searchsorted(log.t, max(tip) + 5e-3))
     q, v, tau = log.q[i].copy(), log.v[i].copy(), log.tau_applied[i].copy()
     # mirror symmetry: no lateral position, roll or yaw; right leg = left leg
     q[1], q[3], q[5] = 0.0, 0.0, 0.0
@@ -185,7 +192,7 @@ def test_simultaneous_slip_of_mirrored_feet_gives_mirrored_friction(sym_run):
     )
     gen = robot.selection.T @ tau + ext.total
     _, new_state, _ = unilateral_dynamics(
-        robot, data, q, v, terms, state, gen, baumgarte=(400.0, 40.0), mu=robot.friction_coefficient
+        robot, data, q, v, terms, state, gen, baumgarte=(400.0, 40.0), mu=0.2
     )
     left, right = (fc.friction_direction for fc in new_state.feet)
     assert left is not None and right is not None  # both feet slide
@@ -305,25 +312,22 @@ def test_weak_leg_controller_plans_with_the_weakened_envelope():
 
 
 # ----------------------------------------------------------------------------- cascade
-@pytest.mark.xfail(
-    strict=True,
-    reason="found with the crouched start (2026-12-16): hqp_3d pitches at -0.075 rad/s (its "
-    "inscribed friction pyramid is active in the toe-tip phase), so the cascade's -2.0 rad/s "
-    "(with 2.1 N m of torque beyond the envelope) is 27x, not 100x, the HQP's",
-)
 def test_nullspace_cascade_pitches_far_more_than_the_hqp(sym_run, cascade_run):
+    """The cascade, printed as the paper has it, on the same crouched start."""
     hqp, ns = sym_run.summary, cascade_run.summary
     assert ns.controller == "nullspace_3d"
-    assert ns.took_off
+    assert ns.metrics.took_off
+    ns_rate, hqp_rate = ns.metrics.takeoff_pitch_rate_radps, hqp.metrics.takeoff_pitch_rate_radps
     message = (
-        f"nullspace_3d pitch rate {ns.takeoff_pitch_rate_radps:.4f} rad/s "
-        f"(torque excess {ns.torque_limit_excess_Nm:.2f} N m, roll rate "
-        f"{ns.takeoff_roll_rate_radps:.4f}) vs hqp_3d {hqp.takeoff_pitch_rate_radps:.4f} rad/s "
-        f"(excess {hqp.torque_limit_excess_Nm:.2f}); measured ~3.7 vs -0.0022, excess ~12 vs 0"
+        f"nullspace_3d pitch rate {ns_rate:.4f} rad/s (torque excess "
+        f"{ns.torque_limit_excess_Nm:.2f} N m, roll rate "
+        f"{ns.metrics.takeoff_roll_rate_radps:.4f}) vs hqp_3d {hqp_rate:.4f} rad/s "
+        f"(excess {hqp.torque_limit_excess_Nm:.2f})"
     )
-    assert abs(ns.takeoff_pitch_rate_radps) > 1.0, message
-    assert abs(ns.takeoff_pitch_rate_radps) > 100 * abs(hqp.takeoff_pitch_rate_radps), message
+    assert abs(ns_rate) > 1.0, message
+    assert abs(ns_rate) > 100 * abs(hqp_rate), message
     assert ns.torque_limit_excess_Nm > 1.0, message
+    assert hqp.torque_limit_excess_Nm == 0.0, message
 
 
 # ----------------------------------------------------------------------------- summary
