@@ -40,7 +40,16 @@ if TYPE_CHECKING:
 MAX_TAKEOFF_SPEED = 100.0
 """Largest commanded take-off speed accepted (m/s; RAVEN's is 2.5): beyond, a typo."""
 TAKEOFF_KEYS = frozenset(
-    {"speed_mps", "angle_deg", "push_distance_m", "legs", "flight_posture", "stretch_back_deg"}
+    {
+        "speed_mps",
+        "angle_deg",
+        "push_distance_m",
+        "legs",
+        "flight_posture",
+        "stretch_back_deg",
+        "release_brake_s",
+        "release_unload_s",
+    }
 )
 """Keys of the ``[takeoff]`` table."""
 
@@ -65,6 +74,9 @@ class Takeoff(Behaviour):
             kwargs["push_distance"] = get_number(
                 table, "push_distance_m", 0.15, "takeoff", source, minimum=1e-6
             )
+        for key in ("release_brake_s", "release_unload_s"):
+            if key in table:
+                kwargs[key] = get_number(table, key, 0.0, "takeoff", source, minimum=0)
         for key in ("legs", "flight_posture"):
             if key in table:
                 kwargs[key] = str(table[key])

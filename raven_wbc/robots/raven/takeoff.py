@@ -14,13 +14,13 @@ is a small state machine evaluated at every control tick:
     still plans with the measured contact (so the unilateral and friction limits hold) but
     asks for the CoM's free-flight acceleration, g + (thrust + aerodynamic forces) / m, so
     the ground force it plans falls inside the friction cone (to zero where the pitch task
-    above it allows). Then its contact plan becomes FLIGHT and the legs are driven to the
-    flight posture, so the ground force falls to zero and the feet leave -- the take-off
-    instant is recorded by the simulator. The push ends early enough for the toe springs:
-    see :meth:`TakeoffReference.predicted_takeoff_speed`.
+    above it allows). Then its contact plan becomes FLIGHT and the legs are braked to a stop
+    (``release_brake_s``), so the toe joints rise with the body and the ground force falls
+    to zero; the feet leave -- the take-off instant is recorded by the simulator. The push
+    ends early enough for the toe springs: see :meth:`TakeoffReference.predicted_takeoff_speed`.
 ``FLIGHT``
-    No foot on the ground: the legs hold the flight posture (held where they are, or stretched
-    back along the body).
+    No foot on the ground: the legs go to and hold the flight posture (held where they are, or
+    stretched back along the body).
 
 References are given for the task names of :data:`TAKEOFF_TASKS`; a controller definition may
 use any subset (e.g. ``com_x`` / ``com_z`` for the paper's horizontal and vertical tasks). In 3D,
@@ -89,6 +89,15 @@ class TakeoffSpec:
         straight_ankle_margin: the push also ends when the ankle's flexion is this close to
             its lower limit, the straight leg (rad).
         release_unload_s: how long the release plans with the contact to unload it (s).
+        release_brake_s: after the unloading, the legs are braked to a stop with the time
+            constant tau (s): the posture reference is the joints' current angles at zero
+            speed with the feed-forward acceleration -v / tau, and the flight posture
+            follows once the feet are off. Measured on the planar take-off under the
+            robustness study's perturbations: driven straight to the flight posture, the
+            legs kept extending on the ground for 20-30 ms while the controller planned
+            flight, and the ankle springs' remaining 0.2-0.5 J went into the body
+            (overshoots to 2.9 m/s, 43 of 100 runs within 5 %); braked, 60 of 100. 0: no
+            brake.
     """
 
     speed: float = 2.5
@@ -99,6 +108,7 @@ class TakeoffSpec:
     stretch_back: tuple[float, float] = (math.radians(160.0), math.radians(120.0))
     straight_ankle_margin: float = math.radians(1.0)
     release_unload_s: float = 0.002
+    release_brake_s: float = 0.003
 
     def __post_init__(self) -> None:
         if not (self.speed >= 0 and math.isfinite(self.speed)):
@@ -109,8 +119,10 @@ class TakeoffSpec:
             raise ConfigError(f"push_distance must be > 0, got {self.push_distance}")
         if self.legs not in ("push", "hold"):
             raise ConfigError(f"legs must be 'push' or 'hold', got {self.legs!r}")
-        if not (math.isfinite(self.release_unload_s) and self.release_unload_s >= 0):
-            raise ConfigError(f"release_unload_s must be >= 0, got {self.release_unload_s}")
+        for name in ("release_unload_s", "release_brake_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ConfigError(f"{name} must be >= 0 s, got {value}")
         if self.flight_posture not in FLIGHT_POSTURES:
             raise ConfigError(
                 f"flight_posture must be one of {FLIGHT_POSTURES}, got {self.flight_posture!r}"
@@ -178,6 +190,7 @@ class TakeoffReference(Reference):
         rpy0 = pin.rpy.matrixToRpy(self.data.oMf[robot.frame_id("base")].rotation)
         self.roll_yaw0 = np.array([rpy0[0], rpy0[2]])
         self._act_q = robot.actuated_q
+        self._act_v = robot.actuated_v
         self.posture0 = q0[self._act_q].copy()
         self.phase = "PUSH"
         self.phase_times: dict[str, float] = {"PUSH": 0.0}
@@ -342,10 +355,20 @@ class TakeoffReference(Reference):
                 if "hip_z" in wanted:
                     refs["hip_z"] = _scalar_reference(hip[2], 0.0, 0.0)
             if "posture" in wanted:
-                refs["posture"] = (
-                    self._flight_posture(state) if spec.legs == "push" else self._posture0
-                )
+                refs["posture"] = self._release_posture(phase, state)
         return refs
+
+    def _release_posture(self, phase: str, state: RobotState) -> TaskReference:
+        """The posture reference once the push is over: brake the legs, then fly."""
+        spec = self.spec
+        if spec.legs != "push":
+            return self._posture0
+        if phase == "RELEASE" and spec.release_brake_s > 0:
+            speed = state.v[self._act_v]
+            return TaskReference(
+                state.q[self._act_q].copy(), np.zeros_like(speed), -speed / spec.release_brake_s
+            )
+        return self._flight_posture(state)
 
     def _moving(
         self, refs: dict[str, TaskReference], travel: float, vel: float, acc: float

@@ -1,15 +1,23 @@
-"""Every shipped scenario runs through the one pipeline and gives the results it gave before.
+"""Every shipped scenario runs through the one pipeline and gives the summary recorded for it.
 
-``tests/data/summaries_before_one_pipeline.json`` holds the summaries of every shipped
-scenario with its own controller, recorded with the two pipelines (take-off and legged) the
-single :func:`raven_wbc.experiments.run.run` replaced. Each recorded value must come back
-unchanged, from the new summary's behaviour section or its generic part: floats to 1e-9
-relative or 1e-6 absolute (SI units: near-zero figures such as a held roll or a task residual
-at the solver's tolerance carry the noise below), and events less than 1 us apart in any
-order. (Two processes running
-the *same* code differ by about 1e-11 in the 3D take-offs -- memory alignment changes the
-order of floating-point sums in the vectorized kernels, and the symmetric 3D runs amplify it
--- so bit identity across processes is not a property the old code had either.)
+``data/recorded_summaries.json`` holds the summaries of every shipped scenario with its own
+controller. They were first recorded with the two pipelines (take-off and legged) that the
+single :func:`raven_wbc.experiments.run.run` replaced, which is how that change was shown to
+keep every result; since then they pin every figure against unintended change. Each
+recorded value must come back unchanged, from the new summary's behaviour section or its
+generic part: floats to 1e-9 relative or 1e-6 absolute (SI units: near-zero figures such as
+a held roll or a task residual at the solver's tolerance carry the noise below), and events
+less than 1 us apart in any order. (Two processes running the *same* code differ by about
+1e-11 in the 3D take-offs -- memory alignment changes the order of floating-point sums in the
+vectorized kernels, and the symmetric 3D runs amplify it -- so bit identity across processes
+is not a property to test.)
+
+After a change meant to move the physics or a controller, re-record the same keys with
+
+    .venv/bin/python tests/experiments/test_recorded_summaries.py --record
+
+and say in the commit which figures moved and why. Re-recorded for the 3D friction pyramid
+with its vertices on the sagittal axis and the take-off release's leg brake (2026-12-17).
 """
 
 from __future__ import annotations
@@ -23,9 +31,8 @@ import pytest
 from raven_wbc.experiments.run import run
 from raven_wbc.resources import shipped_names
 
-BEFORE = json.loads(
-    (Path(__file__).parent / "data" / "summaries_before_one_pipeline.json").read_text()
-)
+RECORDED = Path(__file__).parent / "data" / "recorded_summaries.json"
+BEFORE = json.loads(RECORDED.read_text())
 TIMING = {"control_step_us"}  # wall-clock figures differ from run to run
 
 
@@ -78,3 +85,25 @@ def test_scenario_gives_the_same_summary_as_before(name):
         if key == "events":
             now, before = events_in_order(now), events_in_order(before)
         assert same(now, before), f"{name}: {key} = {now!r}, was {before!r}"
+
+
+def _record() -> None:
+    """Re-run every recorded scenario and write its recorded keys' new values."""
+    out = {}
+    for name in sorted(BEFORE):
+        summary = run(name).summary.to_dict()
+        metrics = summary["metrics"]
+        first, second = (
+            (metrics, summary) if summary["behaviour"] == "takeoff" else (summary, metrics)
+        )
+        out[name] = {key: first[key] if key in first else second[key] for key in BEFORE[name]}
+        print(f"recorded {name}", flush=True)
+    RECORDED.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
+
+
+if __name__ == "__main__":
+    import sys
+
+    if sys.argv[1:] != ["--record"]:
+        raise SystemExit("usage: test_recorded_summaries.py --record")
+    _record()

@@ -1,0 +1,84 @@
+"""The take-off's release: unload the ground, brake the legs, then fly."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from raven_wbc.config import read_toml
+from raven_wbc.controllers.base import RobotState
+from raven_wbc.exceptions import ConfigError
+from raven_wbc.experiments.run import run
+from raven_wbc.experiments.scenario import Scenario
+from raven_wbc.resources import resolve
+from raven_wbc.robots.raven.params import RavenParams
+from raven_wbc.robots.raven.takeoff import TakeoffReference, TakeoffSpec
+
+
+@pytest.fixture(scope="module")
+def start():
+    """The planar robot and the paper's crouched start."""
+    scenario = Scenario.load("jumping_takeoff")
+    robot = scenario.setup.build(None)
+    return (robot, *scenario.setup.initial_state(robot))
+
+
+def test_release_brakes_the_legs_after_unloading_then_flies(start):
+    robot, q0, _, contact0 = start
+    spec = TakeoffSpec(release_unload_s=0.002, release_brake_s=0.004)
+    ref = TakeoffReference(robot, spec, q0)
+    v = np.zeros(robot.nv)
+    v[robot.actuated_v] = [3.0, -20.0]  # the legs still extending at the release
+    state = RobotState(q0, v, contact0)
+    ref.phase, ref.phase_times = "RELEASE", {"PUSH": 0.0, "RELEASE": 0.1}
+    braked = ref(0.1025, state)["posture"]
+    np.testing.assert_allclose(braked.position, q0[robot.actuated_q])
+    np.testing.assert_allclose(braked.velocity, 0.0)
+    np.testing.assert_allclose(braked.acceleration, [-750.0, 5000.0])  # -v / tau
+    ref.phase = "FLIGHT"
+    flying = ref(0.11, state)["posture"]
+    np.testing.assert_allclose(flying.position, np.tile(spec.stretch_back, 1))
+    np.testing.assert_allclose(flying.acceleration, 0.0)
+
+
+def test_without_brake_the_release_goes_straight_to_the_flight_posture(start):
+    robot, q0, _, contact0 = start
+    spec = TakeoffSpec(release_brake_s=0.0)
+    ref = TakeoffReference(robot, spec, q0)
+    state = RobotState(q0, np.ones(robot.nv), contact0)
+    ref.phase, ref.phase_times = "RELEASE", {"PUSH": 0.0, "RELEASE": 0.1}
+    posture = ref(0.11, state)["posture"]
+    np.testing.assert_allclose(posture.position, np.tile(spec.stretch_back, 1))
+
+
+def _lighter_body_takeoff(brake_s: float) -> float:
+    """Take-off speed (m/s) of the HQP take-off on a body 15 % lighter than it plans with."""
+    table = read_toml(resolve("sim", "jumping_takeoff"))
+    table["truth"] = {"params": {"body.mass": 0.85 * RavenParams().body.mass}}
+    table["takeoff"]["release_brake_s"] = brake_s
+    scenario = Scenario.from_dict(table, source=str(resolve("sim", "jumping_takeoff")))
+    metrics = run(scenario).summary.metrics
+    assert metrics.took_off
+    return float(metrics.takeoff_speed_mps)
+
+
+def test_braked_legs_keep_a_lighter_body_within_five_percent():
+    """The ankle springs' leftover energy no longer reaches the body through the feet.
+
+    Measured: 2.615 m/s braked, 2.891 m/s with the legs driven straight to the flight
+    posture (they keep extending on the ground while the controller plans flight).
+    """
+    braked, unbraked = _lighter_body_takeoff(0.003), _lighter_body_takeoff(0.0)
+    assert braked == pytest.approx(2.5, rel=0.05), braked
+    assert unbraked > 1.1 * 2.5, unbraked
+
+
+@pytest.mark.parametrize("key", ["release_brake_s", "release_unload_s"])
+def test_release_times_come_from_the_scenario_and_are_checked(key):
+    table = read_toml(resolve("sim", "jumping_takeoff"))
+    table["takeoff"][key] = 0.004
+    spec = Scenario.from_dict(table).spec
+    assert getattr(spec, key) == 0.004
+    table["takeoff"][key] = -0.001
+    with pytest.raises(ConfigError, match=key):
+        Scenario.from_dict(table)
