@@ -43,18 +43,23 @@ from raven_wbc.robots.raven.model import load_raven
 from raven_wbc.robots.raven.params import RavenParams
 from raven_wbc.robots.raven.push_bound import push_friction_bound
 
-CONTROLLERS = {"hqp_proxqp": "hqp", "nullspace": "nullspace"}
+CONTROLLERS = {"hqp_proxqp": "hqp", "hqp_no_reserve": "hqp", "nullspace": "nullspace"}
 """Benchmark label: the controller definition its sweep runs."""
+OVERRIDES = {"hqp_no_reserve": {"controller.limits.torque_scale": 1.0}}
+"""Benchmark label: controller settings changed from its definition (``hqp_no_reserve``: the
+shipped HQP planning with the motors' whole rated envelope, no torque reserve)."""
 SPEED_TOL = 0.05
 PITCH_RATE_TOL = 0.1
 TOL = 1e-6
 THROTTLE_ON = 0.9
 
 
-def sweep_definition(controller: str, runs: int, seed: int, friction_known: bool) -> Any:
+def sweep_definition(
+    controller: str, runs: int, seed: int, friction_known: bool, label: str | None = None
+) -> Any:
     """The robustness sweep for one controller (its rows are this benchmark's cases)."""
     table = read_toml(resolve("sweeps", "robustness"))
-    table["name"] = f"robustness_{controller}"
+    table["name"] = f"robustness_{label or controller}"
     table["controller"] = controller
     table["design"] = {**table["design"], "runs": runs, "seed": seed}
     parameters = [dict(p) for p in table["parameter"]]
@@ -64,6 +69,8 @@ def sweep_definition(controller: str, runs: int, seed: int, friction_known: bool
                 p.pop("also", None)
     if controller.startswith("hqp"):  # last: the draws of the cases above are unchanged
         parameters.append({"path": "controller.solver.verify", "values": [True]})
+    for path, value in OVERRIDES.get(label or "", {}).items():
+        parameters.append({"path": path, "values": [value]})
     table["parameter"] = parameters
     return SweepDefinition.from_dict(table, source=str(resolve("sweeps", "robustness")))
 
@@ -252,7 +259,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     sweeps: dict[str, Any] = {}
     for label in labels:
         definition = sweep_definition(
-            CONTROLLERS[label], n_runs, args.seed, not args.friction_unknown
+            CONTROLLERS[label], n_runs, args.seed, not args.friction_unknown, label
         )
         folder = common.RESULTS_DIR / "robustness-sweeps" / label
         if folder.exists():  # a benchmark measures afresh: no rows of an earlier run

@@ -9,15 +9,17 @@ is a small state machine evaluated at every control tick:
     speed v* after the push distance L; the cross-track CoM coordinate is held; the pitch is
     held at its initial value with zero rate. Nothing fixes *when* the push ends: the limits do.
 ``RELEASE``
-    Entered when the CoM speed along d reaches v* (or the push distance is used up, or the
-    leg is straight). First the ground is *unloaded*: for ``release_unload_s`` the controller
-    still plans with the measured contact (so the unilateral and friction limits hold) but
-    asks for the CoM's free-flight acceleration, g + (thrust + aerodynamic forces) / m, so
-    the ground force it plans falls inside the friction cone (to zero where the pitch task
-    above it allows). Then its contact plan becomes FLIGHT and the legs are braked to a stop
-    (``release_brake_s``), so the toe joints rise with the body and the ground force falls
-    to zero; the feet leave -- the take-off instant is recorded by the simulator. The push
-    ends early enough for the toe springs: see :meth:`TakeoffReference.predicted_takeoff_speed`.
+    Entered when the speed the robot would leave with if the push ended now reaches v* (or
+    the push distance is used up, or the leg is straight); see
+    :meth:`TakeoffReference.predicted_takeoff_speed`. First the ground is *unloaded*: for
+    ``release_unload_s`` the controller still plans with the measured contact (so the
+    unilateral and friction limits hold) while the CoM acceleration it asks for ramps from
+    the push's to the free-flight acceleration, g + (thrust + aerodynamic forces) / m, so the
+    ground force it plans falls inside the friction cone (to zero where the pitch task above
+    it allows) without a jump. Then its contact plan becomes FLIGHT and the legs are braked
+    to a stop (``release_brake_s``), so the toe joints rise with the body; the feet leave
+    once the passive toes are back at rest -- the take-off instant is recorded by the
+    simulator.
 ``FLIGHT``
     No foot on the ground: the legs go to and hold the flight posture (held where they are, or
     stretched back along the body).
@@ -64,6 +66,8 @@ TAKEOFF_TASKS = (
 )
 """Task names a take-off reference provides references for."""
 PHASES = ("PUSH", "RELEASE", "FLIGHT")
+MAX_RELEASE_DELAY_S = 0.05
+"""Longest release delay :meth:`TakeoffReference.release_delay` predicts (s)."""
 FLIGHT_POSTURES = ("hold", "stretch_back")
 
 
@@ -88,7 +92,9 @@ class TakeoffSpec:
         stretch_back: (hip, ankle) angles of the stretched-back posture (rad).
         straight_ankle_margin: the push also ends when the ankle's flexion is this close to
             its lower limit, the straight leg (rad).
-        release_unload_s: how long the release plans with the contact to unload it (s).
+        release_unload_s: how long the release plans with the contact to unload it (s), its
+            CoM acceleration ramping from the push's to free flight. A step (the 2 ms used
+            until 2026-12-17) jolted the loaded toe tip: an 18 N spike and a slip.
         release_brake_s: after the unloading, the legs are braked to a stop with the time
             constant tau (s): the posture reference is the joints' current angles at zero
             speed with the feed-forward acceleration -v / tau, and the flight posture
@@ -96,8 +102,8 @@ class TakeoffSpec:
             robustness study's perturbations: driven straight to the flight posture, the
             legs kept extending on the ground for 20-30 ms while the controller planned
             flight, and the ankle springs' remaining 0.2-0.5 J went into the body
-            (overshoots to 2.9 m/s, 43 of 100 runs within 5 %); braked, 60 of 100. 0: no
-            brake.
+            (overshoots to 2.9 m/s, 43 of 100 runs within 5 %); braked, 60 of 100 with the
+            push ending as it did. 0: no brake.
     """
 
     speed: float = 2.5
@@ -107,7 +113,7 @@ class TakeoffSpec:
     flight_posture: str = "stretch_back"
     stretch_back: tuple[float, float] = (math.radians(160.0), math.radians(120.0))
     straight_ankle_margin: float = math.radians(1.0)
-    release_unload_s: float = 0.002
+    release_unload_s: float = 0.005
     release_brake_s: float = 0.003
 
     def __post_init__(self) -> None:
@@ -234,39 +240,88 @@ class TakeoffReference(Reference):
         if self.phase != "FLIGHT" and not state.contact.in_contact:
             self._enter("FLIGHT", t)
         elif self.phase == "PUSH" and spec.legs == "push":
-            along = float(spec.direction @ self._com_velocity(state))
+            predicted = self.predicted_takeoff_speed(t, state)  # leaves the CoM in data
             travelled = float(spec.direction @ (self.data.com[0] - self.com0))
             straight_leg = self.robot.model.lowerPositionLimit[self.robot.feet[0].ankle_q]
             straight = any(
                 state.q[f.ankle_q] <= straight_leg + spec.straight_ankle_margin
                 for f in self.robot.feet
             )
-            if (
-                self.predicted_takeoff_speed(along, state) >= spec.speed
-                or travelled >= spec.push_distance
-                or straight
-            ):
+            if predicted >= spec.speed or travelled >= spec.push_distance or straight:
                 self._enter("RELEASE", t)
         return self.phase
 
-    def predicted_takeoff_speed(self, along: float, state: RobotState) -> float:
-        """Speed along d the robot will leave with if the push ends now (m/s).
+    def predicted_takeoff_speed(self, t: float, state: RobotState) -> float:
+        """The CoM speed the robot will leave with if the push ends now (m/s).
 
-        The legs can stop extending at once, but the passive toes cannot: a toe spring still
-        deflected by the ground releases its energy E through the toe tip into the body
-        before the foot leaves (measured: 2.46 -> 2.64 m/s with the toes at their stop), so
-        the take-off speed is sqrt(v_along^2 + 2 E / m).
+        At the release the legs stop extending, but the passive toes cannot: a toe spring
+        still deflected by the ground keeps its tip down until the toe is back at rest, and
+        releases its energy E through the tip into the body on the way (measured: 2.46 ->
+        2.64 m/s with the toes at their stop). Until then, for the time T the braked legs take
+        to lift the toe joints by the toe's remaining deflection (:meth:`release_delay`), the
+        CoM flies free with the acceleration a_free (gravity, thrust, wing and tail), so
+
+        .. math:: v_{to} = \\sqrt{|v + a_{free} T|^2 + 2 E / m}.
         """
+        vcom = self._com_velocity(state)
         energy = sum(
             toe_spring_energy(self.robot, state.q, f)
             for f, fc in zip(self.robot.feet, state.contact.feet, strict=True)
             if fc.active
         )
-        return math.sqrt(max(along, 0.0) ** 2 + 2.0 * energy / self.robot.total_mass)
+        delay = self.release_delay(state, vcom)
+        if delay > 0.0:
+            vcom = vcom + self.free_flight_acceleration(t, state) * delay
+        return math.sqrt(float(vcom @ vcom) + 2.0 * energy / self.robot.total_mass)
+
+    def release_delay(self, state: RobotState, vcom: np.ndarray) -> float:
+        """Time (s) from the release to the feet leaving, with the legs braked at once.
+
+        A toe tip on the ground leaves when its toe is back at its spring's rest: the toe
+        joint must first rise by the height h by which the tip of the toe at rest would lie
+        below the tip now; with the legs braked it rises with the CoM's vertical speed v_z,
+        so T = h / v_z (0 when no tip is down, at most :data:`MAX_RELEASE_DELAY_S`).
+        """
+        rest = state.q.copy()
+        down = [f for f, fc in zip(self.robot.feet, state.contact.feet, strict=True) if fc.active]
+        if not down:
+            return 0.0
+        model, data = self.robot.model, self.data
+        pin.framesForwardKinematics(model, data, state.q)
+        now = [data.oMf[f.toe_tip_frame].translation[2] for f in down]
+        for f in down:
+            rest[f.toe_q] = 0.0
+        pin.framesForwardKinematics(model, data, rest)
+        height = max(
+            z - data.oMf[f.toe_tip_frame].translation[2] for f, z in zip(down, now, strict=True)
+        )
+        if height <= 0.0:
+            return 0.0
+        rise = float(vcom[2])
+        if rise * MAX_RELEASE_DELAY_S <= height:
+            return MAX_RELEASE_DELAY_S
+        return height / rise
 
     def _enter(self, phase: str, t: float) -> None:
         self.phase = phase
         self.phase_times.setdefault(phase, t)
+
+    def _unloading_acceleration(self, t: float, state: RobotState) -> np.ndarray:
+        """The CoM acceleration the release asks for (3,) (m/s^2).
+
+        During the unloading a ramp from the push's acceleration to free flight, then none
+        (the CoM flies).
+        """
+        if not self._unloading(t):
+            return np.zeros(3)
+        free = self.free_flight_acceleration(t, state)
+        if self.spec.legs != "push" or self.spec.release_unload_s <= 0:
+            return free
+        start = self.phase_times["RELEASE"]
+        left = 1.0 - (t - start) / self.spec.release_unload_s
+        t_end = self.spec.speed / self.spec.acceleration if self.spec.acceleration > 0 else 0.0
+        push = self._direction * (self.spec.acceleration if start < t_end else 0.0)
+        return free + (push - free) * max(left, 0.0)
 
     def _unloading(self, t: float) -> bool:
         """True during the release's first part, while the ground is being unloaded."""
@@ -336,9 +391,7 @@ class TakeoffReference(Reference):
             if wanted & _COM_TASKS:
                 vcom = self._com_velocity(state)
                 com = self.data.com[0].copy()
-                free = (
-                    self.free_flight_acceleration(t, state) if self._unloading(t) else np.zeros(3)
-                )
+                free = self._unloading_acceleration(t, state)
                 values = {
                     "along": (d @ com, d @ vcom, d @ free),
                     "cross": (n @ com, n @ vcom, n @ free),

@@ -7,12 +7,13 @@ import pytest
 
 from raven_wbc.config import read_toml
 from raven_wbc.controllers.base import RobotState
+from raven_wbc.core.contact import ContactState, FootContact
 from raven_wbc.exceptions import ConfigError
 from raven_wbc.experiments.run import run
 from raven_wbc.experiments.scenario import Scenario
 from raven_wbc.resources import resolve
 from raven_wbc.robots.raven.params import RavenParams
-from raven_wbc.robots.raven.takeoff import TakeoffReference, TakeoffSpec
+from raven_wbc.robots.raven.takeoff import MAX_RELEASE_DELAY_S, TakeoffReference, TakeoffSpec
 
 
 @pytest.fixture(scope="module")
@@ -82,3 +83,35 @@ def test_release_times_come_from_the_scenario_and_are_checked(key):
     table["takeoff"][key] = -0.001
     with pytest.raises(ConfigError, match=key):
         Scenario.from_dict(table)
+
+
+def test_release_delay_is_the_toe_joint_rise_over_the_vertical_speed(start):
+    """T = h / v_z: zero with no toe deflected or no foot down, capped when not rising."""
+    robot, q0, _, contact0 = start
+    ref = TakeoffReference(robot, TakeoffSpec(), q0)
+    state = RobotState(q0, np.zeros(robot.nv), contact0)
+    up = np.array([0.0, 0.0, 1.0])
+    t1 = ref.release_delay(state, up)
+    assert 0.0 < t1 < MAX_RELEASE_DELAY_S  # the crouch's toes are deflected by 25 deg
+    assert ref.release_delay(state, 2.0 * up) == pytest.approx(t1 / 2.0, rel=1e-12)
+    assert ref.release_delay(state, -up) == MAX_RELEASE_DELAY_S
+    relaxed = q0.copy()
+    for foot in robot.feet:
+        relaxed[foot.toe_q] = 0.0
+    assert ref.release_delay(RobotState(relaxed, state.v, contact0), up) == 0.0
+    flying = ContactState(tuple(FootContact() for _ in contact0.feet))
+    assert ref.release_delay(RobotState(q0, state.v, flying), up) == 0.0
+
+
+def test_unloading_ramps_the_com_acceleration_from_the_push_to_free_flight(start):
+    robot, q0, _, contact0 = start
+    spec = TakeoffSpec(release_unload_s=0.004)
+    ref = TakeoffReference(robot, spec, q0)
+    state = RobotState(q0, np.zeros(robot.nv), contact0)
+    ref.phase, ref.phase_times = "RELEASE", {"PUSH": 0.0, "RELEASE": 0.1}
+    push = spec.direction * spec.acceleration  # the push's CoM acceleration at the release
+    for t, weight in ((0.1, 1.0), (0.101, 0.75), (0.103, 0.25)):
+        free = ref.free_flight_acceleration(t, state)
+        expected = spec.direction @ (weight * push + (1.0 - weight) * free)
+        assert ref(t, state)["along"].acceleration[0] == pytest.approx(expected, rel=1e-9), t
+    assert ref(0.1041, state)["along"].acceleration[0] == 0.0  # unloaded: the CoM flies
