@@ -151,15 +151,31 @@ def _check_controller(name: str | None) -> None:
         ControllerDefinition.load(name)
 
 
+def _check_slow_motion(value: float | None) -> None:
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise ConfigError(
+            f"--slow-motion must be a positive factor (1 = real time, 10 = ten times slower), "
+            f"got {value:g}"
+        )
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     """Simulate any scenario, print its summary, write its outputs."""
     from raven_wbc.experiments.run import write_outputs
 
     sc = _load_scenario(args.scenario)
     _check_controller(args.controller)
+    _check_slow_motion(args.slow_motion)
     out = _out_folder(args, f"out/{sc.name}")
     run = _run(sc, args.controller, args.quiet)
-    paths = write_outputs(run, out, html=not args.no_html, plots=not args.no_plots, lock=False)
+    paths = write_outputs(
+        run,
+        out,
+        html=not args.no_html,
+        plots=not args.no_plots,
+        lock=False,
+        slow_motion=args.slow_motion,
+    )
     print_summary(run.summary.to_dict())
     for kind, path in paths.items():
         print(f"  wrote {kind:10s} {path}")
@@ -205,6 +221,7 @@ def cmd_poses(args: argparse.Namespace) -> int:
 
     sc = _load_scenario(args.scenario)
     _check_controller(args.controller)
+    _check_slow_motion(args.slow_motion)
     wanted = None if args.at is None else _parse_instants(args.at, sc.settings.duration)
     out = _out_folder(args, f"out/{sc.name}-poses")
     run = _run(sc, args.controller, args.quiet)
@@ -229,7 +246,10 @@ def cmd_poses(args: argparse.Namespace) -> int:
     title = f"{run.scenario.name} / {run.controller_name}"
     with output_folder(out) as tmp:
         page = pose_html(run.robot, chosen, tmp / "poses.html", title=title).name
-        anim = animation_html(run.robot, run.log.t, run.log.q, tmp / "animation.html", title=title)
+        slow = sc.behaviour_object.slow_motion if args.slow_motion is None else args.slow_motion
+        anim = animation_html(
+            run.robot, run.log.t, run.log.q, tmp / "animation.html", slow_motion=slow, title=title
+        )
     print(f"wrote {out / page}\nwrote {out / anim.name}")
     return 0
 
@@ -393,9 +413,20 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--out", default=None, help="output folder")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
 
+    def slow(p: argparse.ArgumentParser) -> None:
+        p.add_argument(
+            "--slow-motion",
+            type=float,
+            default=None,
+            metavar="X",
+            help="play the animation X times slower than real time (default: the "
+            "behaviour's, 10 for a take-off or a jump, 1 for standing)",
+        )
+
     def outputs(p: argparse.ArgumentParser) -> None:
         p.add_argument("--no-html", action="store_true", help="skip the meshcat pages")
         p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+        slow(p)
         p.set_defaults(func=cmd_run)
 
     def run_verb(name: str, help_text: str) -> None:
@@ -420,6 +451,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="comma-separated instants: initial, takeoff, apex, final or times (s); "
         "default: every named instant the run has",
     )
+    slow(p)
     p.set_defaults(func=cmd_poses)
     p = sub.add_parser("compare", help="table and plot of scenarios x controllers")
     common(p, scenario=False)

@@ -9,7 +9,8 @@ Every page is one self-contained HTML file (meshcat's viewer and the scene inlin
   copies spaced along y would overlap wing to wing, and a side view would hide the legs of
   one copy behind another.
 * :func:`animation_html` / :func:`scene_animation_html`: one copy of the robot driven by a
-  ``meshcat.animation.Animation`` (decimated to ``fps``) that plays when the page opens; the
+  ``meshcat.animation.Animation`` (``fps`` frames per simulated second, 500 by default)
+  that plays when the page opens, ``slow_motion`` times slower than real time; the
   "Animations" panel replays, pauses and scrubs it.
 
 A robot is drawn with the model and geometry of its
@@ -20,7 +21,7 @@ its 3D twin).
 meshcat's static export needs a live ``meshcat.Visualizer`` (it starts a zmq server process on
 127.0.0.1); each call here starts its own and always stops it before returning.
 
-Units: metres, radians, seconds, frames per second.
+Units: metres, radians, seconds, frames per simulated second.
 """
 
 from __future__ import annotations
@@ -64,6 +65,8 @@ def _frozen(values: Sequence[float] | Sequence[Sequence[float]]) -> np.ndarray:
 
 
 LAYOUTS = ("one_page", "overlay")
+FRAMES_PER_SIMULATED_SECOND = 500.0
+"""Default sampling of an animation: a take-off's 0.14 s push gets 70 frames."""
 """Valid ``layout`` values: ``one_page`` puts the instants side by side in a row along +x;
 ``overlay`` draws every instant where its configuration puts it (a strobe of a motion)."""
 
@@ -161,7 +164,8 @@ def animation_html(
     configurations: np.ndarray,
     path: str | Path,
     *,
-    fps: float = 50.0,
+    fps: float = FRAMES_PER_SIMULATED_SECOND,
+    slow_motion: float = 1.0,
     title: str | None = None,
 ) -> Path:
     """Write a meshcat page with an animation of a run that plays offline.
@@ -171,8 +175,12 @@ def animation_html(
         times: sample times, shape ``(N,)``, non-decreasing (s).
         configurations: the configurations at ``times``, shape ``(N, robot.nq)``.
         path: the HTML file to write (written atomically; parent folders are created).
-        fps: frame rate of the animation (frames/s); the run is decimated to it by taking, at
-            each frame time, the latest sample at or before it. Playback is in real time.
+        fps: frames per *simulated* second; the run is decimated to it by taking, at each
+            frame time, the latest sample at or before it (default 500: a 0.1 s push gets 50
+            frames).
+        slow_motion: the page plays ``slow_motion`` times slower than real time (10: a
+            take-off or a jump; 1: walking), at ``fps / slow_motion`` frames per second of
+            the viewer's clock; the factor is in the title and the caption.
         title: the page title; default ``"<robot name> run"``.
 
     Returns:
@@ -180,17 +188,24 @@ def animation_html(
 
     Raises:
         StateError: wrong shapes, NaN, non-increasing times, a non-unit quaternion, or
-            ``fps`` not positive.
+            ``fps`` or ``slow_motion`` not positive.
 
     """
-    times, configurations = _check_run(times, configurations, robot.nq, fps)
+    times, configurations = _check_run(times, configurations, robot.nq, fps, slow_motion)
     picks = _decimation(times, fps)
     qs3 = np.array([_drawn_q(robot, configurations[i], f"configurations[{i}]") for i in picks])
     model3d, visual = visual_model(robot)
     # Already decimated: hand over one sample per frame, on the frame grid.
     frame_times = times[0] + np.arange(len(picks)) / fps
     return scene_animation_html(
-        model3d, visual, frame_times, qs3, path, fps=fps, title=title or f"{robot.name} run"
+        model3d,
+        visual,
+        frame_times,
+        qs3,
+        path,
+        fps=fps,
+        slow_motion=slow_motion,
+        title=title or f"{robot.name} run",
     )
 
 
@@ -278,7 +293,8 @@ def scene_animation_html(
     configurations: np.ndarray,
     path: str | Path,
     *,
-    fps: float = 50.0,
+    fps: float = FRAMES_PER_SIMULATED_SECOND,
+    slow_motion: float = 1.0,
     title: str | None = None,
     ground: bool = True,
 ) -> Path:
@@ -290,8 +306,10 @@ def scene_animation_html(
         times: sample times, shape ``(N,)``, non-decreasing (s).
         configurations: shape ``(N, model.nq)``.
         path: the HTML file to write (atomically).
-        fps: animation frame rate (frames/s); the run is decimated to it (latest sample at
-            or before each frame time).
+        fps: frames per simulated second; the run is decimated to it (latest sample at or
+            before each frame time).
+        slow_motion: playback this many times slower than real time (``fps / slow_motion``
+            frames per second of the viewer's clock); in the title when not 1.
         title: the page title.
         ground: draw a ground slab whose top is the world plane z = 0.
 
@@ -300,11 +318,11 @@ def scene_animation_html(
 
     Raises:
         StateError: wrong shapes, NaN, non-increasing times, non-unit quaternions, or
-            ``fps`` not positive.
+            ``fps`` or ``slow_motion`` not positive.
         ModelError: a geometry cannot be drawn.
 
     """
-    times, configurations = _check_run(times, configurations, model.nq, fps)
+    times, configurations = _check_run(times, configurations, model.nq, fps, slow_motion)
     picks = _decimation(times, fps)
     qs = [_check_q(model, configurations[i], f"configurations[{i}]") for i in picks]
     parts = [_parts(obj) for obj in visual_model.geometryObjects]
@@ -319,7 +337,7 @@ def scene_animation_html(
         groups = _load_robot(vis, "scene/robot", visual_model, parts)
         for group, pose in zip(groups, placements[0], strict=True):
             vis[group].set_transform(pose)
-        animation = meshcat.animation.Animation(default_framerate=fps)
+        animation = meshcat.animation.Animation(default_framerate=fps / slow_motion)
         for frame, poses in enumerate(placements):
             with animation.at_frame(vis, frame) as frame_vis:
                 for group, pose in zip(groups, poses, strict=True):
@@ -327,8 +345,15 @@ def scene_animation_html(
         vis.set_animation(animation, play=True, repetitions=1)
         page = vis.static_html()
     duration = (len(picks) - 1) / fps
-    caption = [f"{len(picks)} frames at {fps:g} fps, {duration:.3f} s"]
-    return write_text_atomic(path, _finish_page(page, title or "Pinocchio run", caption))
+    pace = "real time" if slow_motion == 1.0 else f"x{slow_motion:g} slow motion"
+    caption = [
+        f"{len(picks)} frames, {fps:g} per simulated second, {duration:.3f} s simulated, "
+        f"played in {pace} ({duration * slow_motion:.2f} s)"
+    ]
+    name = title or "Pinocchio run"
+    if slow_motion != 1.0:
+        name = f"{name} ({pace})"
+    return write_text_atomic(path, _finish_page(page, name, caption))
 
 
 # ---------------------------------------------------------------------------------- checks
@@ -376,15 +401,19 @@ def _check_q(model: pin.Model, q: np.ndarray, name: str) -> np.ndarray:
 
 
 def _check_run(
-    times: np.ndarray, configurations: np.ndarray, nq: int, fps: float
+    times: np.ndarray, configurations: np.ndarray, nq: int, fps: float, slow_motion: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Validate a run's time stamps and configuration rows."""
-    try:
-        rate = float(fps)
-    except (TypeError, ValueError):
-        rate = math.nan
-    if not (math.isfinite(rate) and rate > 0):
-        raise StateError("fps", f"is {fps!r}; must be a positive number of frames per second")
+    """Validate a run's time stamps and configuration rows, the frame rate and the pace."""
+    for name, value, what in (
+        ("fps", fps, "frames per simulated second"),
+        ("slow_motion", slow_motion, "factor (1 = real time, 10 = ten times slower)"),
+    ):
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            number = math.nan
+        if not (math.isfinite(number) and number > 0):
+            raise StateError(name, f"is {value!r}; must be a positive number: the {what}")
     try:
         t = np.asarray(times, dtype=float)
         qs = np.asarray(configurations, dtype=float)

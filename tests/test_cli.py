@@ -26,6 +26,9 @@ def test_help_exits_zero(capsys):
         (["takeoff", "--scenario", "no_such_scenario"], "unknown scenario"),
         (["takeoff", "--controller", "no_such_controller"], "unknown controller"),
         (["poses", "--at", "sometime", "--scenario", "passive_stand"], "unknown instant"),
+        (["takeoff", "--slow-motion", "0"], "--slow-motion must be a positive factor"),
+        (["run", "passive_drop", "--slow-motion", "-1"], "--slow-motion must be a positive"),
+        (["poses", "--slow-motion", "nan"], "--slow-motion must be a positive factor"),
     ],
 )
 def test_bad_input_exits_nonzero_with_one_line(argv, message, capsys, tmp_path):

@@ -215,6 +215,32 @@ def test_animation_page_holds_the_whole_run(animation_page, planar):
             assert times == list(range(51))  # 1 s at 50 fps, both ends included
 
 
+def test_animation_samples_500_frames_per_simulated_second_and_plays_slowed(planar, tmp_path):
+    """By default a run is drawn at 500 frames per simulated second; ``slow_motion`` sets the
+    viewer's frame rate to fps / slow_motion and says so in the title and the caption."""
+    times = np.linspace(0.0, 0.24, 481)  # a take-off's 0.24 s at the simulator's 0.5 ms
+    qs = np.tile(planar.q0, (len(times), 1))
+    page = viz.animation_html(planar, times, qs, tmp_path / "slow.html", slow_motion=10).read_text()
+    (animation,) = [c for c in commands(page) if c["type"] == "set_animation"]
+    for clip in animation["animations"]:
+        assert clip["clip"]["fps"] == pytest.approx(50.0)  # 500 / 10
+        for track in clip["clip"]["tracks"]:
+            assert len(track["keys"]) == 121  # 0.24 s x 500 + 1
+    assert "<title>raven run (x10 slow motion)</title>" in page
+    assert "121 frames, 500 per simulated second" in page
+    assert "played in x10 slow motion (2.40 s)" in page
+    real = viz.animation_html(planar, times, qs, tmp_path / "real.html").read_text()
+    assert "<title>raven run</title>" in real and "played in real time (0.24 s)" in real
+
+
+@pytest.mark.parametrize("bad", [0, -2, float("nan"), float("inf"), "slow"])
+def test_animation_refuses_a_bad_slow_motion_factor(planar, tmp_path, bad):
+    times = np.array([0.0, 0.1])
+    qs = np.tile(planar.q0, (2, 1))
+    with pytest.raises(StateError, match="slow_motion"):
+        viz.animation_html(planar, times, qs, tmp_path / "x.html", slow_motion=bad)
+
+
 def test_animation_decimates_to_the_latest_sample_before_each_frame(planar, tmp_path):
     q0 = planar.q0
     times = np.array([0.0, 0.05, 0.1, 0.1, 0.25, 0.3])

@@ -39,10 +39,13 @@ class Behaviour:
     Attributes:
         name: its name in a scenario (``behaviour = "jump"``).
         section: the scenario table holding its options (None: it has none).
+        slow_motion: how many times slower than real time its animation plays by default
+            (10 for a fast motion such as a take-off or a jump, 1 for standing or walking).
     """
 
     name: str = ""
     section: str | None = None
+    slow_motion: float = 1.0
 
     def parse(self, table: Mapping[str, Any], source: str | None = None) -> Any:
         """Validate the behaviour's options (its section, {} when absent) into a spec.

@@ -142,6 +142,7 @@ class Jump(Balance):
     """A vertical jump: stand, push up, fly, land."""
 
     name = "jump"
+    slow_motion = 10.0
     section = "jump"
 
     def parse(self, table: Mapping[str, Any], source: str | None = None) -> JumpSpec:

@@ -283,6 +283,7 @@ def write_outputs(
     html: bool = True,
     plots: bool = True,
     lock: bool = True,
+    slow_motion: float | None = None,
 ) -> dict[str, Path]:
     """Write summary.json, log.npz, the behaviour's plot (PNG) and meshcat pages.
 
@@ -290,7 +291,9 @@ def write_outputs(
     then replaces it (:func:`raven_wbc.io.output_folder`), under the folder's lock
     (:class:`raven_wbc.io.OutputLock`: another process writing the same folder is refused;
     ``lock=False`` when the caller holds it). ``out_dir`` holds one complete run, the
-    previous one or this one, never a mix.
+    previous one or this one, never a mix. The animation plays ``slow_motion`` times slower
+    than real time (default the behaviour's
+    :attr:`~raven_wbc.experiments.behaviour.Behaviour.slow_motion`).
 
     Returns:
         {kind: final path} of every file written.
@@ -319,7 +322,12 @@ def write_outputs(
                 title=title,
             ).name
             names["animation"] = animation_html(
-                result.robot, result.log.t, result.log.q, tmp / "animation.html", title=title
+                result.robot,
+                result.log.t,
+                result.log.q,
+                tmp / "animation.html",
+                slow_motion=act.slow_motion if slow_motion is None else slow_motion,
+                title=title,
             ).name
         names["summary"] = write_json_atomic(tmp / "summary.json", result.summary.to_dict()).name
     return {kind: out / name for kind, name in names.items()}

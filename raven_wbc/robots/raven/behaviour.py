@@ -59,6 +59,7 @@ class Takeoff(Behaviour):
 
     name = "takeoff"
     section = "takeoff"
+    slow_motion = 10.0
 
     def parse(self, table: Mapping[str, Any], source: str | None = None) -> TakeoffSpec:
         """The ``[takeoff]`` table as a :class:`TakeoffSpec`."""

@@ -186,6 +186,15 @@ def test_write_outputs_writes_every_file(hqp_run, tmp_path):
     assert not list((tmp_path / "o").glob("*.part"))
 
 
+def test_takeoff_animation_plays_ten_times_slower_unless_asked(hqp_run, tmp_path):
+    """A take-off's push lasts 0.14 s: its animation plays x10 slow by default."""
+    paths = write_outputs(hqp_run, tmp_path / "slow", plots=False)
+    page = paths["animation"].read_text()
+    assert "(x10 slow motion)</title>" in page and "500 per simulated second" in page
+    paths = write_outputs(hqp_run, tmp_path / "real", plots=False, slow_motion=1.0)
+    assert "played in real time" in paths["animation"].read_text()
+
+
 def test_interrupted_output_leaves_no_partial_summary(hqp_run, tmp_path, monkeypatch):
     import raven_wbc.robots.raven.plots
 
