@@ -43,11 +43,13 @@ from raven_wbc.robots.raven.model import load_raven
 from raven_wbc.robots.raven.params import RavenParams
 from raven_wbc.robots.raven.push_bound import push_friction_bound
 
-CONTROLLERS = {"hqp_proxqp": "hqp", "hqp_no_reserve": "hqp", "nullspace": "nullspace"}
+CONTROLLERS = {"hqp_proxqp": "hqp", "hqp_reserve_07": "hqp", "nullspace": "nullspace"}
 """Benchmark label: the controller definition its sweep runs."""
-OVERRIDES = {"hqp_no_reserve": {"controller.limits.torque_scale": 1.0}}
-"""Benchmark label: controller settings changed from its definition (``hqp_no_reserve``: the
-shipped HQP planning with the motors' whole rated envelope, no torque reserve)."""
+OVERRIDES = {"hqp_reserve_07": {"controller.limits.torque_scale": 0.7}}
+"""Benchmark label: controller settings changed from its definition. ``hqp_reserve_07``: the
+HQP planning within 70 % of the rated envelope -- exactly the weakened motors of half the
+cases, so what it gains over ``hqp_proxqp`` there is the study's design, not robustness; run
+to show how much of the failures the unknown weakness explains."""
 SPEED_TOL = 0.05
 PITCH_RATE_TOL = 0.1
 TOL = 1e-6

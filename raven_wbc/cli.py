@@ -215,7 +215,7 @@ def cmd_poses(args: argparse.Namespace) -> int:
     """Meshcat pages of chosen instants and an animation of the run."""
     import numpy as np
 
-    from raven_wbc.experiments.run import key_instants
+    from raven_wbc.experiments.run import animation_pace, key_instants
     from raven_wbc.io import output_folder
     from raven_wbc.viz import animation_html, pose_html
 
@@ -246,7 +246,7 @@ def cmd_poses(args: argparse.Namespace) -> int:
     title = f"{run.scenario.name} / {run.controller_name}"
     with output_folder(out) as tmp:
         page = pose_html(run.robot, chosen, tmp / "poses.html", title=title).name
-        slow = sc.behaviour_object.slow_motion if args.slow_motion is None else args.slow_motion
+        slow = animation_pace(sc, args.slow_motion)
         anim = animation_html(
             run.robot, run.log.t, run.log.q, tmp / "animation.html", slow_motion=slow, title=title
         )

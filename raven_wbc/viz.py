@@ -9,9 +9,9 @@ Every page is one self-contained HTML file (meshcat's viewer and the scene inlin
   copies spaced along y would overlap wing to wing, and a side view would hide the legs of
   one copy behind another.
 * :func:`animation_html` / :func:`scene_animation_html`: one copy of the robot driven by a
-  ``meshcat.animation.Animation`` (``fps`` frames per simulated second, 500 by default)
-  that plays when the page opens, ``slow_motion`` times slower than real time; the
-  "Animations" panel replays, pauses and scrubs it.
+  ``meshcat.animation.Animation`` (``fps`` frames per simulated second, by default 50 x
+  ``slow_motion``) that plays when the page opens, ``slow_motion`` times slower than real
+  time; the "Animations" panel replays, pauses and scrubs it.
 
 A robot is drawn with the model and geometry of its
 :meth:`~raven_wbc.core.model.RobotModel.visual_geometry`, each configuration mapped by
@@ -49,6 +49,7 @@ from raven_wbc.io import write_text_atomic
 
 __all__ = [
     "LAYOUTS",
+    "PLAYBACK_FPS",
     "animation_html",
     "pose_html",
     "visual_model",
@@ -65,10 +66,12 @@ def _frozen(values: Sequence[float] | Sequence[Sequence[float]]) -> np.ndarray:
 
 
 LAYOUTS = ("one_page", "overlay")
-FRAMES_PER_SIMULATED_SECOND = 500.0
-"""Default sampling of an animation: a take-off's 0.14 s push gets 70 frames."""
 """Valid ``layout`` values: ``one_page`` puts the instants side by side in a row along +x;
 ``overlay`` draws every instant where its configuration puts it (a strobe of a motion)."""
+PLAYBACK_FPS = 50.0
+"""Frames per second of the viewer's clock by default: an animation is sampled at
+``PLAYBACK_FPS * slow_motion`` frames per simulated second (500 at x10: a take-off's 0.14 s
+push gets 70 frames)."""
 
 _VERTICAL_FOV_DEG = 40.0  # narrower than meshcat's 75 deg: less distortion
 _VERTICAL_FOV = math.radians(_VERTICAL_FOV_DEG)
@@ -164,7 +167,7 @@ def animation_html(
     configurations: np.ndarray,
     path: str | Path,
     *,
-    fps: float = FRAMES_PER_SIMULATED_SECOND,
+    fps: float | None = None,
     slow_motion: float = 1.0,
     title: str | None = None,
 ) -> Path:
@@ -176,11 +179,12 @@ def animation_html(
         configurations: the configurations at ``times``, shape ``(N, robot.nq)``.
         path: the HTML file to write (written atomically; parent folders are created).
         fps: frames per *simulated* second; the run is decimated to it by taking, at each
-            frame time, the latest sample at or before it (default 500: a 0.1 s push gets 50
-            frames).
+            frame time, the latest sample at or before it (default
+            :data:`PLAYBACK_FPS` x ``slow_motion``: 500 at x10).
         slow_motion: the page plays ``slow_motion`` times slower than real time (10: a
-            take-off or a jump; 1: walking), at ``fps / slow_motion`` frames per second of
-            the viewer's clock; the factor is in the title and the caption.
+            take-off or a jump; 1: standing or walking; below 1: faster), at
+            ``fps / slow_motion`` frames per second of the viewer's clock; the factor is in
+            the title and the caption.
         title: the page title; default ``"<robot name> run"``.
 
     Returns:
@@ -191,7 +195,9 @@ def animation_html(
             ``fps`` or ``slow_motion`` not positive.
 
     """
-    times, configurations = _check_run(times, configurations, robot.nq, fps, slow_motion)
+    times, configurations, fps, slow_motion = _check_run(
+        times, configurations, robot.nq, fps, slow_motion
+    )
     picks = _decimation(times, fps)
     qs3 = np.array([_drawn_q(robot, configurations[i], f"configurations[{i}]") for i in picks])
     model3d, visual = visual_model(robot)
@@ -293,7 +299,7 @@ def scene_animation_html(
     configurations: np.ndarray,
     path: str | Path,
     *,
-    fps: float = FRAMES_PER_SIMULATED_SECOND,
+    fps: float | None = None,
     slow_motion: float = 1.0,
     title: str | None = None,
     ground: bool = True,
@@ -307,7 +313,7 @@ def scene_animation_html(
         configurations: shape ``(N, model.nq)``.
         path: the HTML file to write (atomically).
         fps: frames per simulated second; the run is decimated to it (latest sample at or
-            before each frame time).
+            before each frame time); default :data:`PLAYBACK_FPS` x ``slow_motion``.
         slow_motion: playback this many times slower than real time (``fps / slow_motion``
             frames per second of the viewer's clock); in the title when not 1.
         title: the page title.
@@ -322,7 +328,9 @@ def scene_animation_html(
         ModelError: a geometry cannot be drawn.
 
     """
-    times, configurations = _check_run(times, configurations, model.nq, fps, slow_motion)
+    times, configurations, fps, slow_motion = _check_run(
+        times, configurations, model.nq, fps, slow_motion
+    )
     picks = _decimation(times, fps)
     qs = [_check_q(model, configurations[i], f"configurations[{i}]") for i in picks]
     parts = [_parts(obj) for obj in visual_model.geometryObjects]
@@ -345,7 +353,13 @@ def scene_animation_html(
         vis.set_animation(animation, play=True, repetitions=1)
         page = vis.static_html()
     duration = (len(picks) - 1) / fps
-    pace = "real time" if slow_motion == 1.0 else f"x{slow_motion:g} slow motion"
+    pace = (
+        "real time"
+        if slow_motion == 1.0
+        else f"x{slow_motion:g} slow motion"
+        if slow_motion > 1.0
+        else f"x{1.0 / slow_motion:g} fast motion"
+    )
     caption = [
         f"{len(picks)} frames, {fps:g} per simulated second, {duration:.3f} s simulated, "
         f"played in {pace} ({duration * slow_motion:.2f} s)"
@@ -401,12 +415,21 @@ def _check_q(model: pin.Model, q: np.ndarray, name: str) -> np.ndarray:
 
 
 def _check_run(
-    times: np.ndarray, configurations: np.ndarray, nq: int, fps: float, slow_motion: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Validate a run's time stamps and configuration rows, the frame rate and the pace."""
+    times: np.ndarray,
+    configurations: np.ndarray,
+    nq: int,
+    fps: float | None,
+    slow_motion: float,
+) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """Validate a run's time stamps and configuration rows, the frame rate and the pace.
+
+    Returns (times, configurations, fps, slow_motion) as arrays and floats (the default fps
+    filled in).
+    """
+    numbers = []
     for name, value, what in (
-        ("fps", fps, "frames per simulated second"),
         ("slow_motion", slow_motion, "factor (1 = real time, 10 = ten times slower)"),
+        ("fps", PLAYBACK_FPS if fps is None else fps, "frames per simulated second"),
     ):
         try:
             number = float(value)
@@ -414,6 +437,9 @@ def _check_run(
             number = math.nan
         if not (math.isfinite(number) and number > 0):
             raise StateError(name, f"is {value!r}; must be a positive number: the {what}")
+        numbers.append(number)
+    pace, rate = numbers
+    fps = rate * pace if fps is None else rate
     try:
         t = np.asarray(times, dtype=float)
         qs = np.asarray(configurations, dtype=float)
@@ -428,7 +454,7 @@ def _check_run(
     if np.any(np.diff(t) < 0):
         i = int(np.flatnonzero(np.diff(t) < 0)[0])
         raise StateError("times", f"decreases at index {i + 1} ({t[i]:.6g} -> {t[i + 1]:.6g})")
-    return t, qs
+    return t, qs, fps, pace
 
 
 def _decimation(times: np.ndarray, fps: float) -> np.ndarray:

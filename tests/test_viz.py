@@ -215,9 +215,9 @@ def test_animation_page_holds_the_whole_run(animation_page, planar):
             assert times == list(range(51))  # 1 s at 50 fps, both ends included
 
 
-def test_animation_samples_500_frames_per_simulated_second_and_plays_slowed(planar, tmp_path):
-    """By default a run is drawn at 500 frames per simulated second; ``slow_motion`` sets the
-    viewer's frame rate to fps / slow_motion and says so in the title and the caption."""
+def test_animation_samples_50_frames_per_second_of_playback_and_plays_slowed(planar, tmp_path):
+    """By default a run is drawn at 50 x ``slow_motion`` frames per simulated second, played
+    at 50 frames per second of the viewer's clock; the pace is in the title and caption."""
     times = np.linspace(0.0, 0.24, 481)  # a take-off's 0.24 s at the simulator's 0.5 ms
     qs = np.tile(planar.q0, (len(times), 1))
     page = viz.animation_html(planar, times, qs, tmp_path / "slow.html", slow_motion=10).read_text()
@@ -231,6 +231,11 @@ def test_animation_samples_500_frames_per_simulated_second_and_plays_slowed(plan
     assert "played in x10 slow motion (2.40 s)" in page
     real = viz.animation_html(planar, times, qs, tmp_path / "real.html").read_text()
     assert "<title>raven run</title>" in real and "played in real time (0.24 s)" in real
+    assert "13 frames, 50 per simulated second" in real
+    fast = viz.animation_html(planar, times, qs, tmp_path / "fast.html", slow_motion=0.5)
+    assert "(x2 fast motion)</title>" in fast.read_text()
+    numeric = viz.animation_html(planar, times, qs, tmp_path / "n.html", slow_motion="10", fps=100)
+    assert "x10 slow motion" in numeric.read_text()  # numbers given as text are converted
 
 
 @pytest.mark.parametrize("bad", [0, -2, float("nan"), float("inf"), "slow"])

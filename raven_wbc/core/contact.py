@@ -833,7 +833,9 @@ _XYZ: _Selection = (slice(0, 3), ("x", "y", "z"))
 
 
 PYRAMID_FACES = 8
-"""Faces of the friction pyramid of a foot with two tangential axes (3D)."""
+"""Faces of the friction pyramid of a foot with two tangential axes (3D); a multiple of 4,
+so that vertices lie on both tangential axes."""
+assert PYRAMID_FACES % 4 == 0
 
 
 def friction_pyramid(

@@ -326,11 +326,20 @@ def write_outputs(
                 result.log.t,
                 result.log.q,
                 tmp / "animation.html",
-                slow_motion=act.slow_motion if slow_motion is None else slow_motion,
+                slow_motion=animation_pace(result.scenario, slow_motion),
                 title=title,
             ).name
         names["summary"] = write_json_atomic(tmp / "summary.json", result.summary.to_dict()).name
     return {kind: out / name for kind, name in names.items()}
+
+
+def animation_pace(scenario: Scenario, slow_motion: float | None = None) -> float:
+    """The slow-motion factor of a scenario's animation.
+
+    ``slow_motion``, else its behaviour's
+    (:attr:`~raven_wbc.experiments.behaviour.Behaviour.slow_motion`).
+    """
+    return scenario.behaviour_object.slow_motion if slow_motion is None else slow_motion
 
 
 def key_instants(result: Run) -> dict[str, int]:

@@ -5,21 +5,23 @@ controller. They were first recorded with the two pipelines (take-off and legged
 single :func:`raven_wbc.experiments.run.run` replaced, which is how that change was shown to
 keep every result; since then they pin every figure against unintended change. Each
 recorded value must come back unchanged, from the new summary's behaviour section or its
-generic part: floats to 1e-4 relative or 1e-6 absolute (SI units: near-zero figures such as
+generic part: floats to 1e-8 relative or 1e-6 absolute (SI units: near-zero figures such as
 a held roll or a task residual at the solver's tolerance carry the noise below), and events
 less than 1 us apart in any order. Two processes running the *same* code differ: memory
 alignment changes the order of floating-point sums in the vectorized kernels (about 1e-11),
 and a 3D take-off amplifies it -- the gust run (53 slips) lands on one of two outcomes up to
-1.2e-3 apart (its roll rate at take-off) from one process to the next, so it is held to 1 %
-(:data:`CHAOTIC`), the mirrored feet of the symmetric run lift off 0.3 us
+1.2e-3 apart relatively (its roll rate at take-off, 5e-6 rad/s) from one process to the
+next, so it is held to 1 % (:data:`CHAOTIC`), the mirrored feet of the symmetric run lift off 0.3 us
 apart in either order -- so bit identity across processes is not a property to test.
 
 After a change meant to move the physics or a controller, re-record the same keys with
 
     .venv/bin/python tests/experiments/test_recorded_summaries.py --record
 
-and say in the commit which figures moved and why. Re-recorded for the 3D friction pyramid
-with its vertices on the sagittal axis and the take-off release's leg brake (2026-12-17).
+and say in the commit which figures moved and why; a scenario recorded for the first time
+gets every figure of its summary. Last re-recorded on 2026-12-17 for the 3D friction pyramid
+with its vertices on the sagittal axis and the take-off's new release (leg brake, ramped
+unloading, free flight until the feet leave in the speed prediction).
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ from raven_wbc.experiments.run import run
 from raven_wbc.resources import shipped_names
 
 RECORDED = Path(__file__).parent / "data" / "recorded_summaries.json"
-BEFORE = json.loads(RECORDED.read_text())
+BEFORE = json.loads(RECORDED.read_text()) if RECORDED.exists() else {}
 TIMING = {"control_step_us"}  # wall-clock figures differ from run to run
 
 
@@ -42,7 +44,7 @@ CHAOTIC = {"jumping_takeoff_3d_gust": 1e-2}
 """Scenarios whose round-off differences across processes grow past 1e-4: relative tolerance."""
 
 
-def same(a: object, b: object, rel: float = 1e-4) -> bool:
+def same(a: object, b: object, rel: float = 1e-8) -> bool:
     """``a`` (now) equals ``b`` (before), floats to ``rel`` relative or 1e-6 absolute, recursively.
 
     A dict now may carry more keys than before (events gained fields); every key it had
@@ -80,9 +82,6 @@ def same_events(now: list[dict], before: list[dict]) -> bool:
     return True
 
 
-ADDED_SINCE = {"talos_legs_sole_push"}  # needs feet of four points, which came after
-
-
 def test_same_events_matches_near_simultaneous_events_in_any_order_and_nothing_else():
     a = {"time_s": 0.1349603, "kind": "liftoff", "foot": "right", "element": "tip"}
     b = {"time_s": 0.1349606, "kind": "liftoff", "foot": "left", "element": "tip"}
@@ -93,40 +92,46 @@ def test_same_events_matches_near_simultaneous_events_in_any_order_and_nothing_e
     assert not same_events([a, b], [a, {**b, "kind": "touchdown"}])
 
 
+def figures(name: str) -> dict:
+    """A run's figures by name, as recorded: the behaviour's section and the generic part.
+
+    A take-off's own figures (limits up to the take-off) are in its section; the legged
+    behaviours' limits over the whole run are the generic ones: where both have a name, the
+    take-off's section wins for a take-off, the generic part for the others.
+    """
+    summary = run(name).summary.to_dict()
+    metrics = summary.pop("metrics")
+    return {**summary, **metrics} if summary["behaviour"] == "takeoff" else {**metrics, **summary}
+
+
 def test_every_shipped_scenario_was_recorded():
-    assert sorted(BEFORE) == sorted(set(shipped_names("sim")) - ADDED_SINCE)
+    assert sorted(BEFORE) == sorted(shipped_names("sim"))
 
 
 @pytest.mark.parametrize("name", sorted(BEFORE))
 def test_scenario_gives_the_same_summary_as_before(name):
-    summary = run(name).summary.to_dict()
-    metrics = summary["metrics"]
-    # A take-off's own figures (limits up to the take-off) are in its section; the legged
-    # behaviours' limits over the whole run are the generic ones.
-    first, second = (metrics, summary) if summary["behaviour"] == "takeoff" else (summary, metrics)
+    now = figures(name)
     for key, before in BEFORE[name].items():
         if key in TIMING:
             continue
-        assert key in first or key in second, f"{name}: {key} is no longer reported"
-        now = first[key] if key in first else second[key]
+        assert key in now, f"{name}: {key} is no longer reported"
         if key == "events":
-            assert same_events(now, before), f"{name}: events = {now!r}, were {before!r}"
+            assert same_events(now[key], before), f"{name}: events = {now[key]!r}, were {before!r}"
             continue
-        assert same(now, before, CHAOTIC.get(name, 1e-4)), (
-            f"{name}: {key} = {now!r}, was {before!r}"
+        assert same(now[key], before, CHAOTIC.get(name, 1e-8)), (
+            f"{name}: {key} = {now[key]!r}, was {before!r}"
         )
 
 
 def _record() -> None:
-    """Re-run every recorded scenario and write its recorded keys' new values."""
+    """Re-run every shipped scenario and write its figures: the keys recorded before, every
+    figure of a scenario recorded for the first time."""
+    old = json.loads(RECORDED.read_text()) if RECORDED.exists() else {}
     out = {}
-    for name in sorted(BEFORE):
-        summary = run(name).summary.to_dict()
-        metrics = summary["metrics"]
-        first, second = (
-            (metrics, summary) if summary["behaviour"] == "takeoff" else (summary, metrics)
-        )
-        out[name] = {key: first[key] if key in first else second[key] for key in BEFORE[name]}
+    for name in sorted(shipped_names("sim")):
+        now = figures(name)
+        keys = old.get(name) or [k for k in now if k not in TIMING]
+        out[name] = {key: now[key] for key in keys}
         print(f"recorded {name}", flush=True)
     RECORDED.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
 

@@ -14,12 +14,14 @@ is a small state machine evaluated at every control tick:
     :meth:`TakeoffReference.predicted_takeoff_speed`. First the ground is *unloaded*: for
     ``release_unload_s`` the controller still plans with the measured contact (so the
     unilateral and friction limits hold) while the CoM acceleration it asks for ramps from
-    the push's to the free-flight acceleration, g + (thrust + aerodynamic forces) / m, so the
-    ground force it plans falls inside the friction cone (to zero where the pitch task above
-    it allows) without a jump. Then its contact plan becomes FLIGHT and the legs are braked
-    to a stop (``release_brake_s``), so the toe joints rise with the body; the feet leave
-    once the passive toes are back at rest -- the take-off instant is recorded by the
-    simulator.
+    the push's reference to the free-flight acceleration, g + (thrust + aerodynamic forces) /
+    m, so the ground force it plans falls inside the friction cone (to zero where the pitch
+    task above it allows); the feedback of a push lagging its reference stops at once. Then
+    its contact plan becomes FLIGHT. From the release on the legs are braked to a stop
+    (``release_brake_s``; during the unloading the contact plan leaves the posture task
+    little to do), so the toe joints rise with the body; the feet leave once the passive toes
+    are back at rest -- the take-off instant is recorded by the simulator. A brake that has
+    stopped the legs (5 tau after the unloading) holds them where they stopped.
 ``FLIGHT``
     No foot on the ground: the legs go to and hold the flight posture (held where they are, or
     stretched back along the body).
@@ -66,8 +68,12 @@ TAKEOFF_TASKS = (
 )
 """Task names a take-off reference provides references for."""
 PHASES = ("PUSH", "RELEASE", "FLIGHT")
+MAX_RELEASE_TIME_S = 0.1
+"""Longest release unloading or brake time constant accepted (s): the push takes 0.14 s."""
 MAX_RELEASE_DELAY_S = 0.05
-"""Longest release delay :meth:`TakeoffReference.release_delay` predicts (s)."""
+"""Longest wait for the feet to leave after a release (s); a slower one is no take-off."""
+MIN_BRAKE_S = 5e-4
+"""Shortest brake time constant accepted (s): the simulator's step."""
 FLIGHT_POSTURES = ("hold", "stretch_back")
 
 
@@ -95,10 +101,12 @@ class TakeoffSpec:
         release_unload_s: how long the release plans with the contact to unload it (s), its
             CoM acceleration ramping from the push's to free flight. A step (the 2 ms used
             until 2026-12-17) jolted the loaded toe tip: an 18 N spike and a slip.
-        release_brake_s: after the unloading, the legs are braked to a stop with the time
+        release_brake_s: from the release on, the legs are braked to a stop with the time
             constant tau (s): the posture reference is the joints' current angles at zero
-            speed with the feed-forward acceleration -v / tau, and the flight posture
-            follows once the feet are off. Measured on the planar take-off under the
+            speed with the feed-forward acceleration -v / tau (with the posture task's kd the
+            speed decays at 1 / tau + kd: 373 1/s, 2.7 ms, for 3 ms and kd = 40); 5 tau
+            after the unloading the legs are held where they stopped, and the flight
+            posture follows once the feet are off. Measured on the planar take-off under the
             robustness study's perturbations: driven straight to the flight posture, the
             legs kept extending on the ground for 20-30 ms while the controller planned
             flight, and the ankle springs' remaining 0.2-0.5 J went into the body
@@ -127,8 +135,15 @@ class TakeoffSpec:
             raise ConfigError(f"legs must be 'push' or 'hold', got {self.legs!r}")
         for name in ("release_unload_s", "release_brake_s"):
             value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ConfigError(f"{name} must be >= 0 s, got {value}")
+            if not (math.isfinite(value) and 0.0 <= value <= MAX_RELEASE_TIME_S):
+                raise ConfigError(
+                    f"{name} must be in [0, {MAX_RELEASE_TIME_S}] s (0: none), got {value}"
+                )
+        if 0.0 < self.release_brake_s < MIN_BRAKE_S:
+            raise ConfigError(
+                f"release_brake_s must be 0 (no brake) or >= {MIN_BRAKE_S} s, got "
+                f"{self.release_brake_s}: shorter asks the legs for an acceleration no motor gives"
+            )
         if self.flight_posture not in FLIGHT_POSTURES:
             raise ConfigError(
                 f"flight_posture must be one of {FLIGHT_POSTURES}, got {self.flight_posture!r}"
@@ -201,6 +216,7 @@ class TakeoffReference(Reference):
         self.phase = "PUSH"
         self.phase_times: dict[str, float] = {"PUSH": 0.0}
         self._flight_hold: TaskReference | None = None
+        self._brake_hold: TaskReference | None = None
         names = TAKEOFF_TASKS if tasks is None else tuple(tasks)
         unknown = [name for name in names if name not in TAKEOFF_TASKS]
         if unknown:
@@ -212,6 +228,14 @@ class TakeoffReference(Reference):
         self._s0 = float(self._direction @ self.com0)
         self._n0 = float(self._normal @ self.com0)
         self._posture0 = constant_reference(self.posture0)
+        pin.forwardKinematics(robot.model, self.data, q0, np.zeros(robot.nv))
+        pin.computeJointJacobians(robot.model, self.data, q0)
+        pin.updateFramePlacements(robot.model, self.data)
+        force0 = self.forces.compute(self.data, q0, 0.0).points_world.sum(axis=0)
+        self._mass = robot.total_mass  # the model's (kg): read on every tick
+        self.free_flight_bound = GRAVITY + 2.0 * float(np.linalg.norm(force0)) / self._mass
+        """Bound on the free-flight acceleration (m/s^2): g and twice the known external
+        forces at the start over the mass (thrust; the wings and tail add little at 2.5 m/s)."""
         # References that never change (the 3D ones hold the initial lateral CoM, roll, yaw).
         self._fixed = {
             "pitch": constant_reference(self.pitch0),
@@ -228,6 +252,7 @@ class TakeoffReference(Reference):
         self.phase = "PUSH"
         self.phase_times = {"PUSH": 0.0}
         self._flight_hold = None
+        self._brake_hold = None
 
     # ------------------------------------------------------------------ phases
     def _com_velocity(self, state: RobotState) -> np.ndarray:
@@ -240,14 +265,15 @@ class TakeoffReference(Reference):
         if self.phase != "FLIGHT" and not state.contact.in_contact:
             self._enter("FLIGHT", t)
         elif self.phase == "PUSH" and spec.legs == "push":
-            predicted = self.predicted_takeoff_speed(t, state)  # leaves the CoM in data
-            travelled = float(spec.direction @ (self.data.com[0] - self.com0))
+            pin.centerOfMass(self.robot.model, self.data, state.q, state.v)
+            com, vcom = self.data.com[0].copy(), self.data.vcom[0].copy()
+            travelled = float(spec.direction @ (com - self.com0))
             straight_leg = self.robot.model.lowerPositionLimit[self.robot.feet[0].ankle_q]
             straight = any(
                 state.q[f.ankle_q] <= straight_leg + spec.straight_ankle_margin
                 for f in self.robot.feet
             )
-            if predicted >= spec.speed or travelled >= spec.push_distance or straight:
+            if travelled >= spec.push_distance or straight or self._speed_reached(t, state, vcom):
                 self._enter("RELEASE", t)
         return self.phase
 
@@ -262,25 +288,53 @@ class TakeoffReference(Reference):
         CoM flies free with the acceleration a_free (gravity, thrust, wing and tail), so
 
         .. math:: v_{to} = \\sqrt{|v + a_{free} T|^2 + 2 E / m}.
+
+        0 when the CoM rises too slowly for the feet to leave (:meth:`release_delay`).
         """
         vcom = self._com_velocity(state)
+        delay = self.release_delay(state, vcom)
+        if delay is None:
+            return 0.0
+        v = vcom + self.free_flight_acceleration(t, state) * delay
+        return math.sqrt(float(v @ v) + self._toe_term(state))
+
+    def _toe_term(self, state: RobotState) -> float:
+        """2 E / m of the toe springs of the feet on the ground (m^2/s^2)."""
         energy = sum(
             toe_spring_energy(self.robot, state.q, f)
             for f, fc in zip(self.robot.feet, state.contact.feet, strict=True)
             if fc.active
         )
-        delay = self.release_delay(state, vcom)
-        if delay > 0.0:
-            vcom = vcom + self.free_flight_acceleration(t, state) * delay
-        return math.sqrt(float(vcom @ vcom) + 2.0 * energy / self.robot.total_mass)
+        return 2.0 * energy / self._mass
 
-    def release_delay(self, state: RobotState, vcom: np.ndarray) -> float:
+    def _speed_reached(self, t: float, state: RobotState, vcom: np.ndarray) -> bool:
+        """Whether :meth:`predicted_takeoff_speed` reaches the command.
+
+        The external forces' model (the costly part) is evaluated only once a bound on what
+        the free flight can add could reach the command: |v + a T| <= |v| + a_max T with
+        a_max = :attr:`free_flight_bound`.
+        """
+        toe = self._toe_term(state)
+        delay = self.release_delay(state, vcom)
+        if delay is None:
+            return False  # the CoM rises too slowly for the feet to leave
+        speed = float(np.linalg.norm(vcom))
+        if math.sqrt((speed + self.free_flight_bound * delay) ** 2 + toe) < self.spec.speed:
+            return False
+        v = vcom + self.free_flight_acceleration(t, state) * delay
+        return math.sqrt(float(v @ v) + toe) >= self.spec.speed
+
+    def release_delay(self, state: RobotState, vcom: np.ndarray) -> float | None:
         """Time (s) from the release to the feet leaving, with the legs braked at once.
 
         A toe tip on the ground leaves when its toe is back at its spring's rest: the toe
         joint must first rise by the height h by which the tip of the toe at rest would lie
-        below the tip now; with the legs braked it rises with the CoM's vertical speed v_z,
-        so T = h / v_z (0 when no tip is down, at most :data:`MAX_RELEASE_DELAY_S`).
+        below the tip now. With the legs braked it rises with the CoM's vertical speed v_z, so
+        T = h / v_z: 0 when no tip is down, None when it would exceed
+        :data:`MAX_RELEASE_DELAY_S` (the CoM rising too slowly, or not at all, for the feet
+        to leave). The speed is taken constant: the tip leaves before its toe is fully back
+        at rest (measured on the nominal take-off: 11 ms after the release, 16 ms predicted),
+        which more than offsets the deceleration under gravity.
         """
         rest = state.q.copy()
         down = [f for f, fc in zip(self.robot.feet, state.contact.feet, strict=True) if fc.active]
@@ -299,7 +353,7 @@ class TakeoffReference(Reference):
             return 0.0
         rise = float(vcom[2])
         if rise * MAX_RELEASE_DELAY_S <= height:
-            return MAX_RELEASE_DELAY_S
+            return None  # too slow to be a take-off: the push must go on
         return height / rise
 
     def _enter(self, phase: str, t: float) -> None:
@@ -319,9 +373,19 @@ class TakeoffReference(Reference):
             return free
         start = self.phase_times["RELEASE"]
         left = 1.0 - (t - start) / self.spec.release_unload_s
-        t_end = self.spec.speed / self.spec.acceleration if self.spec.acceleration > 0 else 0.0
-        push = self._direction * (self.spec.acceleration if start < t_end else 0.0)
+        push = self._direction * self._push_profile(start)[2]
         return free + (push - free) * max(left, 0.0)
+
+    def _push_profile(self, t: float) -> tuple[float, float, float]:
+        """(travel (m), speed (m/s), acceleration (m/s^2)) of the push's reference along d.
+
+        The constant acceleration a = v*^2 / (2 L) until v*, then v* held.
+        """
+        spec = self.spec
+        a = spec.acceleration
+        t_end = spec.speed / a if a > 0 else 0.0
+        tt = min(t, t_end)
+        return 0.5 * a * tt**2 + spec.speed * (t - tt), a * tt, a if t < t_end else 0.0
 
     def _unloading(self, t: float) -> bool:
         """True during the release's first part, while the ground is being unloaded."""
@@ -345,7 +409,7 @@ class TakeoffReference(Reference):
         pin.computeJointJacobians(model, data, state.q)
         pin.updateFramePlacements(model, data)
         force = self.forces.compute(data, state.q, t).points_world.sum(axis=0)
-        return np.array([0.0, 0.0, -GRAVITY]) + force / self.robot.total_mass
+        return np.array([0.0, 0.0, -GRAVITY]) + force / self._mass
 
     # ------------------------------------------------------------------ references
     def _flight_posture(self, state: RobotState) -> TaskReference:
@@ -374,13 +438,7 @@ class TakeoffReference(Reference):
         for name in fixed.keys() & wanted:
             refs[name] = fixed[name]
         if phase == "PUSH" and spec.legs == "push":
-            a = spec.acceleration
-            t_end = spec.speed / a if a > 0 else 0.0
-            tt = min(t, t_end)
-            travel = 0.5 * a * tt**2 + spec.speed * (t - tt)
-            vel = a * tt
-            acc = a if t < t_end else 0.0
-            self._moving(refs, travel, vel, acc)
+            self._moving(refs, *self._push_profile(t))
             if "posture" in wanted:
                 refs["posture"] = self._posture0
         elif phase == "PUSH":  # legs hold: keep the initial CoM and posture
@@ -408,15 +466,20 @@ class TakeoffReference(Reference):
                 if "hip_z" in wanted:
                     refs["hip_z"] = _scalar_reference(hip[2], 0.0, 0.0)
             if "posture" in wanted:
-                refs["posture"] = self._release_posture(phase, state)
+                refs["posture"] = self._release_posture(t, phase, state)
         return refs
 
-    def _release_posture(self, phase: str, state: RobotState) -> TaskReference:
+    def _release_posture(self, t: float, phase: str, state: RobotState) -> TaskReference:
         """The posture reference once the push is over: brake the legs, then fly."""
         spec = self.spec
         if spec.legs != "push":
             return self._posture0
         if phase == "RELEASE" and spec.release_brake_s > 0:
+            start = self.phase_times["RELEASE"]
+            if t >= start + spec.release_unload_s + 5.0 * spec.release_brake_s:
+                if self._brake_hold is None:  # stopped: hold the legs where they are
+                    self._brake_hold = constant_reference(state.q[self._act_q].copy())
+                return self._brake_hold
             speed = state.v[self._act_v]
             return TaskReference(
                 state.q[self._act_q].copy(), np.zeros_like(speed), -speed / spec.release_brake_s

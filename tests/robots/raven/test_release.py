@@ -24,18 +24,32 @@ def start():
     return (robot, *scenario.setup.initial_state(robot))
 
 
-def test_release_brakes_the_legs_after_unloading_then_flies(start):
+def released(start, spec: TakeoffSpec, v: np.ndarray) -> tuple[TakeoffReference, RobotState]:
+    """A take-off reference put in RELEASE at t = 0.1 s, and the start's state with ``v``."""
+    robot, q0, _, contact0 = start
+    ref = TakeoffReference(robot, spec, q0)
+    ref.phase, ref.phase_times = "RELEASE", {"PUSH": 0.0, "RELEASE": 0.1}
+    return ref, RobotState(q0, v, contact0)
+
+
+def test_release_brakes_the_legs_from_the_release_holds_them_then_flies(start):
     robot, q0, _, contact0 = start
     spec = TakeoffSpec(release_unload_s=0.002, release_brake_s=0.004)
-    ref = TakeoffReference(robot, spec, q0)
     v = np.zeros(robot.nv)
     v[robot.actuated_v] = [3.0, -20.0]  # the legs still extending at the release
-    state = RobotState(q0, v, contact0)
-    ref.phase, ref.phase_times = "RELEASE", {"PUSH": 0.0, "RELEASE": 0.1}
-    braked = ref(0.1025, state)["posture"]
-    np.testing.assert_allclose(braked.position, q0[robot.actuated_q])
-    np.testing.assert_allclose(braked.velocity, 0.0)
-    np.testing.assert_allclose(braked.acceleration, [-750.0, 5000.0])  # -v / tau
+    ref, state = released(start, spec, v)
+    for t in (0.1005, 0.1025):  # during the unloading and after it
+        braked = ref(t, state)["posture"]
+        np.testing.assert_allclose(braked.position, q0[robot.actuated_q])
+        np.testing.assert_allclose(braked.velocity, 0.0)
+        np.testing.assert_allclose(braked.acceleration, [-750.0, 5000.0])  # -v / tau
+    # 5 tau after the unloading the brake holds the legs where they are then
+    moved = q0.copy()
+    moved[robot.actuated_q] += 0.01
+    held = ref(0.1221, RobotState(moved, v, contact0))["posture"]
+    np.testing.assert_allclose(held.position, moved[robot.actuated_q])
+    np.testing.assert_allclose(held.acceleration, 0.0)
+    assert ref(0.13, state)["posture"] is held  # and keeps holding them
     ref.phase = "FLIGHT"
     flying = ref(0.11, state)["posture"]
     np.testing.assert_allclose(flying.position, np.tile(spec.stretch_back, 1))
@@ -43,11 +57,9 @@ def test_release_brakes_the_legs_after_unloading_then_flies(start):
 
 
 def test_without_brake_the_release_goes_straight_to_the_flight_posture(start):
-    robot, q0, _, contact0 = start
+    robot = start[0]
     spec = TakeoffSpec(release_brake_s=0.0)
-    ref = TakeoffReference(robot, spec, q0)
-    state = RobotState(q0, np.ones(robot.nv), contact0)
-    ref.phase, ref.phase_times = "RELEASE", {"PUSH": 0.0, "RELEASE": 0.1}
+    ref, state = released(start, spec, np.ones(robot.nv))
     posture = ref(0.11, state)["posture"]
     np.testing.assert_allclose(posture.position, np.tile(spec.stretch_back, 1))
 
@@ -66,7 +78,7 @@ def _lighter_body_takeoff(brake_s: float) -> float:
 def test_braked_legs_keep_a_lighter_body_within_five_percent():
     """The ankle springs' leftover energy no longer reaches the body through the feet.
 
-    Measured: 2.615 m/s braked, 2.891 m/s with the legs driven straight to the flight
+    Measured: 2.598 m/s braked, 2.878 m/s with the legs driven straight to the flight
     posture (they keep extending on the ground while the controller plans flight).
     """
     braked, unbraked = _lighter_body_takeoff(0.003), _lighter_body_takeoff(0.0)
@@ -74,19 +86,28 @@ def test_braked_legs_keep_a_lighter_body_within_five_percent():
     assert unbraked > 1.1 * 2.5, unbraked
 
 
-@pytest.mark.parametrize("key", ["release_brake_s", "release_unload_s"])
-def test_release_times_come_from_the_scenario_and_are_checked(key):
+@pytest.mark.parametrize(
+    "key, bad",
+    [
+        ("release_brake_s", -0.001),
+        ("release_brake_s", 1e-9),  # an acceleration no motor gives
+        ("release_brake_s", 0.5),
+        ("release_unload_s", -0.001),
+        ("release_unload_s", 10.0),  # would never plan flight
+    ],
+)
+def test_release_times_come_from_the_scenario_and_are_checked(key, bad):
     table = read_toml(resolve("sim", "jumping_takeoff"))
     table["takeoff"][key] = 0.004
     spec = Scenario.from_dict(table).spec
     assert getattr(spec, key) == 0.004
-    table["takeoff"][key] = -0.001
+    table["takeoff"][key] = bad
     with pytest.raises(ConfigError, match=key):
         Scenario.from_dict(table)
 
 
 def test_release_delay_is_the_toe_joint_rise_over_the_vertical_speed(start):
-    """T = h / v_z: zero with no toe deflected or no foot down, capped when not rising."""
+    """T = h / v_z: zero with no toe deflected or no foot down, None when too slow."""
     robot, q0, _, contact0 = start
     ref = TakeoffReference(robot, TakeoffSpec(), q0)
     state = RobotState(q0, np.zeros(robot.nv), contact0)
@@ -94,7 +115,9 @@ def test_release_delay_is_the_toe_joint_rise_over_the_vertical_speed(start):
     t1 = ref.release_delay(state, up)
     assert 0.0 < t1 < MAX_RELEASE_DELAY_S  # the crouch's toes are deflected by 25 deg
     assert ref.release_delay(state, 2.0 * up) == pytest.approx(t1 / 2.0, rel=1e-12)
-    assert ref.release_delay(state, -up) == MAX_RELEASE_DELAY_S
+    assert ref.release_delay(state, -up) is None  # falling: the feet would not leave
+    assert ref.release_delay(state, up * t1 / MAX_RELEASE_DELAY_S * 0.99) is None  # too slow
+    assert ref.predicted_takeoff_speed(0.0, state) == 0.0  # at rest: no take-off to predict
     relaxed = q0.copy()
     for foot in robot.feet:
         relaxed[foot.toe_q] = 0.0
@@ -104,11 +127,8 @@ def test_release_delay_is_the_toe_joint_rise_over_the_vertical_speed(start):
 
 
 def test_unloading_ramps_the_com_acceleration_from_the_push_to_free_flight(start):
-    robot, q0, _, contact0 = start
     spec = TakeoffSpec(release_unload_s=0.004)
-    ref = TakeoffReference(robot, spec, q0)
-    state = RobotState(q0, np.zeros(robot.nv), contact0)
-    ref.phase, ref.phase_times = "RELEASE", {"PUSH": 0.0, "RELEASE": 0.1}
+    ref, state = released(start, spec, np.zeros(start[0].nv))
     push = spec.direction * spec.acceleration  # the push's CoM acceleration at the release
     for t, weight in ((0.1, 1.0), (0.101, 0.75), (0.103, 0.25)):
         free = ref.free_flight_acceleration(t, state)

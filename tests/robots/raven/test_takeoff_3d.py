@@ -26,7 +26,7 @@ import pytest
 
 from raven_wbc.config import read_toml
 from raven_wbc.controllers.definition import ControllerDefinition
-from raven_wbc.core.contact import Phase, initial_contact
+from raven_wbc.core.contact import PYRAMID_FACES, Phase, initial_contact
 from raven_wbc.core.dynamics import compute_terms, unilateral_dynamics
 from raven_wbc.exceptions import ConfigError, RavenError
 from raven_wbc.experiments.run import build as make_controller
@@ -110,7 +110,8 @@ def test_default_controller_of_the_3d_scenarios_is_hqp_3d(sym_run):
 
 
 def test_symmetric_3d_takeoff_matches_the_planar_one(planar_run, sym_run):
-    """The shipped hqp_3d on the 3D model and hqp on the planar model agree (within 0.5 %).
+    """The shipped hqp_3d on the 3D model and hqp on the planar model agree (the issue asks
+    0.5 %; they agree to about 3e-6, tested to 1e-4).
 
     The planar HQP's friction cone is exact (two rows). The 3D HQP's 8-face pyramid is
     inscribed in the simulator's cone with its vertices on the foot's sagittal and lateral
@@ -120,7 +121,7 @@ def test_symmetric_3d_takeoff_matches_the_planar_one(planar_run, sym_run):
     """
     p, s = planar_run.summary.metrics, sym_run.summary
     assert p.took_off and s.metrics.took_off
-    assert s.metrics.takeoff_speed_mps == pytest.approx(p.takeoff_speed_mps, rel=5e-3), (
+    assert s.metrics.takeoff_speed_mps == pytest.approx(p.takeoff_speed_mps, rel=1e-4), (
         s.metrics.takeoff_speed_mps,
         p.takeoff_speed_mps,
     )
@@ -130,12 +131,17 @@ def test_symmetric_3d_takeoff_matches_the_planar_one(planar_run, sym_run):
     assert p.takeoff_speed_mps > 2.0  # a real jump happened
 
 
-def test_a_pyramid_tighter_along_x_separates_the_3d_run_from_the_planar_one(planar_run):
-    """The agreement above is the pyramid's orientation, not luck: planning the planar run with
-    the friction of a pyramid whose faces face the axes (mu cos(pi / 8)) slows it by ~1 %."""
+def test_the_friction_along_x_decides_the_push_so_the_pyramid_must_give_the_full_cone(
+    planar_run,
+):
+    """Why the pyramid's orientation matters: the push is friction-limited along x, so
+    planning the planar run with the friction a pyramid with its faces on the axes would give
+    along x (its between-vertex radius, mu cos(pi / N)) slows it by about 1 %. (The pyramid's
+    own orientation is tested in tests/core/test_friction.py.)"""
     definition = ControllerDefinition.load("hqp")
     tighter = replace(
-        definition.limits, friction_scale=definition.limits.friction_scale * math.cos(math.pi / 8)
+        definition.limits,
+        friction_scale=definition.limits.friction_scale * math.cos(math.pi / PYRAMID_FACES),
     )
     slowed = run_scenario("jumping_takeoff", replace(definition, limits=tighter)).summary.metrics
     speed = planar_run.summary.metrics.takeoff_speed_mps
@@ -313,11 +319,11 @@ def test_weak_leg_controller_plans_with_the_weakened_envelope():
 
 # ----------------------------------------------------------------------------- cascade
 def test_nullspace_cascade_pitches_far_more_than_the_hqp(sym_run, cascade_run):
-    """The cascade, printed as the paper has it, on the same crouched start.
+    """The cascade (usual recursion) on the same crouched start.
 
-    Measured: -0.53 rad/s and 90 slips before lift-off against hqp_3d's -0.0025 rad/s and
-    none. (Its torque excess was 2.1 N m until the release braked the legs: the shared
-    reference's brake keeps its flight ticks inside the envelope too.)
+    Measured: -0.92 rad/s and 86 slips before lift-off against hqp_3d's -0.003 rad/s and
+    none. Up to the take-off its torques stay inside the envelope (it was 2.1 N m beyond
+    before the release braked the legs); over the whole run, flight included, they do not.
     """
     hqp, ns = sym_run.summary, cascade_run.summary
     assert ns.controller == "nullspace_3d"
