@@ -233,9 +233,13 @@ class TakeoffReference(Reference):
         pin.updateFramePlacements(robot.model, self.data)
         force0 = self.forces.compute(self.data, q0, 0.0).points_world.sum(axis=0)
         self._mass = robot.total_mass  # the model's (kg): read on every tick
-        self.free_flight_bound = GRAVITY + 2.0 * float(np.linalg.norm(force0)) / self._mass
-        """Bound on the free-flight acceleration (m/s^2): g and twice the known external
-        forces at the start over the mass (thrust; the wings and tail add little at 2.5 m/s)."""
+        self.free_flight_start = np.array([0.0, 0.0, -GRAVITY]) + force0 / self._mass
+        """The free-flight acceleration at the start (3,) (m/s^2): gravity and the thrust."""
+        self.free_flight_margin = float(np.linalg.norm(force0)) / self._mass
+        """How far the free-flight acceleration may stray from :attr:`free_flight_start`
+        during the push (m/s^2): the size of the start's external forces (the thrust may turn
+        with the pitch or change with the throttle; the wings and tail add little below
+        2.5 m/s)."""
         # References that never change (the 3D ones hold the initial lateral CoM, roll, yaw).
         self._fixed = {
             "pitch": constant_reference(self.pitch0),
@@ -310,16 +314,17 @@ class TakeoffReference(Reference):
     def _speed_reached(self, t: float, state: RobotState, vcom: np.ndarray) -> bool:
         """Whether :meth:`predicted_takeoff_speed` reaches the command.
 
-        The external forces' model (the costly part) is evaluated only once a bound on what
-        the free flight can add could reach the command: |v + a T| <= |v| + a_max T with
-        a_max = :attr:`free_flight_bound`.
+        The external forces' model (the costly part) is evaluated only once a bound on the
+        speed could reach the command: |v + a T| <= |v + a_0 T| + delta T, with a_0 the
+        free-flight acceleration at the start (:attr:`free_flight_start`) and delta
+        :attr:`free_flight_margin`.
         """
         toe = self._toe_term(state)
         delay = self.release_delay(state, vcom)
         if delay is None:
             return False  # the CoM rises too slowly for the feet to leave
-        speed = float(np.linalg.norm(vcom))
-        if math.sqrt((speed + self.free_flight_bound * delay) ** 2 + toe) < self.spec.speed:
+        near = float(np.linalg.norm(vcom + self.free_flight_start * delay))
+        if math.sqrt((near + self.free_flight_margin * delay) ** 2 + toe) < self.spec.speed:
             return False
         v = vcom + self.free_flight_acceleration(t, state) * delay
         return math.sqrt(float(v @ v) + toe) >= self.spec.speed
