@@ -180,7 +180,8 @@ def animation_html(
         path: the HTML file to write (written atomically; parent folders are created).
         fps: frames per *simulated* second; the run is decimated to it by taking, at each
             frame time, the latest sample at or before it (default
-            :data:`PLAYBACK_FPS` x ``slow_motion``: 500 at x10).
+            :data:`PLAYBACK_FPS` x ``slow_motion``: 500 at x10, but no more than the
+            samples' rate).
         slow_motion: the page plays ``slow_motion`` times slower than real time (10: a
             take-off or a jump; 1: standing or walking; below 1: faster), at
             ``fps / slow_motion`` frames per second of the viewer's clock; the factor is in
@@ -355,17 +356,17 @@ def scene_animation_html(
     duration = (len(picks) - 1) / fps
     pace = (
         "real time"
-        if slow_motion == 1.0
-        else f"x{slow_motion:g} slow motion"
+        if math.isclose(slow_motion, 1.0, rel_tol=1e-6)
+        else f"x{slow_motion:.3g} slow motion"
         if slow_motion > 1.0
-        else f"x{1.0 / slow_motion:g} fast motion"
+        else f"x{1.0 / slow_motion:.3g} fast motion"
     )
     caption = [
         f"{len(picks)} frames, {fps:g} per simulated second, {duration:.3f} s simulated, "
         f"played in {pace} ({duration * slow_motion:.2f} s)"
     ]
     name = title or "Pinocchio run"
-    if slow_motion != 1.0:
+    if pace != "real time":
         name = f"{name} ({pace})"
     return write_text_atomic(path, _finish_page(page, name, caption))
 
@@ -439,7 +440,13 @@ def _check_run(
             raise StateError(name, f"is {value!r}; must be a positive number: the {what}")
         numbers.append(number)
     pace, rate = numbers
-    fps = rate * pace if fps is None else rate
+    if fps is None:  # 50 per second of playback, but never more frames than samples
+        rate *= pace
+        steps = np.diff(np.asarray(times, dtype=float).reshape(-1))
+        steps = steps[steps > 0]
+        if steps.size:
+            rate = min(rate, 1.0 / float(np.median(steps)))
+    fps = rate
     try:
         t = np.asarray(times, dtype=float)
         qs = np.asarray(configurations, dtype=float)

@@ -236,6 +236,11 @@ def test_animation_samples_50_frames_per_second_of_playback_and_plays_slowed(pla
     assert "(x2 fast motion)</title>" in fast.read_text()
     numeric = viz.animation_html(planar, times, qs, tmp_path / "n.html", slow_motion="10", fps=100)
     assert "x10 slow motion" in numeric.read_text()  # numbers given as text are converted
+    # never more frames than samples: x400 of a 2 kHz log is drawn at 2000 fps, not 20000
+    slowest = viz.animation_html(planar, times, qs, tmp_path / "s.html", slow_motion=400)
+    assert "481 frames, 2000 per simulated second" in slowest.read_text()
+    third = viz.animation_html(planar, times, qs, tmp_path / "t.html", slow_motion=0.3)
+    assert "(x3.33 fast motion)</title>" in third.read_text()
 
 
 @pytest.mark.parametrize("bad", [0, -2, float("nan"), float("inf"), "slow"])

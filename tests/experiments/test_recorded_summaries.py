@@ -9,10 +9,10 @@ generic part: floats to 1e-8 relative or 1e-6 absolute (SI units: near-zero figu
 a held roll or a task residual at the solver's tolerance carry the noise below), and events
 less than 1 us apart in any order. Two processes running the *same* code differ: memory
 alignment changes the order of floating-point sums in the vectorized kernels (about 1e-11),
-and a 3D take-off amplifies it -- the gust run (53 slips) lands on one of two outcomes up to
-1.2e-3 apart relatively (its roll rate at take-off, 5e-6 rad/s) from one process to the
-next, so it is held to 1 % (:data:`CHAOTIC`), the mirrored feet of the symmetric run lift off 0.3 us
-apart in either order -- so bit identity across processes is not a property to test.
+and a 3D take-off amplifies it -- the mirrored feet of the symmetric run lift off 0.3 us
+apart in either order -- so bit identity across processes is not a property to test. A
+scenario whose differences grow past that gets its own tolerance in :data:`CHAOTIC` (the
+gust run needed 1 % before the take-off's new release; none does now).
 
 After a change meant to move the physics or a controller, re-record the same keys with
 
@@ -40,8 +40,9 @@ BEFORE = json.loads(RECORDED.read_text()) if RECORDED.exists() else {}
 TIMING = {"control_step_us"}  # wall-clock figures differ from run to run
 
 
-CHAOTIC = {"jumping_takeoff_3d_gust": 1e-2}
-"""Scenarios whose round-off differences across processes grow past 1e-4: relative tolerance."""
+CHAOTIC: dict[str, float] = {}
+"""Scenarios whose round-off differences across processes grow past 1e-8: their relative
+tolerance (none at present)."""
 
 
 def same(a: object, b: object, rel: float = 1e-8) -> bool:

@@ -72,9 +72,6 @@ MAX_RELEASE_TIME_S = 0.1
 """Longest release unloading or brake time constant accepted (s): the push takes 0.14 s."""
 MAX_RELEASE_DELAY_S = 0.05
 """Longest wait for the feet to leave after a release (s); a slower one is no take-off."""
-MAX_FORCE_COEFFICIENT = 3.0
-"""Bound on a wing's or the tail's |(C_L, C_D)| in the aerodynamic model (its largest over
-every angle of attack is 2.03), a margin for the release prediction's shortcut."""
 MIN_BRAKE_S = 5e-4
 """Shortest brake time constant accepted (s): the simulator's step."""
 FLIGHT_POSTURES = ("hold", "stretch_back")
@@ -231,23 +228,7 @@ class TakeoffReference(Reference):
         self._s0 = float(self._direction @ self.com0)
         self._n0 = float(self._normal @ self.com0)
         self._posture0 = constant_reference(self.posture0)
-        pin.forwardKinematics(robot.model, self.data, q0, np.zeros(robot.nv))
-        pin.computeJointJacobians(robot.model, self.data, q0)
-        pin.updateFramePlacements(robot.model, self.data)
-        force0 = self.forces.compute(self.data, q0, 0.0).points_world.sum(axis=0)
         self._mass = robot.total_mass  # the model's (kg): read on every tick
-        self.free_flight_start = np.array([0.0, 0.0, -GRAVITY]) + force0 / self._mass
-        """The free-flight acceleration at the start (3,) (m/s^2): gravity and the thrust."""
-        self.free_flight_margin = float(np.linalg.norm(force0)) / self._mass
-        """How far the thrust's part of the free-flight acceleration may stray from
-        :attr:`free_flight_start` during the push (m/s^2): the size of the start's external
-        forces (the thrust may turn with the pitch or change with the throttle)."""
-        aero = robot.params.aero
-        self.aero_margin = (
-            0.5 * aero.air_density * (aero.wing_area + aero.tail_area) * MAX_FORCE_COEFFICIENT
-        ) / self._mass
-        """The wings' and tail's acceleration at most, per squared airspeed (1/m): their force
-        coefficient is at most :data:`MAX_FORCE_COEFFICIENT` (still air)."""
         # References that never change (the 3D ones hold the initial lateral CoM, roll, yaw).
         self._fixed = {
             "pitch": constant_reference(self.pitch0),
@@ -285,7 +266,11 @@ class TakeoffReference(Reference):
                 state.q[f.ankle_q] <= straight_leg + spec.straight_ankle_margin
                 for f in self.robot.feet
             )
-            if travelled >= spec.push_distance or straight or self._speed_reached(t, state, vcom):
+            if (
+                travelled >= spec.push_distance
+                or straight
+                or self._predicted_speed(t, state, vcom) >= spec.speed
+            ):
                 self._enter("RELEASE", t)
         return self.phase
 
@@ -303,7 +288,10 @@ class TakeoffReference(Reference):
 
         0 when the CoM rises too slowly for the feet to leave (:meth:`release_delay`).
         """
-        vcom = self._com_velocity(state)
+        return self._predicted_speed(t, state, self._com_velocity(state))
+
+    def _predicted_speed(self, t: float, state: RobotState, vcom: np.ndarray) -> float:
+        """:meth:`predicted_takeoff_speed` with the CoM velocity ``vcom`` (3,) known."""
         delay = self.release_delay(state, vcom)
         if delay is None:
             return 0.0
@@ -318,25 +306,6 @@ class TakeoffReference(Reference):
             if fc.active
         )
         return 2.0 * energy / self._mass
-
-    def _speed_reached(self, t: float, state: RobotState, vcom: np.ndarray) -> bool:
-        """Whether :meth:`predicted_takeoff_speed` reaches the command.
-
-        The external forces' model (the costly part) is evaluated only once a bound on the
-        speed could reach the command: |v + a T| <= |v + a_0 T| + delta T, with a_0 the
-        free-flight acceleration at the start (:attr:`free_flight_start`) and delta
-        :attr:`free_flight_margin` plus :attr:`aero_margin` times the squared CoM speed.
-        """
-        toe = self._toe_term(state)
-        delay = self.release_delay(state, vcom)
-        if delay is None:
-            return False  # the CoM rises too slowly for the feet to leave
-        near = float(np.linalg.norm(vcom + self.free_flight_start * delay))
-        margin = self.free_flight_margin + self.aero_margin * float(vcom @ vcom)
-        if math.sqrt((near + margin * delay) ** 2 + toe) < self.spec.speed:
-            return False
-        v = vcom + self.free_flight_acceleration(t, state) * delay
-        return math.sqrt(float(v @ v) + toe) >= self.spec.speed
 
     def release_delay(self, state: RobotState, vcom: np.ndarray) -> float | None:
         """Time (s) from the release to the feet leaving, with the legs braked at once.

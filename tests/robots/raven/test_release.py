@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
@@ -14,14 +12,8 @@ from raven_wbc.exceptions import ConfigError
 from raven_wbc.experiments.run import run
 from raven_wbc.experiments.scenario import Scenario
 from raven_wbc.resources import resolve
-from raven_wbc.robots.raven.forces import lift_drag_coefficients
 from raven_wbc.robots.raven.params import RavenParams
-from raven_wbc.robots.raven.takeoff import (
-    MAX_FORCE_COEFFICIENT,
-    MAX_RELEASE_DELAY_S,
-    TakeoffReference,
-    TakeoffSpec,
-)
+from raven_wbc.robots.raven.takeoff import MAX_RELEASE_DELAY_S, TakeoffReference, TakeoffSpec
 
 
 @pytest.fixture(scope="module")
@@ -143,22 +135,3 @@ def test_unloading_ramps_the_com_acceleration_from_the_push_to_free_flight(start
         expected = spec.direction @ (weight * push + (1.0 - weight) * free)
         assert ref(t, state)["along"].acceleration[0] == pytest.approx(expected, rel=1e-9), t
     assert ref(0.1041, state)["along"].acceleration[0] == 0.0  # unloaded: the CoM flies
-
-
-def test_the_aerodynamic_margin_bounds_the_model_at_every_angle_of_attack():
-    """The release prediction skips the force model only below a bound: the bound on the
-    wings' and tail's force coefficient must hold at every angle of attack."""
-    aero = RavenParams().aero
-    for aspect_ratio, cd0 in (
-        (aero.wing_aspect_ratio, aero.wing_cd0),
-        (aero.tail_aspect_ratio, aero.tail_cd0),
-    ):
-        largest = max(
-            math.hypot(
-                *lift_drag_coefficients(
-                    alpha, aspect_ratio, cd0, aero.wing_oswald, aero.stall_angle, aero.stall_blend
-                )
-            )
-            for alpha in np.linspace(-math.pi, math.pi, 4001)
-        )
-        assert largest < MAX_FORCE_COEFFICIENT, largest

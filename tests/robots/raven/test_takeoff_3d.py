@@ -5,12 +5,12 @@ the left), ``..._weak_leg`` (left hip and ankle at 70 % stall torque), ``..._ste
 on a 1 cm step, body rolled to stand on both) and ``..._gust`` (0.3 N lateral push on the body
 CoM from 20 to 70 ms). Each run is done once per module (module-scoped fixtures).
 
-Reference numbers measured on this package (hqp_3d): symmetric = planar (1.0589 m/s, pitch
-rate -0.0022 rad/s, roll and yaw rates < 1e-6, both feet together); com_offset |roll rate|
-0.012, |yaw rate| 0.002; step roll rate 0.17, yaw rate 0.04, left foot off at 0.039 s, take-off
-at 0.134 s; gust |roll rate| 0.017, |yaw rate| 0.014; no torque-limit excess. The paper's
-null-space cascade with the same tasks (nullspace_3d) pitches at ~3.7 rad/s and exceeds the
-torque envelope by ~12 N m.
+Reference numbers measured on this package (hqp_3d, 2026-12-17): symmetric = planar (2.4775
+m/s, pitch rate -0.003 rad/s, roll and yaw rates < 1e-6, both feet together); com_offset roll
+rate 0.046, yaw rate 0.013; step roll rate -0.005, yaw rate -0.007; gust roll rate 3e-4, yaw
+rate 0.011; no torque-limit excess. The null-space cascade with the same tasks
+(nullspace_3d) pitches at -0.92 rad/s with 86 slips before lift-off, and over the whole run
+(flight included) commands 1.84 N m beyond the torque envelope.
 """
 
 from __future__ import annotations
@@ -125,9 +125,10 @@ def test_symmetric_3d_takeoff_matches_the_planar_one(planar_run, sym_run):
         s.metrics.takeoff_speed_mps,
         p.takeoff_speed_mps,
     )
-    assert abs(s.metrics.takeoff_pitch_rate_radps - p.takeoff_pitch_rate_radps) < 1e-3
-    assert s.metrics.takeoff_pitch_deg == pytest.approx(p.takeoff_pitch_deg, abs=0.05)
-    assert s.metrics.takeoff_time_s == pytest.approx(p.takeoff_time_s, abs=1e-3)
+    # measured 3e-7 rad/s, 1.7e-7 deg and 6e-8 s apart
+    assert abs(s.metrics.takeoff_pitch_rate_radps - p.takeoff_pitch_rate_radps) < 1e-5
+    assert s.metrics.takeoff_pitch_deg == pytest.approx(p.takeoff_pitch_deg, abs=1e-4)
+    assert s.metrics.takeoff_time_s == pytest.approx(p.takeoff_time_s, abs=1e-6)
     assert p.takeoff_speed_mps > 2.0  # a real jump happened
 
 
@@ -343,6 +344,7 @@ def test_nullspace_cascade_pitches_far_more_than_the_hqp(sym_run, cascade_run):
     assert abs(ns_rate) > 100 * abs(hqp_rate), message
     assert len(slips(cascade_run)) >= 10 and not slips(sym_run), message
     assert hqp.torque_limit_excess_Nm == 0.0, message
+    assert ns.metrics.torque_limit_excess_Nm == 0.0, message  # up to the take-off
 
 
 # ----------------------------------------------------------------------------- summary
