@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from takeoff_keys import TAKEOFF_SUMMARY_KEYS  # tests/robots/raven/takeoff_keys.py
 
 from raven_wbc.core.values import GRAVITY
 from raven_wbc.experiments.run import run as run_scenario
@@ -12,27 +13,7 @@ from raven_wbc.experiments.run import write_outputs
 from raven_wbc.experiments.summary import takeoff_instant
 from raven_wbc.io import atomic_path, write_json_atomic
 
-REQUIRED_KEYS = {
-    "scenario",
-    "controller",
-    "took_off",
-    "takeoff_time_s",
-    "takeoff_velocity_mps",
-    "takeoff_speed_mps",
-    "takeoff_pitch_deg",
-    "takeoff_pitch_rate_radps",
-    "takeoff_height_m",
-    "max_joint_speed_degps",
-    "max_abs_torque_Nm",
-    "torque_limit_excess_Nm",
-    "min_normal_force_N",
-    "max_friction_ratio",
-    "energy_out_J",
-    "energy_in_J",
-    "efficiency",
-    "events",
-    "control_step_us",
-}
+REQUIRED_KEYS = TAKEOFF_SUMMARY_KEYS
 
 
 @pytest.fixture(scope="module")

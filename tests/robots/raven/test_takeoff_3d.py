@@ -23,6 +23,7 @@ from dataclasses import replace
 import numpy as np
 import pinocchio as pin
 import pytest
+from takeoff_keys import TAKEOFF_SUMMARY_KEYS  # tests/robots/raven/takeoff_keys.py
 
 from raven_wbc.config import read_toml
 from raven_wbc.controllers.definition import ControllerDefinition
@@ -45,27 +46,7 @@ NEW_KEYS = {
     "feet_liftoff_s",
     "first_foot_off",
 }
-OLD_KEYS = {
-    "scenario",
-    "controller",
-    "took_off",
-    "takeoff_time_s",
-    "takeoff_velocity_mps",
-    "takeoff_speed_mps",
-    "takeoff_pitch_deg",
-    "takeoff_pitch_rate_radps",
-    "takeoff_height_m",
-    "max_joint_speed_degps",
-    "max_abs_torque_Nm",
-    "torque_limit_excess_Nm",
-    "min_normal_force_N",
-    "max_friction_ratio",
-    "energy_out_J",
-    "energy_in_J",
-    "efficiency",
-    "events",
-    "control_step_us",
-}
+OLD_KEYS = TAKEOFF_SUMMARY_KEYS
 # |roll rate|, |yaw rate| bounds at take-off (rad/s): a few times the measured values
 ASYMMETRIC_BOUNDS = {
     "jumping_takeoff_3d_com_offset": (0.05, 0.05),  # measured 0.012, 0.002
