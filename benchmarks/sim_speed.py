@@ -13,6 +13,10 @@ period, aerodynamics on):
   as :func:`raven_wbc.experiments.run.run` builds it, run for the whole duration (push,
   release, flight), its controller's cost included.
 
+The ``python_floor`` figure is the fewest Python-level calls one constrained step of this
+model can make (:func:`python_floor`): a lower bound on any Python stepping loop, printed with
+the real-time factor it allows.
+
 Only ``Simulator.run`` is timed (the controller's own cost is inside it; building the
 scenario, the controller and the summary is not). Each case runs ``--repeats`` times (>= 5);
 the table gives the min and median wall time and the realtime factor (simulated / wall) from
@@ -37,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 try:
     from benchmarks import common
@@ -117,6 +122,69 @@ def hqp_takeoff_case(duration: float) -> Case:
     return build
 
 
+def python_floor(steps: int, repeats: int) -> dict[str, Any]:
+    """The fewest Python-level calls one constrained step of this model can make.
+
+    Planar RAVEN standing on its four ground points (the paper's pose, FLAT), per step:
+    ``pin.computeAllTerms``, the linear rows and classical accelerations of the contact frames,
+    the KKT matrix filled in a preallocated array, one ``np.linalg.solve``, the velocity update
+    and ``pin.integrate``. No springs, thrust or aerodynamics, no contact switching, friction,
+    events or logging: a lower bound on any Python stepping loop of this model, whatever its
+    design, and so on the real-time factor at ``SimSettings().dt``.
+    """
+    robot = load_raven("planar")
+    model, data = robot.model, robot.model.createData()
+    contact0 = initial_contact(robot, robot.q0, "FLAT")
+    frames = [
+        fid
+        for foot, fc in zip(robot.feet, contact0.feet, strict=True)
+        for element, fid in foot.points
+        if element in fc.active
+    ]
+    # The joint point's x and z, the other points' z (their x repeats the joint point's).
+    axes = [(0, 2)] + [(2,)] * (len(frames) - 1)
+    nv, rows = robot.nv, sum(len(a) for a in axes)
+    starts = np.cumsum([nv] + [len(a) for a in axes])
+    lower = np.tril(np.ones((nv, nv), dtype=bool), -1)
+    kkt = np.zeros((nv + rows, nv + rows))
+    rhs = np.zeros(nv + rows)
+    dt = SimSettings().dt
+    world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    walls = []
+    for _ in range(repeats):
+        q, v = robot.q0.copy(), np.zeros(nv)
+        with common.gc_paused():
+            tic = time.perf_counter()
+            for _ in range(steps):
+                pin.computeAllTerms(model, data, q, v)
+                pin.updateFramePlacements(model, data)
+                mass = kkt[:nv, :nv]
+                mass[...] = data.M  # the upper triangle, mirrored
+                np.copyto(mass, mass.T, where=lower)
+                rhs[:nv] = -data.nle
+                for fid, ax, r in zip(frames, axes, starts, strict=False):
+                    jac = pin.getFrameJacobian(model, data, fid, world)[ax, :]
+                    kkt[r : r + len(ax), :nv] = jac
+                    kkt[:nv, r : r + len(ax)] = -jac.T
+                    rhs[r : r + len(ax)] = -pin.getFrameClassicalAcceleration(
+                        model, data, fid, world
+                    ).linear[ax,]
+                acc = np.linalg.solve(kkt, rhs)[:nv]
+                v = v + dt * acc
+                q = pin.integrate(model, q, dt * v)
+            walls.append(time.perf_counter() - tic)
+    step_us = 1e6 * np.asarray(walls) / steps
+    return {
+        "what": "computeAllTerms + contact rows + KKT solve + integrate, per step",
+        "contact_points": len(frames),
+        "steps": steps,
+        "repeats": repeats,
+        "step_us": {"min": float(step_us.min()), "median": float(np.median(step_us))},
+        "dt": dt,
+        "realtime_factor_bound": float(1e6 * dt / np.median(step_us)),
+    }
+
+
 def time_case(build: Case, repeats: int) -> dict[str, Any]:
     """Wall time of ``repeats`` runs (GC paused inside each run) and one profiled run."""
     walls: list[float] = []
@@ -193,6 +261,7 @@ def main(argv: list[str] | None = None) -> int:
     for name, build in cases.items():
         print(f"timing {name} ({args.repeats} x {duration} s) ...", file=sys.stderr)
         results[name] = time_case(build, args.repeats)
+    floor = python_floor(2000, args.repeats)
     rows = [
         [
             name,
@@ -224,6 +293,13 @@ def main(argv: list[str] | None = None) -> int:
             title=f"Simulator speed ({args.repeats} runs per case)",
         )
     )
+    print(
+        f"\nPython floor ({floor['what']}, {floor['contact_points']} points): "
+        f"{floor['step_us']['median']:.1f} us per step (min {floor['step_us']['min']:.1f}), "
+        f"at most {floor['realtime_factor_bound']:.1f} x real time at dt = {floor['dt']} s; "
+        f"passive drop / floor = "
+        f"{results['passive_drop']['step_us']['median'] / floor['step_us']['median']:.1f}"
+    )
     for name, r in results.items():
         prof = r["profile_top8_tottime"]
         print()
@@ -239,7 +315,8 @@ def main(argv: list[str] | None = None) -> int:
             )
         )
     path = common.write_result(
-        "sim_speed", {"push": PUSH, "duration_s": duration, "cases": results}
+        "sim_speed",
+        {"push": PUSH, "duration_s": duration, "cases": results, "python_floor": floor},
     )
     print(f"\nwrote {path}")
     return 0

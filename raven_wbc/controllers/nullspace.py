@@ -41,9 +41,10 @@ from raven_wbc.controllers.base import ControlCommand, RobotState
 from raven_wbc.controllers.diagnostics import StepDiagnostics, contact_force_figures
 from raven_wbc.core.actuators import ActuatorModel
 from raven_wbc.core.contact import contact_constraints
-from raven_wbc.core.dynamics import DynamicsError, compute_terms, constrained_dynamics
+from raven_wbc.core.dynamics import DynamicsError, constrained_dynamics
 from raven_wbc.core.forces import ExternalForceModel, check_force_model
 from raven_wbc.core.model import RobotModel
+from raven_wbc.core.model_pass import compute_model_pass
 from raven_wbc.exceptions import ConfigError, StateError
 from raven_wbc.references.base import Reference, as_reference
 from raven_wbc.tasks.base import Task, TaskEquation, TaskReference, check_references
@@ -215,11 +216,9 @@ class NullSpaceController:
         """Torques for ``state`` at ``t``; ``info`` reports consistency gap and violations."""
         tic = time.perf_counter()
         robot, data = self.robot, self.data
-        q = robot.check_configuration(state.q, limits=False)
-        v = robot.check_velocity(state.v)
-        terms = compute_terms(robot, data, q, v)
-        ext = self.forces.compute(data, q, t)
-        raw_refs = self.reference(t, state)
+        model = compute_model_pass(robot, data, self.forces, state.q, state.v, t)
+        q, v, terms, ext = model.q, model.v, model.terms, model.external
+        raw_refs = self.reference.references(t, state, model)
         refs = check_references(self.tasks, raw_refs)
         planned = self.reference.contact_plan(t, state)
         if planned is not None:

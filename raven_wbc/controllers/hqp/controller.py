@@ -22,9 +22,10 @@ from raven_wbc.controllers.hqp.verification import (
 from raven_wbc.controllers.nullspace import consistency_gap
 from raven_wbc.core.actuators import ActuatorModel
 from raven_wbc.core.contact import contact_constraints
-from raven_wbc.core.dynamics import DynamicsTerms, compute_terms
+from raven_wbc.core.dynamics import DynamicsTerms
 from raven_wbc.core.forces import ExternalForceModel, check_force_model
 from raven_wbc.core.model import RobotModel
+from raven_wbc.core.model_pass import compute_model_pass
 from raven_wbc.exceptions import ConfigError, QPError, UnknownNameError
 from raven_wbc.references.base import Reference, as_reference
 from raven_wbc.tasks.base import Task, TaskReference, check_references
@@ -219,13 +220,10 @@ class HQPController:
     def compute(self, state: RobotState, t: float) -> ControlCommand:
         """Torques, expected accelerations and contact forces for ``state`` at ``t``."""
         tic = time.perf_counter()
-        robot = self.robot
-        q = robot.check_configuration(state.q, limits=False)
-        v = robot.check_velocity(state.v)
-        terms = compute_terms(robot, self.data, q, v)
-        ext = self.forces.compute(self.data, q, t)
+        model = compute_model_pass(self.robot, self.data, self.forces, state.q, state.v, t)
+        q, v, terms, ext = model.q, model.v, model.terms, model.external
         t_model = time.perf_counter()
-        refs = check_references(self._tasks, self.reference(t, state))
+        refs = check_references(self._tasks, self.reference.references(t, state, model))
         planned = self.reference.contact_plan(t, state)
         state = RobotState(q, v, planned if planned is not None else state.contact)
         t_reference = time.perf_counter()

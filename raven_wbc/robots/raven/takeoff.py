@@ -46,6 +46,7 @@ import pinocchio as pin
 from raven_wbc.controllers.base import RobotState
 from raven_wbc.core.contact import ContactState, FootContact
 from raven_wbc.core.forces import ExternalForceModel
+from raven_wbc.core.model_pass import ModelPass
 from raven_wbc.core.values import GRAVITY
 from raven_wbc.exceptions import ConfigError, UnknownNameError
 from raven_wbc.references.base import Reference
@@ -248,18 +249,31 @@ class TakeoffReference(Reference):
         self._brake_hold = None
 
     # ------------------------------------------------------------------ phases
-    def _com_velocity(self, state: RobotState) -> np.ndarray:
-        pin.centerOfMass(self.robot.model, self.data, state.q, state.v)
-        return self.data.vcom[0].copy()
+    def _kinematics(self, state: RobotState, model: ModelPass | None) -> pin.Data:
+        """Data holding the kinematics of ``state`` (CoM position, velocity, frames).
 
-    def update_phase(self, t: float, state: RobotState) -> str:
-        """Advance the state machine (PUSH -> RELEASE -> FLIGHT; never back)."""
+        The controller's model pass when it is of this robot, else this reference's own.
+        """
+        if model is not None and model.serves(self.robot):
+            return model.data
+        pin.centerOfMass(self.robot.model, self.data, state.q, state.v)
+        pin.updateFramePlacements(self.robot.model, self.data)
+        return self.data
+
+    def _com_velocity(self, state: RobotState, model: ModelPass | None = None) -> np.ndarray:
+        return self._kinematics(state, model).vcom[0].copy()
+
+    def update_phase(self, t: float, state: RobotState, model: ModelPass | None = None) -> str:
+        """Advance the state machine (PUSH -> RELEASE -> FLIGHT; never back).
+
+        ``model``: the controller's model pass at ``state`` (None: evaluate the model here).
+        """
         spec = self.spec
         if self.phase != "FLIGHT" and not state.contact.in_contact:
             self._enter("FLIGHT", t)
         elif self.phase == "PUSH" and spec.legs == "push":
-            pin.centerOfMass(self.robot.model, self.data, state.q, state.v)
-            com, vcom = self.data.com[0].copy(), self.data.vcom[0].copy()
+            data = self._kinematics(state, model)
+            com, vcom = data.com[0].copy(), data.vcom[0].copy()
             travelled = float(spec.direction @ (com - self.com0))
             straight_leg = self.robot.model.lowerPositionLimit[self.robot.feet[0].ankle_q]
             straight = any(
@@ -269,12 +283,14 @@ class TakeoffReference(Reference):
             if (
                 travelled >= spec.push_distance
                 or straight
-                or self._predicted_speed(t, state, vcom) >= spec.speed
+                or self._predicted_speed(t, state, vcom, model) >= spec.speed
             ):
                 self._enter("RELEASE", t)
         return self.phase
 
-    def predicted_takeoff_speed(self, t: float, state: RobotState) -> float:
+    def predicted_takeoff_speed(
+        self, t: float, state: RobotState, model: ModelPass | None = None
+    ) -> float:
         """The CoM speed the robot will leave with if the push ends now (m/s).
 
         At the release the legs stop extending, but the passive toes cannot: a toe spring
@@ -287,15 +303,18 @@ class TakeoffReference(Reference):
         .. math:: v_{to} = \\sqrt{|v + a_{free} T|^2 + 2 E / m}.
 
         0 when the CoM rises too slowly for the feet to leave (:meth:`release_delay`).
+        ``model``: the controller's model pass at ``state`` (None: evaluate the model here).
         """
-        return self._predicted_speed(t, state, self._com_velocity(state))
+        return self._predicted_speed(t, state, self._com_velocity(state, model), model)
 
-    def _predicted_speed(self, t: float, state: RobotState, vcom: np.ndarray) -> float:
+    def _predicted_speed(
+        self, t: float, state: RobotState, vcom: np.ndarray, model: ModelPass | None
+    ) -> float:
         """:meth:`predicted_takeoff_speed` with the CoM velocity ``vcom`` (3,) known."""
         delay = self.release_delay(state, vcom)
         if delay is None:
             return 0.0
-        v = vcom + self.free_flight_acceleration(t, state) * delay
+        v = vcom + self.free_flight_acceleration(t, state, model) * delay
         return math.sqrt(float(v @ v) + self._toe_term(state))
 
     def _toe_term(self, state: RobotState) -> float:
@@ -343,7 +362,9 @@ class TakeoffReference(Reference):
         self.phase = phase
         self.phase_times.setdefault(phase, t)
 
-    def _unloading_acceleration(self, t: float, state: RobotState) -> np.ndarray:
+    def _unloading_acceleration(
+        self, t: float, state: RobotState, model: ModelPass | None
+    ) -> np.ndarray:
         """The CoM acceleration the release asks for (3,) (m/s^2).
 
         During the unloading a ramp from the push's acceleration to free flight, then none
@@ -351,7 +372,7 @@ class TakeoffReference(Reference):
         """
         if not self._unloading(t):
             return np.zeros(3)
-        free = self.free_flight_acceleration(t, state)
+        free = self.free_flight_acceleration(t, state, model)
         if self.spec.legs != "push" or self.spec.release_unload_s <= 0:
             return free
         start = self.phase_times["RELEASE"]
@@ -385,14 +406,23 @@ class TakeoffReference(Reference):
             return ContactState(tuple(FootContact() for _ in state.contact.feet))
         return None
 
-    def free_flight_acceleration(self, t: float, state: RobotState) -> np.ndarray:
-        """CoM acceleration (3,) with no ground force: g + (thrust + wing + tail) / m (m/s^2)."""
-        model, data = self.robot.model, self.data
-        pin.forwardKinematics(model, data, state.q, state.v)
-        pin.computeJointJacobians(model, data, state.q)
-        pin.updateFramePlacements(model, data)
-        force = self.forces.compute(data, state.q, t).points_world.sum(axis=0)
-        return np.array([0.0, 0.0, -GRAVITY]) + force / self._mass
+    def free_flight_acceleration(
+        self, t: float, state: RobotState, model: ModelPass | None = None
+    ) -> np.ndarray:
+        """CoM acceleration (3,) with no ground force: g + (thrust + wing + tail) / m (m/s^2).
+
+        The point forces are read from ``model`` (the controller's model pass at ``state``)
+        when it evaluated this reference's force model, else evaluated here.
+        """
+        if model is not None and model.serves(self.robot, self.forces):
+            points = model.external.points_world
+        else:
+            pin_model, data = self.robot.model, self.data
+            pin.forwardKinematics(pin_model, data, state.q, state.v)
+            pin.computeJointJacobians(pin_model, data, state.q)
+            pin.updateFramePlacements(pin_model, data)
+            points = self.forces.compute(data, state.q, t).points_world
+        return np.array([0.0, 0.0, -GRAVITY]) + points.sum(axis=0) / self._mass
 
     # ------------------------------------------------------------------ references
     def _flight_posture(self, state: RobotState) -> TaskReference:
@@ -412,7 +442,17 @@ class TakeoffReference(Reference):
         Only the tasks named in ``tasks`` (all of :data:`TAKEOFF_TASKS` by default) get a
         reference.
         """
-        phase = self.update_phase(t, state)
+        return self.references(t, state, None)
+
+    def references(
+        self, t: float, state: RobotState, model: ModelPass | None = None
+    ) -> dict[str, TaskReference]:
+        """:meth:`__call__` reading the controller's model pass ``model`` at ``state``.
+
+        The CoM, frame placements and external forces come from the pass instead of a new
+        evaluation of the model (None: evaluated here).
+        """
+        phase = self.update_phase(t, state, model)
         spec = self.spec
         d, n = self._direction, self._normal
         wanted = self.tasks
@@ -429,10 +469,10 @@ class TakeoffReference(Reference):
             if "posture" in wanted:
                 refs["posture"] = self._posture0
         else:  # RELEASE and FLIGHT: the CoM flies free; legs held, then to flight posture
+            data = self._kinematics(state, model)
             if wanted & _COM_TASKS:
-                vcom = self._com_velocity(state)
-                com = self.data.com[0].copy()
-                free = self._unloading_acceleration(t, state)
+                com, vcom = data.com[0].copy(), data.vcom[0].copy()
+                free = self._unloading_acceleration(t, state, model)
                 values = {
                     "along": (d @ com, d @ vcom, d @ free),
                     "cross": (n @ com, n @ vcom, n @ free),
@@ -442,8 +482,7 @@ class TakeoffReference(Reference):
                 for name in values.keys() & wanted:
                     refs[name] = _scalar_reference(*values[name])
             if wanted & _HIP_TASKS:
-                pin.framesForwardKinematics(self.robot.model, self.data, state.q)
-                hip = self.data.oMf[self._base_id].translation
+                hip = data.oMf[self._base_id].translation
                 if "hip_x" in wanted:
                     refs["hip_x"] = _scalar_reference(hip[0], 0.0, 0.0)
                 if "hip_z" in wanted:
