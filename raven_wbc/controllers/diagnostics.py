@@ -86,12 +86,12 @@ class StepDiagnostics:
     @classmethod
     def field_names(cls) -> tuple[str, ...]:
         """The record's fields (``extra`` excluded)."""
-        return tuple(f.name for f in fields(cls) if f.name != "extra")
+        return _FIELD_NAMES if cls is StepDiagnostics else _field_names(cls)
 
     def update(self, values: Mapping[str, Any] | None = None, /, **more: Any) -> None:
         """Set fields by name; keys that are not fields go to :attr:`extra`."""
-        known = set(self.field_names())
-        for key, value in {**dict(values or {}), **more}.items():
+        known = _KNOWN if type(self) is StepDiagnostics else frozenset(self.field_names())
+        for key, value in ({**values, **more} if values else more).items():
             if key in known:
                 setattr(self, key, value)
             else:
@@ -126,6 +126,15 @@ class StepDiagnostics:
     def keys(self) -> list[str]:
         """The measured fields and the extra keys."""
         return list(self)
+
+
+def _field_names(cls: type) -> tuple[str, ...]:
+    return tuple(f.name for f in fields(cls) if f.name != "extra")
+
+
+_FIELD_NAMES = _field_names(StepDiagnostics)
+"""The fields of :class:`StepDiagnostics` (read on every tick: computed once)."""
+_KNOWN = frozenset(_FIELD_NAMES)
 
 
 def contact_force_figures(

@@ -49,14 +49,18 @@ class DynamicsTerms(NamedTuple):
     bias: np.ndarray
 
 
-def compute_terms(robot: RobotModel, data: pin.Data, q: np.ndarray, v: np.ndarray) -> DynamicsTerms:
+def compute_terms(
+    robot: RobotModel, data: pin.Data, q: np.ndarray, v: np.ndarray, *, checked: bool = False
+) -> DynamicsTerms:
     """Compute M, h, joint Jacobians, frame placements, drift accelerations, CoM at (q, v).
 
     After this call ``data`` serves :func:`contact_constraints`, the task Jacobians and the
-    force models for the same (q, v).
+    force models for the same (q, v). ``checked=True``: q and v were validated by the caller
+    (:meth:`RobotModel.check_configuration`, :meth:`RobotModel.check_velocity`).
     """
-    q = robot.check_configuration(q, limits=False)
-    v = robot.check_velocity(v)
+    if not checked:
+        q = robot.check_configuration(q, limits=False)
+        v = robot.check_velocity(v)
     if data.nle.shape[0] != robot.nv:
         raise StateError(
             "data",

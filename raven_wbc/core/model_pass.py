@@ -68,5 +68,5 @@ def compute_model_pass(
     """
     q = robot.check_configuration(q, limits=False)
     v = robot.check_velocity(v)
-    terms = compute_terms(robot, data, q, v)
+    terms = compute_terms(robot, data, q, v, checked=True)
     return ModelPass(robot, data, q, v, t, terms, forces, forces.compute(data, q, t))

@@ -533,7 +533,7 @@ class Simulator:
                     )
                     control_us.append((time.perf_counter() - tic) * 1e6)
                     tau_cmd = robot.check_torque(command.tau, name="controller tau")
-            terms = compute_terms(robot, self.data, q, v)
+            terms = compute_terms(robot, self.data, q, v, checked=True)  # checked above
             step = self._applied_forces(q, v, t, tau_cmd)
             state = self._update_sliding(v, state)
             heights = self._point_heights(state)
