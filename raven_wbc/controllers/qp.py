@@ -34,6 +34,10 @@ class LevelSolution(NamedTuple):
         status: solver status, as text.
         iterations: solver iterations (-1 if unknown).
         solve_us: wall time of the solver call (microseconds).
+        multipliers: the multipliers of the rows ``lower <= C x <= upper`` (one per row,
+            positive where the upper bound holds the solution, negative where the lower one
+            does, 0 for an inactive row), in the units of the QP's objective; None when the
+            solver gave none.
     """
 
     x: np.ndarray
@@ -41,6 +45,7 @@ class LevelSolution(NamedTuple):
     status: str
     iterations: int
     solve_us: float
+    multipliers: np.ndarray | None = None
 
 
 def check_qp(
@@ -140,7 +145,10 @@ class ProxQPLevelSolver:
       ``tests/test_qp.py`` is SOLVED at its optimum where the default ends
       PRIMAL_INFEASIBLE (mu_in 1e-2 to 1e-4 work there, 1e-5 fails);
     * the duality-gap test on: without it ProxQP reports SOLVED at points that break
-      complementarity (a bound of 0.4 returned as 0.39998, levels 2-10 % off).
+      complementarity (a bound of 0.4 returned as 0.39998, levels 2-10 % off);
+    * a cold solve that does not converge is tried once more from x = 0 (no initial guess):
+      the equality-constrained start misled ProxQP on a one-variable level whose feasible
+      set is 1.5e-3 wide (PRIMAL_INFEASIBLE), which it solves from zero in 5 iterations.
 
     Args:
         eps_abs: absolute tolerance (set explicitly; the default 1e-5 lets bounds be violated
@@ -175,6 +183,8 @@ class ProxQPLevelSolver:
         self._warm = False
         self.cold_retries = 0
         """Warm-started solves that did not converge and were redone cold (a diagnostic)."""
+        self.zero_start_retries = 0
+        """Cold solves that did not converge and were redone from x = 0 (a diagnostic)."""
 
     def _create(self, n: int, n_in: int) -> proxsuite.proxqp.dense.QP:
         qp = proxsuite.proxqp.dense.QP(
@@ -236,6 +246,16 @@ class ProxQPLevelSolver:
                 self.cold_retries += 1
                 self._set_warm(qp, False)
                 qp.solve()
+        if qp.results.info.status != solved:
+            # The equality-constrained start can mislead ProxQP on a thin feasible set: a
+            # one-variable level feasible on [-8.0e-4, 6.7e-4] ended PRIMAL_INFEASIBLE from
+            # it and SOLVED at its optimum in 5 iterations from zero. Try that start once.
+            self.zero_start_retries += 1
+            self._set_warm(qp, False)
+            st = qp.settings
+            st.initial_guess = proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
+            qp.solve()
+            st.initial_guess = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
         elapsed = (time.perf_counter() - tic) * 1e6
         info = qp.results.info
         return LevelSolution(
@@ -244,6 +264,7 @@ class ProxQPLevelSolver:
             info.status.name,
             int(info.iter),
             elapsed,
+            qp.results.z.copy(),
         )
 
 
@@ -298,8 +319,21 @@ class QPSolversLevelSolver:
         ok = bool(solution.found) and x is not None and bool(np.all(np.isfinite(x)))
         if x is None:
             x = np.full(g.shape[0], np.nan)
+        multipliers = None
+        z = solution.z
+        if ok and z is not None and np.shape(z) == (G.shape[0],):
+            # G stacks the rows with a finite upper bound, then minus those with a lower one.
+            multipliers = np.zeros(C.shape[0])
+            n_up = int(up.sum())
+            multipliers[up] += z[:n_up]
+            multipliers[lo] -= z[n_up:]
         return LevelSolution(
-            np.asarray(x, dtype=float), ok, "found" if ok else "not found", -1, elapsed
+            np.asarray(x, dtype=float),
+            ok,
+            "found" if ok else "not found",
+            -1,
+            elapsed,
+            multipliers,
         )
 
 

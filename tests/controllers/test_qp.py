@@ -388,6 +388,56 @@ def test_level_solvers_random_qps_match_references(name):
     assert worst < tolerance(name), worst
 
 
+@pytest.mark.parametrize("name", SOLVER_NAMES)
+def test_level_solvers_multipliers_satisfy_kkt(name):
+    """The reported multipliers z of the rows make H x + g + C^T z = 0, with z > 0 only on
+    rows at their upper bound and z < 0 only on rows at their lower bound."""
+    rng = np.random.default_rng(SEED)  # the draws of the random-QP test above
+    solver = make(name)
+    tol = 1e3 * tolerance(name)
+    active_seen = 0
+    for _ in range(15):
+        n, m = int(rng.integers(2, 5)), int(rng.integers(1, 6))
+        a = rng.normal(size=(n, n))
+        H = a @ a.T + 0.1 * np.eye(n)
+        g = rng.normal(size=n) * 3.0
+        C = rng.normal(size=(m, n))
+        center = C @ rng.normal(scale=0.1, size=n)
+        lo = center - rng.uniform(0.1, 1.0, m)
+        hi = center + rng.uniform(0.1, 1.0, m)
+        lo[rng.random(m) < 0.3] = -np.inf
+        sol = solver.solve(H, g, C, lo, hi)
+        assert sol.ok
+        if sol.multipliers is None:
+            pytest.skip(f"{name} reports no multipliers")
+        z = sol.multipliers
+        assert z.shape == (m,)
+        np.testing.assert_allclose(H @ sol.x + g + C.T @ z, 0.0, atol=tol)
+        cx = C @ sol.x
+        upper, lower = z > tol, z < -tol
+        np.testing.assert_allclose(cx[upper], hi[upper], atol=tol)
+        np.testing.assert_allclose(cx[lower], lo[lower], atol=tol)
+        active_seen += int(upper.sum() + lower.sum())
+    assert active_seen >= 5  # the draws do press on their rows
+
+
+def test_proxqp_thin_feasible_set_is_solved_from_zero():
+    """A one-variable level feasible on [-8.0e-4, 6.7e-4] (found on the HQP tests' states):
+    ProxQP from its equality-constrained start ends PRIMAL_INFEASIBLE; the solver's second
+    cold attempt from x = 0 finds the optimum, the lower end of the interval."""
+    H = np.eye(1)
+    g = np.array([4.28912515])
+    C = np.array([[0.584], [-0.5813], [0.6914]])
+    lo = np.array([-np.inf, -np.inf, -0.756524])
+    hi = np.array([0.000389703, 0.000465601, 1.18028])
+    solver = ProxQPLevelSolver()
+    sol = solver.solve(H, g, C, lo, hi)
+    assert sol.ok and sol.status == "PROXQP_SOLVED"
+    np.testing.assert_allclose(sol.x, [-0.000465601 / 0.5813], rtol=1e-7)
+    assert solver.zero_start_retries == 1
+    np.testing.assert_allclose(reference_solve(H, g, C, lo, hi), sol.x, rtol=1e-7)
+
+
 def test_persistent_proxqp_warm_start_and_reshape():
     """A second problem of the same shape goes through update(); another shape re-inits.
     Both must reproduce the fresh solution."""
