@@ -11,7 +11,10 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
+import pinocchio as pin
 import pytest
 
 import raven_wbc as rw
@@ -21,6 +24,8 @@ from raven_wbc.references.balance import BalanceReference
 from raven_wbc.robots.raven.forces import force_parts
 from raven_wbc.robots.raven.model import load_raven
 from raven_wbc.robots.raven.takeoff import TakeoffReference, TakeoffSpec
+from raven_wbc.sim import SimSettings, Simulator
+from raven_wbc.tasks import constant_reference
 
 
 @pytest.fixture(scope="module")
@@ -128,3 +133,88 @@ def test_first_level_is_solved_even_when_it_cannot_move():
     assert cmd.info["levels"][0].status != "uncontrollable"
     # the over-speed joint is braked back towards the limit within one control period
     assert cmd.qddot[solo.actuated_v[1]] < 0.0
+
+
+BALANCE_TASKS = (
+    {"name": "pitch", "type": "pitch", "kp": 400.0, "kd": 40.0},
+    {"name": "com", "type": "com", "axes": "xyz", "kp": 400.0, "kd": 40.0},
+    {"name": "posture", "type": "posture", "joints": "actuated", "kp": 400.0, "kd": 40.0},
+)
+
+
+def balance(robot3d, backend, reference):
+    """benchmarks/scaling.py's 3D balance controller: pitch > CoM (x, y, z) > posture."""
+    base = ControllerDefinition.load("hqp")
+    definition = dataclasses.replace(
+        base, name=f"balance_{backend}", tasks=BALANCE_TASKS, backend=backend
+    )
+    return build_controller(definition, robot3d, reference, baumgarte=(400.0, 40.0))
+
+
+def standing_references(robot3d, q0):
+    """Pitch, CoM and posture of q0, the CoM swaying 5 mm in x and z at 2 Hz."""
+    data = robot3d.model.createData()
+    pin.framesForwardKinematics(robot3d.model, data, q0)
+    com0 = pin.centerOfMass(robot3d.model, data, q0).copy()
+    rot = data.oMf[robot3d.frame_id("base")].rotation
+    pitch0 = constant_reference(float(np.arctan2(rot[2, 0], rot[0, 0])))
+    posture0 = constant_reference(q0[robot3d.actuated_q])
+
+    def sway(t, state):
+        w = 2 * np.pi * 2.0
+        pos = com0 + 0.005 * np.array([np.sin(w * t), 0.0, np.sin(w * t)])
+        vel = 0.005 * w * np.array([np.cos(w * t), 0.0, np.cos(w * t)])
+        acc = -0.005 * w**2 * np.array([np.sin(w * t), 0.0, np.sin(w * t)])
+        return {"pitch": pitch0, "com": constant_reference(pos, vel, acc), "posture": posture0}
+
+    return sway
+
+
+def test_daqp_native_drops_task_rows_the_torques_cannot_move(robot3d):
+    """3D RAVEN balancing, down to both toe tips: there the lateral CoM row of the symmetric
+    stance has a norm of 8e-12 against 0.8 for the other CoM rows. DAQP's hierarchical mode,
+    given it as an equality level, ended the closed loop with exit flag -1 at t = 0.163 s
+    (on a feasible hard set: y = 0 keeps every row with a slack of 0.25). Such rows are now
+    dropped, like a level that is uncontrollable as a whole in the lexicographic back-end."""
+    q0 = robot3d.q0.copy()
+    contact0 = rw.initial_contact(robot3d, q0, "FLAT")
+    seen = []
+
+    class Watch:
+        def __init__(self, controller):
+            self.controller = controller
+
+        def reset(self):
+            self.controller.reset()
+
+        def compute(self, state, t):
+            seen.append([f.phase_name for f in state.contact.feet])
+            return self.controller.compute(state, t)
+
+    controller = Watch(balance(robot3d, "daqp-native", standing_references(robot3d, q0)))
+    log = Simulator(robot3d, SimSettings(duration=0.3), controller=controller).run(
+        q0, np.zeros(robot3d.nv), contact0
+    )
+    assert log.t[-1] == pytest.approx(0.3)
+    assert ["TIP", "TIP"] in seen  # the stance that failed is reached and passed
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="found 2026-12-17: in 3D double stance DAQP's hierarchical mode leaves the CoM "
+    "level at residual 0.612 where the lexicographic solve (ProxQP and quadprog alike) "
+    "reaches its least-squares optimum 0.532 (its rows are rank-deficient in the freedom the "
+    "pitch leaves)",
+)
+def test_daqp_native_levels_equal_the_lexicographic_ones_in_double_stance(robot3d):
+    q0 = robot3d.q0.copy()
+    state = RobotState(q0, np.zeros(robot3d.nv), rw.initial_contact(robot3d, q0, "FLAT"))
+    reference = standing_references(robot3d, q0)
+    levels = {
+        backend: balance(robot3d, backend, reference).compute(state, 0.0).info.levels
+        for backend in ("daqp-native", "proxqp", "qpsolvers:quadprog")
+    }
+    for k in range(2):  # pitch, CoM
+        lex = levels["qpsolvers:quadprog"][k].residual
+        assert levels["proxqp"][k].residual == pytest.approx(lex, rel=1e-6, abs=1e-8)
+        assert levels["daqp-native"][k].residual == pytest.approx(lex, rel=1e-6, abs=1e-8)

@@ -551,7 +551,12 @@ class HierarchySolver:
         low = [np.where(np.isfinite(problem.lower[keep]), problem.lower[keep], -1e30)]
         breaks = [int(keep.sum())]
         for _, T, t in problem.blocks:
-            live = np.abs(T).max(axis=1) > 1e-12
+            # A row the torques cannot move (e.g. the lateral CoM of a symmetric stance, norm
+            # 8e-12 against 0.8 for the other CoM rows) has a fixed residual; as an equality
+            # level of DAQP it ends the whole solve with exit flag -1. Dropped, like a level
+            # that is uncontrollable as a whole in the lexicographic back-end.
+            norms = np.sqrt((T * T).sum(axis=1))
+            live = norms > UNCONTROLLABLE * max(1.0, float(norms.max(initial=0.0)))
             rows.append(T[live])
             up.append(t[live])
             low.append(t[live])
