@@ -25,8 +25,8 @@ import math
 import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from typing import Any, NamedTuple
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -46,7 +46,12 @@ from raven_wbc.core.contact import (
     support_reactions,
     with_body_contacts,
 )
-from raven_wbc.core.dynamics import compute_terms, impact_map, unilateral_dynamics
+from raven_wbc.core.dynamics import (
+    ConstrainedDynamics,
+    compute_terms,
+    impact_map,
+    unilateral_dynamics,
+)
 from raven_wbc.core.feet import point_slot
 from raven_wbc.core.forces import ExternalForceModel, ExternalForces, check_force_model
 from raven_wbc.core.model import RobotModel
@@ -232,16 +237,88 @@ class _AppliedForces(NamedTuple):
     push_world: np.ndarray
 
 
-@dataclass
-class _Buffers:
-    rows: dict[str, list[np.ndarray | float]] = field(default_factory=dict)
+class _LogRows:
+    """The per-step series of a run, written in place into preallocated arrays.
 
-    def add(self, **values: np.ndarray | float) -> None:
-        for k, val in values.items():
-            self.rows.setdefault(k, []).append(val)
+    Rows are allocated in chunks of at most :attr:`CHUNK` (never more than the run can
+    write) and zero-filled, so a step writes only its nonzero contact forces;
+    :meth:`arrays` truncates them to the rows written (a run can stop after its take-off).
+    The phase codes are kept per active set, so a step names no phase it has seen before.
 
-    def array(self, name: str) -> np.ndarray:
-        return np.array(self.rows[name])
+    Args:
+        shapes: each series' shape of one row (``()`` for a number).
+        rows: the most rows the run can write.
+    """
+
+    CHUNK = 4096
+    """Rows allocated at first; the arrays double (up to ``rows``) when full."""
+
+    def __init__(self, shapes: dict[str, tuple[int, ...]], rows: int) -> None:
+        self.rows = rows
+        self.size = 0
+        self.capacity = min(rows, self.CHUNK)
+        self.series = {
+            name: np.zeros((self.capacity, *shape), dtype=int if name == "phase_codes" else float)
+            for name, shape in shapes.items()
+        }
+        self.phase_codes = {name: k for k, name in enumerate(PHASE_NAMES)}
+        self._codes: dict[frozenset[ContactElement], int] = {}
+
+    def next_row(self) -> int:
+        """The index of the next row (all zeros), growing the arrays when full.
+
+        Raises:
+            SimulationError: the run already wrote its ``rows`` rows.
+        """
+        k = self.size
+        if k == self.capacity:
+            if k >= self.rows:
+                raise SimulationError(f"the log has room for {self.rows} rows only")
+            self.capacity = min(self.rows, 2 * self.capacity)
+            for name, old in self.series.items():
+                grown = np.zeros((self.capacity, *old.shape[1:]), dtype=old.dtype)
+                grown[:k] = old
+                self.series[name] = grown
+        self.size = k + 1
+        return k
+
+    def phase_code(self, fc: FootContact) -> int:
+        """The code of a foot's phase (a new name gets the next code, in order of occurrence)."""
+        code = self._codes.get(fc.active)
+        if code is None:
+            code = self.phase_codes.setdefault(fc.phase_name, len(self.phase_codes))
+            self._codes[fc.active] = code
+        return code
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Every series, one row per step written."""
+        n = self.size
+        return {name: arr if n == len(arr) else arr[:n].copy() for name, arr in self.series.items()}
+
+
+_Points = tuple[tuple[int, ContactElement, int], ...]
+"""Points of a contact group: (index among all the points, element, frame id) of each."""
+
+
+class _RowSlots(NamedTuple):
+    """Where the constraint rows of one layout go in a log row.
+
+    Attributes:
+        series: (series name, rows, slots): the force of row ``rows[n]`` goes into slot
+            ``slots[n]`` of that series (``contact_forces``, ``limit_forces`` or
+            ``body_forces``; only those with rows).
+        normals: per contact group with normal (z) rows: (group index, its series, its z
+            rows, the x slots and the y slots of their points): where a sliding group's
+            friction goes.
+    """
+
+    series: tuple[tuple[str, np.ndarray, np.ndarray], ...]
+    normals: tuple[tuple[int, str, np.ndarray, np.ndarray, np.ndarray], ...]
+
+
+def _indices(values: list[int]) -> np.ndarray:
+    """An index array (int, possibly empty)."""
+    return np.array(values, dtype=int)
 
 
 class Simulator:
@@ -290,40 +367,66 @@ class Simulator:
         self._push_frames = [robot.frame_id(p.frame) for p in self.pushes]
         self.data = robot.model.createData()
         self._row_cache: dict = {}
-        self._points = tuple(
-            (i, element, fid)
-            for i, group in enumerate(robot.contact_groups)
-            for element, fid in group.points
-        )
+        # Per contact group, (index among all the points, element, frame id) of each point.
+        points: list[_Points] = []
+        self._n_points = 0
+        for group in robot.contact_groups:
+            start = self._n_points
+            points.append(tuple((start + k, e, fid) for k, (e, fid) in enumerate(group.points)))
+            self._n_points += len(group.points)
+        self._points = tuple(points)
+        self._landing: tuple[ContactState | None, tuple[_Points, ...]] = (None, ())
         self._slot_width, self._slots = force_slots(robot)
+        self._log_slots: dict[tuple[RowKind, ...], _RowSlots] = {}
         self.mu = (
             robot.friction_coefficient if self.settings.friction is None else self.settings.friction
         )
 
     # ------------------------------------------------------------------ helpers
-    def _point_heights(self, state: ContactState) -> dict[tuple[int, ContactElement], float]:
-        """Height above the ground (m) of every point (needs the placements in data)."""
-        oMf, feet = self.data.oMf, state.feet
-        return {
-            (i, element): oMf[fid].translation[2] - feet[i].ground_height
-            for i, element, fid in self._points
-        }
+    def _landing_points(self, state: ContactState) -> tuple[_Points, ...]:
+        """Per contact group, its points not active in ``state`` (those that may touch down).
+
+        Each point as (index among all the points, element, frame id); kept for the latest
+        state (a state lasts many steps).
+        """
+        if state is not self._landing[0]:
+            self._landing = (
+                state,
+                tuple(
+                    tuple(p for p in points if p[1] not in fc.active)
+                    for points, fc in zip(self._points, state.feet, strict=True)
+                ),
+            )
+        return self._landing[1]
+
+    def _ground_heights(self, state: ContactState, heights: list[float]) -> None:
+        """Write the height above its ground (m) of every inactive point into ``heights``.
+
+        ``heights`` is indexed by the point's index among all the points; the active points'
+        entries are left as they are. Needs the placements in ``data``.
+        """
+        oMf = self.data.oMf
+        for fc, points in zip(state.feet, self._landing_points(state), strict=True):
+            for p, _, fid in points:
+                heights[p] = oMf[fid].translation[2] - fc.ground_height
 
     def _update_sliding(self, v: np.ndarray, state: ContactState) -> ContactState:
         """Sliding feet: turn friction against the sliding velocity; re-stick when it stops.
 
-        Needs the kinematics of (q, v) in ``data``.
+        Needs the kinematics of (q, v) in ``data``; returns ``state`` itself when no foot
+        slides.
         """
-        feet = list(state.feet)
-        changed = False
-        for i, (foot, fc) in enumerate(zip(self.robot.contact_groups, state.feet, strict=True)):
+        feet: list[FootContact] | None = None
+        for i, fc in enumerate(state.feet):
             if not fc.sliding:
                 continue
+            foot = self.robot.contact_groups[i]
             fid = next(f for e, f in foot.points if e in fc.active)
             vel = pin.getFrameVelocity(self.robot.model, self.data, fid, WORLD).linear.copy()
             vel[2] = 0.0
             speed = float(np.linalg.norm(vel))
             assert fc.friction_direction is not None
+            feet = list(state.feet) if feet is None else feet
             if speed < STICK_SPEED or float(vel @ fc.friction_direction) > 0.0:
                 anchors = {
                     e: self.data.oMf[f].translation.copy() for e, f in foot.points if e in fc.active
@@ -331,8 +434,7 @@ class Simulator:
                 feet[i] = fc.sticking(anchors)
             else:
                 feet[i] = fc.sliding_along(-vel / speed)
-            changed = True
-        return state.with_feet(feet) if changed else state
+        return state if feet is None else state.with_feet(feet)
 
     def _activate(
         self,
@@ -340,37 +442,36 @@ class Simulator:
         v: np.ndarray,
         state: ContactState,
         t: float,
-        prev: dict[tuple[int, ContactElement], float],
-        prev_toe: list[float],
+        prev: list[float],
         events: list[Event],
         q_prev: np.ndarray,
     ) -> tuple[np.ndarray, ContactState]:
         """Engage points that crossed the ground and stops that were crossed; impact map.
 
-        A joint that crossed one of its position limits moving outward engages that joint
-        stop (:attr:`RobotModel.joint_stops`) the same way: a plastic impact stops it. A joint
-        engaging a stop (a joint limit or a toe's stop) is also put back onto it: ``q`` is
-        changed in place, so that no step ends beyond a limit.
+        ``prev`` holds the heights (m) at ``q_prev`` of the points inactive in ``state``
+        (:meth:`_ground_heights`). A joint that crossed one of its position limits moving
+        outward engages that joint stop (:attr:`RobotModel.joint_stops`) the same way: a
+        plastic impact stops it. A joint engaging a stop (a joint limit or a toe's stop) is
+        also put back onto it: ``q`` is changed in place, so that no step ends beyond a
+        limit. Returns ``(v, state)`` themselves when nothing engages.
         """
         robot, model, data = self.robot, self.robot.model, self.data
         pin.forwardKinematics(model, data, q, v)
         pin.updateFramePlacements(model, data)
-        now = self._point_heights(state)
-        new_feet = list(state.feet)
+        oMf = data.oMf
+        engaged: dict[int, tuple[set[ContactElement], dict[ContactElement, np.ndarray]]] = {}
         fired: list[Event] = []
         dt = self.settings.dt
-        for i, (foot, fc) in enumerate(zip(robot.contact_groups, state.feet, strict=True)):
-            add: set[ContactElement] = set()
-            anchors: dict[ContactElement, np.ndarray] = {}
-            for element, fid in foot.points:
-                if element in fc.active:
-                    continue
-                z = now[(i, element)]
+        groups = zip(robot.contact_groups, state.feet, self._landing_points(state), strict=True)
+        for i, (foot, fc, points) in enumerate(groups):
+            for p, element, fid in points:
+                z = oMf[fid].translation[2] - fc.ground_height
                 if z < 0.0 and pin.getFrameVelocity(model, data, fid, WORLD).linear[2] < 0.0:
-                    z_prev = prev[(i, element)]
+                    z_prev = prev[p]
                     frac = min(max(z_prev / (z_prev - z), 0.0), 1.0) if z_prev > z else 1.0
+                    add, anchors = engaged.setdefault(i, (set(), {}))
                     add.add(element)
-                    pos = data.oMf[fid].translation.copy()
+                    pos = oMf[fid].translation.copy()
                     pos[2] = fc.ground_height
                     anchors[element] = pos
                     fired.append(
@@ -383,11 +484,13 @@ class Simulator:
                         )
                     )
             stop = foot.stop
-            toe = 0.0 if stop is None else q[stop.q] - stop.position
-            if stop is not None and Element.STOP not in fc.active and toe > 0.0 and v[stop.v] > 0.0:
-                toe_prev = prev_toe[i]
+            if stop is None or Element.STOP in fc.active:
+                continue
+            toe = q[stop.q] - stop.position
+            if toe > 0.0 and v[stop.v] > 0.0:
+                toe_prev = q_prev[stop.q] - stop.position
                 frac = min(max(toe_prev / (toe_prev - toe), 0.0), 1.0) if toe_prev < 0 else 1.0
-                add.add(Element.STOP)
+                engaged.setdefault(i, (set(), {}))[0].add(Element.STOP)
                 q[stop.q] = stop.position  # project onto the stop, like a joint limit
                 fired.append(
                     Event(
@@ -398,8 +501,6 @@ class Simulator:
                         "toe deflection reached its stop",
                     )
                 )
-            if add:
-                new_feet[i] = fc.with_active(fc.active | add, anchors)
         limits = set(state.limits)
         limit_events: list[Event] = []
         for j, stop in enumerate(robot.joint_stops if self.settings.joint_stops else ()):
@@ -421,6 +522,9 @@ class Simulator:
             )
         if not fired and not limit_events:
             return v, state
+        new_feet = list(state.feet)
+        for i, (add, anchors) in engaged.items():
+            new_feet[i] = state.feet[i].with_active(state.feet[i].active | add, anchors)
         new_state = ContactState(tuple(new_feet), frozenset(limits))
         released: list[tuple[int, ContactElement]] = []  # elements the impact lifts
         # Plastic impact with the new active set. First let a foot slide if sticking needs a
@@ -511,21 +615,22 @@ class Simulator:
         state = with_body_contacts(robot, contact0, q)  # checks the start, adds the body
         n_feet = len(robot.feet)
         n_steps = int(round(s.duration / s.dt))
+        dt, steps_per_tick = s.dt, s.steps_per_tick
         events: list[Event] = []
-        buf = _Buffers()
+        log = self._log_rows(n_steps + 1)
         tau_cmd = np.zeros(len(robot.actuated_v))
         command = ControlCommand(tau_cmd)
-        prev_force: dict[tuple[int, ContactElement], float] = {}
-        phase_codes = {name: k for k, name in enumerate(PHASE_NAMES)}
+        prev_result: ConstrainedDynamics | None = None  # its reactions date this step's releases
+        heights = [0.0] * self._n_points  # at the step's start, of the points that may land
         takeoff_time: float | None = None
-        was_in_contact = feet_in_contact(robot, state)
+        in_contact = feet_in_contact(robot, state)  # kept up to date with ``state``
         control_us: list[float] = []
         started = time.perf_counter()
         for k in range(n_steps + 1):
-            t = k * s.dt
+            t = k * dt
             if not math.isfinite(float(q.sum()) + float(v.sum())):  # NaN or inf anywhere
                 raise SimulationError(f"state became non-finite at t = {t:.6f} s")
-            if k % s.steps_per_tick == 0:
+            if k % steps_per_tick == 0:
                 if self.controller is not None:
                     tic = time.perf_counter()
                     command = self.controller.compute(
@@ -535,67 +640,61 @@ class Simulator:
                     tau_cmd = robot.check_torque(command.tau, name="controller tau")
             terms = compute_terms(robot, self.data, q, v, checked=True)  # checked above
             step = self._applied_forces(q, v, t, tau_cmd)
-            state = self._update_sliding(v, state)
-            heights = self._point_heights(state)
-            prev_toe = [
-                0.0 if f.stop is None else q[f.stop.q] - f.stop.position for f in robot.feet
-            ]
-            sliding_before = [f.sliding for f in state.feet]
-            was_in_contact = feet_in_contact(robot, state)  # includes last step's touchdowns
-            result, new_state, released = unilateral_dynamics(
+            before = self._update_sliding(v, state)
+            # Includes last step's touchdowns; the state changes only where a call says so.
+            was_in_contact = in_contact if before is state else feet_in_contact(robot, before)
+            result, state, released = unilateral_dynamics(
                 robot,
                 self.data,
                 q,
                 v,
                 terms,
-                state,
+                before,
                 step.generalized,
                 baumgarte=s.baumgarte,
                 mu=self.mu,
                 cache=self._row_cache,
             )
-            self._release_events(events, released, prev_force, state, new_state, t)
-            state = new_state
-            cons = result.constraints
-            prev_force = {
-                (kd.foot, kd.element): float(result.forces[j])
-                for j, kd in enumerate(cons.kinds)
-                if kd.axis in ("z", "stop", "limit")
-            }
-            if cons.support_kinds:  # a sole's point is released on its support row's value
-                prev_force.update(support_reactions(cons, result.forces))
-            if was_in_contact and not feet_in_contact(robot, state):
+            in_contact = was_in_contact if state is before else feet_in_contact(robot, state)
+            if released:
+                self._release_events(events, released, prev_result, before, state, t)
+            prev_result = result
+            if was_in_contact and not in_contact:
                 lifts = [e.time_s for e in events[-len(released) :] if e.kind == "liftoff"]
                 t_release = max(lifts) if lifts else t  # a toe-stop release is not ground
                 events.append(Event(t_release, "takeoff", "", "", "last ground contact released"))
                 takeoff_time = t_release  # the latest lift-off: bounces restart the count
-            self._slip_events(events, state, sliding_before, t)
+            if state is not before:
+                self._slip_events(events, before, state, t)
             # Every step is logged: log_every thins only the saved file (SimLog.save).
-            self._log_step(buf, t, q, v, tau_cmd, step, result, state, phase_codes)
+            self._log_step(log, t, q, v, tau_cmd, step, result, state)
             if k == n_steps:
                 break
             if (
                 takeoff_time is not None
                 and s.stop_after_takeoff is not None
-                and not feet_in_contact(robot, state)
+                and not in_contact
                 and t >= takeoff_time + s.stop_after_takeoff
             ):
                 break
-            v = v + s.dt * result.acceleration
+            self._ground_heights(state, heights)  # data still holds the placements at q
+            v = v + dt * result.acceleration
             q_prev = q
-            q = pin.integrate(robot.model, q, s.dt * v)
-            feet_down = feet_in_contact(robot, state)
-            v, state = self._activate(q, v, state, t + s.dt, heights, prev_toe, events, q_prev)
-            if feet_down and not feet_in_contact(robot, state):  # an impact lifted the feet
-                events.append(Event(t + s.dt, "takeoff", "", "", "last ground contact released"))
-                takeoff_time = t + s.dt
+            q = pin.integrate(robot.model, q, dt * v)
+            feet_down = in_contact
+            v, after = self._activate(q, v, state, t + dt, heights, events, q_prev)
+            if after is not state:
+                state, in_contact = after, feet_in_contact(robot, after)
+            if feet_down and not in_contact:  # an impact lifted the feet
+                events.append(Event(t + dt, "takeoff", "", "", "last ground contact released"))
+                takeoff_time = t + dt
             if s.progress and k % max(1, n_steps // 50) == 0:
                 _progress(k / n_steps, time.perf_counter() - started)
         if s.progress:
             _progress(1.0, time.perf_counter() - started)
             sys.stderr.write("\n")
         wall = time.perf_counter() - started
-        return self._finish_log(buf, events, phase_codes, control_us, wall, takeoff_time)
+        return self._finish_log(log, events, control_us, wall, takeoff_time)
 
     # ------------------------------------------------------------------ stepping
     def _applied_forces(
@@ -628,17 +727,19 @@ class Simulator:
         self,
         events: list[Event],
         released: Sequence[tuple[int, ContactElement, float]],
-        prev_force: dict[tuple[int, ContactElement], float],
+        prev_result: ConstrainedDynamics | None,
         state: ContactState,
         new_state: ContactState,
         t: float,
     ) -> None:
         """Record the elements released this step.
 
-        Each at the instant its force crossed zero, interpolated between the last step and
-        this one, and never before the event that engaged it.
+        Each at the instant its force crossed zero, interpolated between the last step
+        (its dynamics ``prev_result``, None at the first step) and this one, and never before
+        the event that engaged it.
         """
         robot, s = self.robot, self.settings
+        prev_force = _element_forces(prev_result)
         for foot_i, element, reaction in released:
             f_prev = prev_force.get((foot_i, element), 0.0)
             frac = min(max(f_prev / (f_prev - reaction), 0.0), 1.0) if f_prev > 0.0 else 0.0
@@ -680,14 +781,14 @@ class Simulator:
     def _slip_events(
         self,
         events: list[Event],
+        before: ContactState,
         state: ContactState,
-        sliding_before: Sequence[bool],
         t: float,
     ) -> None:
-        """Record the feet that started to slide this step."""
+        """Record the feet that started to slide this step (from ``before`` to ``state``)."""
         robot = self.robot
         for i, fc in enumerate(state.feet):
-            if fc.sliding and not sliding_before[i]:
+            if fc.sliding and not before.feet[i].sliding:
                 events.append(
                     Event(
                         t,
@@ -701,78 +802,135 @@ class Simulator:
                 )
 
     # ------------------------------------------------------------------ logging
+    def _log_rows(self, rows: int) -> _LogRows:
+        """An empty log of at most ``rows`` steps for this robot and force model."""
+        robot = self.robot
+        nq, nv, n_act = robot.nq, robot.nv, len(robot.actuated_v)
+        shapes: dict[str, tuple[int, ...]] = {
+            "t": (),
+            "q": (nq,),
+            "v": (nv,),
+            "a": (nv,),
+            "tau_command": (n_act,),
+            "tau_applied": (n_act,),
+            "contact_forces": (self._slot_width * len(robot.feet),),
+            "limit_forces": (len(robot.joint_stops),),
+            "body_forces": (3 * len(robot.body_contacts),),
+            "phase_codes": (len(robot.feet),),
+            "kinetic_energy": (),
+            "potential_energy": (),
+            "com": (3,),
+            "com_velocity": (3,),
+            "point_forces": (len(self.forces.point_names), 3),
+            "generalized_external": (nv,),
+            "push_world": (3,),
+            "torque_lower": (n_act,),
+            "torque_upper": (n_act,),
+        }
+        return _LogRows(shapes, rows)
+
+    def _row_slots(self, kinds: tuple[RowKind, ...]) -> _RowSlots:
+        """Where each constraint row of a layout goes in a log row (cached per layout)."""
+        cached = self._log_slots.get(kinds)
+        if cached is not None:
+            return cached
+        n_feet = len(self.robot.feet)
+        series: dict[str, tuple[list[int], list[int]]] = {
+            name: ([], []) for name in ("contact_forces", "limit_forces", "body_forces")
+        }
+        normals: dict[int, tuple[list[int], list[int], list[int]]] = {}
+        for j, kd in enumerate(kinds):
+            if kd.element is Element.LIMIT:
+                name, slot = "limit_forces", kd.foot
+            elif kd.foot >= n_feet:  # a body contact: world x, y, z
+                name, slot = "body_forces", 3 * (kd.foot - n_feet) + "xyz".index(kd.axis)
+            else:
+                name, slot = "contact_forces", self._slots[(kd.foot, kd.element, kd.axis)]
+            series[name][0].append(j)
+            series[name][1].append(slot)
+            if kd.axis != "z":
+                continue
+            rows, xs, ys = normals.setdefault(kd.foot, ([], [], []))
+            rows.append(j)
+            if kd.foot >= n_feet:
+                xs.append(3 * (kd.foot - n_feet))
+                ys.append(3 * (kd.foot - n_feet) + 1)
+            else:
+                xs.append(self._slots[(kd.foot, kd.element, "x")])
+                ys.append(self._slots[(kd.foot, kd.element, "y")])
+        slots = _RowSlots(
+            tuple(
+                (name, _indices(rows), _indices(where))
+                for name, (rows, where) in series.items()
+                if rows
+            ),
+            tuple(
+                (
+                    foot,
+                    "body_forces" if foot >= n_feet else "contact_forces",
+                    _indices(rows),
+                    _indices(xs),
+                    _indices(ys),
+                )
+                for foot, (rows, xs, ys) in normals.items()
+            ),
+        )
+        self._log_slots[kinds] = slots
+        return slots
+
     def _log_step(
         self,
-        buf: _Buffers,
+        log: _LogRows,
         t: float,
         q: np.ndarray,
         v: np.ndarray,
         tau_cmd: np.ndarray,
         step: _AppliedForces,
-        result: Any,
+        result: ConstrainedDynamics,
         state: ContactState,
-        phase_codes: dict[str, int],
     ) -> None:
-        """Append one step's row: state, torques, every contact force in its slot, energies."""
-        robot = self.robot
-        n_feet = len(robot.feet)
-        width, slots = self._slot_width, self._slots
-        cons = result.constraints
-        forces = np.zeros(width * n_feet)
-        limit_forces = np.zeros(len(robot.joint_stops))
-        body_forces = np.zeros(3 * len(robot.body_contacts))
-        for j, kd in enumerate(cons.kinds):
-            if kd.element is Element.LIMIT:
-                limit_forces[kd.foot] = result.forces[j]
-                continue
-            if kd.foot >= n_feet:  # a body contact: world x, y, z
-                axis = "xyz".index(kd.axis)
-                body_forces[3 * (kd.foot - n_feet) + axis] = result.forces[j]
-                direction = state.feet[kd.foot].friction_direction
-                if kd.axis == "z" and direction is not None:
-                    for a in (0, 1):
-                        body_forces[3 * (kd.foot - n_feet) + a] = (
-                            self.mu * result.forces[j] * direction[a]
-                        )
-                continue
-            forces[slots[(kd.foot, kd.element, kd.axis)]] = result.forces[j]
-            direction = state.feet[kd.foot].friction_direction
-            if kd.axis == "z" and direction is not None:  # a sliding point's friction
-                for axis in (0, 1):
-                    slot = slots[(kd.foot, kd.element, "xy"[axis])]
-                    forces[slot] = self.mu * result.forces[j] * direction[axis]
-        buf.add(
-            t=t,
-            q=q.copy(),
-            v=v.copy(),
-            a=result.acceleration,
-            tau_command=tau_cmd.copy(),
-            tau_applied=step.tau,
-            contact_forces=forces,
-            limit_forces=limit_forces,
-            body_forces=body_forces,
-            phase_codes=np.array(
-                [
-                    phase_codes.setdefault(f.phase_name, len(phase_codes))
-                    for f in state.feet[:n_feet]
-                ]
-            ),
-            kinetic_energy=float(self.data.kinetic_energy),
-            potential_energy=float(self.data.potential_energy),
-            com=self.data.com[0].copy(),
-            com_velocity=self.data.vcom[0].copy(),
-            point_forces=step.external.points_world,
-            generalized_external=step.external.total,
-            push_world=step.push_world,
-            torque_lower=step.bounds.lower,
-            torque_upper=step.bounds.upper,
-        )
+        """Write one step's row: state, torques, every contact force in its slot, energies.
+
+        A sliding point's x, y slots (a body contact's x, y) hold its friction, mu f_n along
+        the foot's friction direction.
+        """
+        k = log.next_row()
+        row = log.series
+        row["t"][k] = t
+        row["q"][k] = q
+        row["v"][k] = v
+        row["a"][k] = result.acceleration
+        row["tau_command"][k] = tau_cmd
+        row["tau_applied"][k] = step.tau
+        forces = result.forces
+        slots = self._row_slots(result.constraints.kinds)
+        for name, rows, where in slots.series:
+            row[name][k][where] = forces[rows]
+        for foot, name, rows, xs, ys in slots.normals:
+            direction = state.feet[foot].friction_direction
+            if direction is not None:  # a sliding group's friction
+                friction = self.mu * forces[rows]
+                target = row[name][k]
+                target[xs] = friction * direction[0]
+                target[ys] = friction * direction[1]
+        codes = row["phase_codes"][k]
+        for i in range(len(codes)):
+            codes[i] = log.phase_code(state.feet[i])
+        data = self.data
+        row["kinetic_energy"][k] = data.kinetic_energy
+        row["potential_energy"][k] = data.potential_energy
+        row["com"][k] = data.com[0]
+        row["com_velocity"][k] = data.vcom[0]
+        row["point_forces"][k] = step.external.points_world
+        row["generalized_external"][k] = step.external.total
+        row["push_world"][k] = step.push_world
+        row["torque_lower"][k] = step.bounds.lower
+        row["torque_upper"][k] = step.bounds.upper
 
     def _finish_log(
         self,
-        buf: _Buffers,
+        log: _LogRows,
         events: list[Event],
-        phase_codes: dict[str, int],
         control_us: list[float],
         wall: float,
         takeoff_time: float | None,
@@ -783,20 +941,17 @@ class Simulator:
         in time order and the run's metadata.
         """
         robot, s = self.robot, self.settings
-        arrays = {name: buf.array(name) for name in buf.rows}
+        arrays = log.arrays()
         # Per-step quantities that need no state of the loop are computed once, vectorized.
         arrays["power_legs"] = self.actuator.electrical_power_series(
             arrays["tau_applied"], arrays["v"]
         )
         arrays["spring_energy"] = self.forces.stored_energy_series(arrays["q"])
         arrays["power_external"] = self.forces.power_series(arrays["t"])
-        arrays["point_forces"] = arrays["point_forces"].reshape(
-            len(arrays["t"]), len(self.forces.point_names), 3
-        )
-        log = SimLog(
+        return SimLog(
             **arrays,
             events=sorted(events, key=lambda e: e.time_s),
-            phase_names=tuple(phase_codes),
+            phase_names=tuple(log.phase_codes),
             point_force_names=tuple(self.forces.point_names),
             meta={
                 "robot": robot.kind,
@@ -813,7 +968,25 @@ class Simulator:
                 "takeoff_time_s": takeoff_time,
             },
         )
-        return log
+
+
+def _element_forces(result: ConstrainedDynamics | None) -> dict[tuple[int, ContactElement], float]:
+    """The unilateral reaction (N, N m) of each element of a step's dynamics; {} for None.
+
+    A point's normal force, a stop's reaction; a sole's point that would be released on its
+    support row's value (:func:`~raven_wbc.core.contact.support_reactions`) has that value.
+    """
+    if result is None:
+        return {}
+    cons = result.constraints
+    forces = {
+        (kd.foot, kd.element): float(result.forces[j])
+        for j, kd in enumerate(cons.kinds)
+        if kd.axis in ("z", "stop", "limit")
+    }
+    if cons.support_kinds:
+        forces.update(support_reactions(cons, result.forces))
+    return forces
 
 
 def _progress(fraction: float, elapsed: float) -> None:
