@@ -230,14 +230,17 @@ class TakeoffReference(Reference):
         self._n0 = float(self._normal @ self.com0)
         self._posture0 = constant_reference(self.posture0)
         self._mass = robot.total_mass  # the model's (kg): read on every tick
+        self._gravity = np.array([0.0, 0.0, -GRAVITY])  # m/s^2
+        self._gravity.setflags(write=False)
         # References that never change (the 3D ones hold the initial lateral CoM, roll, yaw).
+        self._on_track = _scalar_reference(self._n0, 0.0, 0.0)  # the push's cross-track
         self._fixed = {
             "pitch": constant_reference(self.pitch0),
             "angular_momentum": constant_reference(0.0),
             "lateral": constant_reference(self.com0[1]),
             "roll_yaw": constant_reference(self.roll_yaw0),
         }
-        for ref in (self._posture0, *self._fixed.values()):
+        for ref in (self._posture0, self._on_track, *self._fixed.values()):
             for part in ref:
                 part.setflags(write=False)  # shared by every tick's references
 
@@ -422,7 +425,7 @@ class TakeoffReference(Reference):
             pin.computeJointJacobians(pin_model, data, state.q)
             pin.updateFramePlacements(pin_model, data)
             points = self.forces.compute(data, state.q, t).points_world
-        return np.array([0.0, 0.0, -GRAVITY]) + points.sum(axis=0) / self._mass
+        return self._gravity + points.sum(axis=0) / self._mass
 
     # ------------------------------------------------------------------ references
     def _flight_posture(self, state: RobotState) -> TaskReference:
@@ -516,7 +519,7 @@ class TakeoffReference(Reference):
         if "along" in wanted:
             refs["along"] = _scalar_reference(self._s0 + travel, vel, acc)
         if "cross" in wanted:
-            refs["cross"] = _scalar_reference(self._n0, 0.0, 0.0)
+            refs["cross"] = self._on_track
         for name, start, axis in (
             ("com_x", self.com0, 0),
             ("com_z", self.com0, 2),
