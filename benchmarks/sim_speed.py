@@ -13,9 +13,10 @@ period, aerodynamics on):
   as :func:`raven_wbc.experiments.run.run` builds it, run for the whole duration (push,
   release, flight), its controller's cost included.
 
-The ``python_floor`` figure is the fewest Python-level calls one constrained step of this
-model can make (:func:`python_floor`): a lower bound on any Python stepping loop, printed with
-the real-time factor it allows.
+The ``python_floor`` figure is the fewest Python-level calls one constrained step of the
+simulator's formulation makes (:func:`python_floor`): a lower bound on the step time of a
+Python loop that solves its own KKT system, printed with the real-time factor it allows, and
+beside it the same stance stepped by Pinocchio's C++ ``constraintDynamics`` alone.
 
 Only ``Simulator.run`` is timed (the controller's own cost is inside it; building the
 scenario, the controller and the summary is not). Each case runs ``--repeats`` times (>= 5);
@@ -123,14 +124,21 @@ def hqp_takeoff_case(duration: float) -> Case:
 
 
 def python_floor(steps: int, repeats: int) -> dict[str, Any]:
-    """The fewest Python-level calls one constrained step of this model can make.
+    """The fewest Python-level calls one constrained step of the simulator's formulation makes.
 
-    Planar RAVEN standing on its four ground points (the paper's pose, FLAT), per step:
-    ``pin.computeAllTerms``, the linear rows and classical accelerations of the contact frames,
-    the KKT matrix filled in a preallocated array, one ``np.linalg.solve``, the velocity update
-    and ``pin.integrate``. No springs, thrust or aerodynamics, no contact switching, friction,
-    events or logging: a lower bound on any Python stepping loop of this model, whatever its
-    design, and so on the real-time factor at ``SimSettings().dt``.
+    Planar RAVEN standing flat (the paper's pose: its lumped foot's toe joint point and toe
+    tip on the ground), per step: ``pin.computeAllTerms``, the linear rows and classical
+    accelerations of the two contact frames, the KKT matrix filled in a preallocated array,
+    one ``np.linalg.solve``, the velocity update and ``pin.integrate``. No springs, thrust or
+    aerodynamics, no contact switching, friction, events or logging: a lower bound on the
+    step time of a Python loop that assembles and solves its own KKT system (the simulator
+    does, to check its residual and to take the same decisions as the HQP on dependent
+    rows), so an upper bound on its real-time factor at ``SimSettings().dt``.
+
+    For comparison, ``pinocchio_step_us``: the same stance stepped by Pinocchio's own
+    ``constraintDynamics`` (one C++ call for the whole constrained step, 3D point contacts,
+    proximal settings 1e-12 / 1e-6 / 10 iterations) and ``pin.integrate``: what is left when
+    the dynamics leave Python entirely.
     """
     robot = load_raven("planar")
     model, data = robot.model, robot.model.createData()
@@ -174,8 +182,11 @@ def python_floor(steps: int, repeats: int) -> dict[str, Any]:
                 q = pin.integrate(model, q, dt * v)
             walls.append(time.perf_counter() - tic)
     step_us = 1e6 * np.asarray(walls) / steps
+    pinocchio_us = pinocchio_step_us(robot, frames, steps, repeats)
     return {
         "what": "computeAllTerms + contact rows + KKT solve + integrate, per step",
+        "pinocchio_step_us": pinocchio_us,
+        "pinocchio_realtime_factor_bound": float(1e6 * dt / pinocchio_us["median"]),
         "contact_points": len(frames),
         "steps": steps,
         "repeats": repeats,
@@ -183,6 +194,42 @@ def python_floor(steps: int, repeats: int) -> dict[str, Any]:
         "dt": dt,
         "realtime_factor_bound": float(1e6 * dt / np.median(step_us)),
     }
+
+
+def pinocchio_step_us(robot: Any, frames: list[int], steps: int, repeats: int) -> dict[str, float]:
+    """Step time (us, min and median over ``repeats``) of ``pin.constraintDynamics`` with a
+    3D point contact at each frame of ``frames``, plus ``pin.integrate``, at zero torque."""
+    model, data = robot.model, robot.model.createData()
+    contacts = pin.StdVec_RigidConstraintModel()
+    for fid in frames:
+        frame = model.frames[fid]
+        contacts.append(
+            pin.RigidConstraintModel(
+                pin.ContactType.CONTACT_3D,
+                model,
+                frame.parentJoint,
+                frame.placement,
+                pin.ReferenceFrame.LOCAL_WORLD_ALIGNED,
+            )
+        )
+    datas = pin.StdVec_RigidConstraintData()
+    for contact in contacts:
+        datas.append(contact.createData())
+    pin.initConstraintDynamics(model, data, contacts, datas)
+    settings = pin.ProximalSettings(1e-12, 1e-6, 10)
+    tau, dt = np.zeros(model.nv), SimSettings().dt
+    walls = []
+    for _ in range(repeats):
+        q, v = robot.q0.copy(), np.zeros(model.nv)
+        with common.gc_paused():
+            tic = time.perf_counter()
+            for _ in range(steps):
+                acc = pin.constraintDynamics(model, data, q, v, tau, contacts, datas, settings)
+                v = v + dt * acc
+                q = pin.integrate(model, q, dt * v)
+            walls.append(time.perf_counter() - tic)
+    step_us = 1e6 * np.asarray(walls) / steps
+    return {"min": float(step_us.min()), "median": float(np.median(step_us))}
 
 
 def time_case(build: Case, repeats: int) -> dict[str, Any]:
@@ -296,7 +343,10 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"\nPython floor ({floor['what']}, {floor['contact_points']} points): "
         f"{floor['step_us']['median']:.1f} us per step (min {floor['step_us']['min']:.1f}), "
-        f"at most {floor['realtime_factor_bound']:.1f} x real time at dt = {floor['dt']} s; "
+        f"at most {floor['realtime_factor_bound']:.1f} x real time at dt = {floor['dt']} s "
+        f"(Pinocchio's constraintDynamics alone: "
+        f"{floor['pinocchio_step_us']['median']:.1f} us, "
+        f"{floor['pinocchio_realtime_factor_bound']:.1f} x); "
         f"passive drop / floor = "
         f"{results['passive_drop']['step_us']['median'] / floor['step_us']['median']:.1f}"
     )

@@ -147,8 +147,11 @@ class ProxQPLevelSolver:
     * the duality-gap test on: without it ProxQP reports SOLVED at points that break
       complementarity (a bound of 0.4 returned as 0.39998, levels 2-10 % off);
     * a cold solve that does not converge is tried once more from x = 0 (no initial guess):
-      the equality-constrained start misled ProxQP on a one-variable level whose feasible
-      set is 1.5e-3 wide (PRIMAL_INFEASIBLE), which it solves from zero in 5 iterations.
+      from the equality-constrained start ProxQP ended 45 of the 235 one-variable levels of
+      the HQP tests' states unsolved -- 44 whose feasible set, the levels above sitting on a
+      vertex of the hard rows, is a sliver 1e-11 to 1e-9 wide (MAX_ITER), and one feasible
+      on a 1.5e-3 interval (PRIMAL_INFEASIBLE, solved from zero in 5 iterations); from
+      zero all 45 end SOLVED at quadprog's optimum.
 
     Args:
         eps_abs: absolute tolerance (set explicitly; the default 1e-5 lets bounds be violated
@@ -247,9 +250,9 @@ class ProxQPLevelSolver:
                 self._set_warm(qp, False)
                 qp.solve()
         if qp.results.info.status != solved:
-            # The equality-constrained start can mislead ProxQP on a thin feasible set: a
-            # one-variable level feasible on [-8.0e-4, 6.7e-4] ended PRIMAL_INFEASIBLE from
-            # it and SOLVED at its optimum in 5 iterations from zero. Try that start once.
+            # The equality-constrained start can mislead ProxQP on a thin feasible set (a
+            # sliver around a vertex: MAX_ITER; a level feasible on [-8.0e-4, 6.7e-4]:
+            # PRIMAL_INFEASIBLE); from zero it solves them. Try that start once.
             self.zero_start_retries += 1
             self._set_warm(qp, False)
             st = qp.settings

@@ -22,6 +22,10 @@ from raven_wbc.core.model import RobotModel
 class ModelPass(NamedTuple):
     """The robot's model evaluated at one state and time.
 
+    A controller passes its reference the pass of the very state and time it passes with
+    it (:meth:`raven_wbc.references.base.Reference.references`); a reader checks only that
+    it is of its own robot and force model (:meth:`serves`), not the state.
+
     Attributes:
         robot: the robot.
         data: its ``pin.Data`` at (q, v): ``computeAllTerms`` (joint placements, velocities,
@@ -45,10 +49,17 @@ class ModelPass(NamedTuple):
     external: ExternalForces
 
     def serves(self, robot: RobotModel, forces: ExternalForceModel | None = None) -> bool:
-        """True if this pass is of ``robot`` (and, if given, evaluated ``forces``).
+        """Whether this pass can stand for a reader's own evaluation of the model.
 
         A reader that was built for another robot object or another force model (a gust the
         controller does not know) computes its own figures instead.
+
+        Args:
+            robot: the reader's robot (the same object, not an equal one).
+            forces: the reader's force model, when it reads the external forces.
+
+        Returns:
+            True if the pass is of ``robot`` and, when ``forces`` is given, evaluated it.
         """
         return self.robot is robot and (forces is None or self.forces is forces)
 
@@ -63,8 +74,20 @@ def compute_model_pass(
 ) -> ModelPass:
     """Check (q, v) and evaluate the model once: terms, kinematics, external forces.
 
+    Args:
+        robot: the robot.
+        data: a ``pin.Data`` of ``robot.model``, filled in place.
+        forces: the external-force model to evaluate.
+        q: configuration (nq,).
+        v: velocity (nv,).
+        t: time (s), for time-dependent forces (a throttle schedule, a gust).
+
+    Returns:
+        The :class:`ModelPass` at (q, v, t).
+
     Raises:
-        StateError: q or v of the wrong size or not finite, or ``data`` of another model.
+        StateError: q or v of the wrong size, not finite or an invalid base quaternion, or
+            ``data`` of another model.
     """
     q = robot.check_configuration(q, limits=False)
     v = robot.check_velocity(v)

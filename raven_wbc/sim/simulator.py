@@ -240,10 +240,11 @@ class _AppliedForces(NamedTuple):
 class _LogRows:
     """The per-step series of a run, written in place into preallocated arrays.
 
-    Rows are allocated in chunks of at most :attr:`CHUNK` (never more than the run can
-    write) and zero-filled, so a step writes only its nonzero contact forces;
-    :meth:`arrays` truncates them to the rows written (a run can stop after its take-off).
-    The phase codes are kept per active set, so a step names no phase it has seen before.
+    The arrays start with :attr:`CHUNK` rows (fewer if the run cannot write as many) and
+    double, up to the run's rows, when full; new rows are zero-filled, so a step writes only
+    its nonzero contact forces. :meth:`arrays` truncates them to the rows written (a run can
+    stop after its take-off). A foot's phase code is looked up once per active set (its
+    phase name depends on that set only), not named again at every step.
 
     Args:
         shapes: each series' shape of one row (``()`` for a number).
@@ -638,7 +639,7 @@ class Simulator:
                     )
                     control_us.append((time.perf_counter() - tic) * 1e6)
                     tau_cmd = robot.check_torque(command.tau, name="controller tau")
-            terms = compute_terms(robot, self.data, q, v, checked=True)  # checked above
+            terms = compute_terms(robot, self.data, q, v)  # finite, shape, unit quaternion
             step = self._applied_forces(q, v, t, tau_cmd)
             before = self._update_sliding(v, state)
             # Includes last step's touchdowns; the state changes only where a call says so.

@@ -453,11 +453,11 @@ def test_proxqp_alone_solves_every_level(robot, cases, dim):
     """With the shortcut off every level of dimension ``dim`` goes through ProxQP and ends
     PROXQP_SOLVED (no quadprog fallback, no kept levels).
 
-    It used to fail on about one in five one-variable levels (44 of 235), those whose
-    feasible set, the levels above being at a vertex of the hard rows, was a sliver
-    1e-11-1e-9 wide: ProxQP reached max_iter. The rows strictly active at a level's optimum
-    are now kept as equalities below it, so those levels have no freedom left (skipped);
-    one more, feasible on a 1.5e-3 interval, needed ProxQP's second cold attempt from zero.
+    It used to fail on about one in five one-variable levels (45 of 235): 44 whose feasible
+    set, the levels above being at a vertex of the hard rows, was a sliver 1e-11-1e-9 wide
+    (ProxQP reached max_iter), one feasible on a 1.5e-3 interval (PRIMAL_INFEASIBLE). From
+    its equality-constrained start ProxQP stalls there; the level solver's second cold
+    attempt from x = 0 solves all of them.
     """
     bad, solved = [], 0
     for config in CONFIGS:
@@ -544,10 +544,9 @@ def test_level_residuals_match_independent_solve(robot, cases, backend):
 
 @pytest.mark.parametrize("backend", ["qpsolvers:quadprog", "proxqp"])
 def test_level_residuals_match_independent_solve_without_shortcut(robot, cases, backend):
-    """Every level through the solver, the strictly active rows of each kept as equalities
-    below it: each level's residual still equals the independent sequential solve's, which
-    keeps only the task rows' null space (1e-6 relative)."""
-    worst, where, kept_active = 0.0, None, 0
+    """Every level through the solver (no closed-form shortcut, no interval): each level's
+    residual still equals the independent sequential solve's (1e-6 relative)."""
+    worst, where = 0.0, None
     for config in CONFIGS:
         for case in feasible(cases, config):
             problem = case.problems[config]
@@ -556,12 +555,8 @@ def test_level_residuals_match_independent_solve_without_shortcut(robot, cases, 
             gaps = level_gaps(problem, [lr.residual for lr in results], case.reference[config][1])
             if max(gaps) > worst:
                 worst, where = max(gaps), (config, case.index, int(np.argmax(gaps)))
-            # a level left with no freedom below a first level of one row on two torques:
-            # only its active rows can have taken the second direction
-            kept_active += results[1].status == "skipped"
     print(f"{backend}, no shortcut: worst level residual gap {worst:.2e} at {where}")
     assert worst < 1e-6, (worst, where)
-    assert kept_active >= 10  # the active rows were kept on many states
 
 
 def test_daqp_native_agrees_with_independent_solve_loosely(robot, cases):

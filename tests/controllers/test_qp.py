@@ -408,8 +408,7 @@ def test_level_solvers_multipliers_satisfy_kkt(name):
         lo[rng.random(m) < 0.3] = -np.inf
         sol = solver.solve(H, g, C, lo, hi)
         assert sol.ok
-        if sol.multipliers is None:
-            pytest.skip(f"{name} reports no multipliers")
+        assert sol.multipliers is not None  # every level solver reports them
         z = sol.multipliers
         assert z.shape == (m,)
         np.testing.assert_allclose(H @ sol.x + g + C.T @ z, 0.0, atol=tol)

@@ -33,13 +33,8 @@ motors.
 optimal set of the levels above. Because the objective is strictly convex in ``T_k y``, that
 optimal set is exactly ``{y feasible : T_k y = T_k y_k*}``: the next level works in
 ``y = y_k* + Z_k w`` with ``Z_k`` the null space of ``T_k`` restricted to the current
-parametrization. The hard rows that hold a level's optimum (its task kept from its target,
-the row at its bound with a multiplier above
-:data:`~raven_wbc.controllers.hqp.solve.ACTIVE_MULTIPLIER`) stay at that bound at every
-point of the optimal set, by complementarity; they join ``T_k`` in the null space, so that a
-lower level is not left a sliver of feasible set 1e-10 wide around a vertex (which stalled
-ProxQP). A final regularization level (small qddot, torques and forces) makes the solution
-unique.
+parametrization. A final regularization level (small qddot, torques and forces) makes the
+solution unique.
 
 Back-ends: ``proxqp`` (one persistent ProxQP problem per level, warm-started with update +
 solve), ``qpsolvers:<name>`` (the same levels through qpsolvers), ``daqp-native`` (DAQP's

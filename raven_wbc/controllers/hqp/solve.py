@@ -44,12 +44,6 @@ UNCONSTRAINED_STATUS = "UNCONSTRAINED"
 """Status of a level whose unconstrained optimum kept every hard row (no solver call)."""
 INTERVAL_STATUS = "INTERVAL"
 """Status of a one-variable level solved in closed form (no solver call)."""
-ACTIVE_MULTIPLIER = 1e-6
-"""A hard row whose multiplier at a level's optimum exceeds this (in the units of the level's
-objective, scaled to a largest Hessian entry of 1) is strictly active: it holds the level's
-optimum, and lower levels keep it as an equality (their freedom is the null space of the
-level's task rows and of its strictly active rows)."""
-
 FEASIBILITY_TOLERANCE = 1e-7
 """Largest violation of a level's (scaled) inequality rows accepted from a solver."""
 _FULL_V = int(eigenpy.DecompositionOptions.ComputeFullV)
@@ -327,9 +321,8 @@ class HierarchySolver:
                         0,
                         (time.perf_counter() - tic) * 1e6,
                     )
-            active = None  # the hard rows that hold this level's optimum (none: interior)
             if y_next is None:
-                w, sol, (lo_k, hi_k), active = self._constrained_level(
+                w, sol, (lo_k, hi_k) = self._constrained_level(
                     k, name, problem, (lo, hi), A, target, Z, y, info
                 )
                 y_next = y + w if Z is None else y + Z @ w
@@ -340,14 +333,7 @@ class HierarchySolver:
             y = y_next
             outcomes.append((_norm(T @ y - t), status, iterations, solve_us, dz))
             if k < len(problem.blocks) - 1:  # the last level's null space serves nothing
-                if active is not None and active.size:
-                    # Every optimum of this level keeps its strictly active rows at their
-                    # bounds (complementarity holds for all primal optima with the same
-                    # multipliers): lower levels move only where they stay active.
-                    rows = problem.C[active] if Z is None else problem.C[active] @ Z
-                    basis = nullspace(np.vstack([A, rows]))
-                else:
-                    basis = nullspace(A)
+                basis = nullspace(A)
                 Z = basis if Z is None else Z @ basis
         # Final residual of each level at the final y (strictness check); a skipped or
         # uncontrollable level's optimum is that residual too (its freedom could not change
@@ -373,15 +359,12 @@ class HierarchySolver:
         Z: np.ndarray | None,
         y: np.ndarray,
         info: dict[str, Any],
-    ) -> tuple[np.ndarray, LevelSolution, tuple[np.ndarray, np.ndarray], np.ndarray | None]:
+    ) -> tuple[np.ndarray, LevelSolution, tuple[np.ndarray, np.ndarray]]:
         """Level k through the solver: min |A w - target| over the hard rows at y + Z w.
 
         Returns:
             (w, the solution, the hard rows' bounds from here on: ``bounds`` or, after a
-            relaxation of the first level, the relaxed ones, the indices of the hard rows
-            strictly active at the level's optimum (multiplier above
-            :data:`ACTIVE_MULTIPLIER`), or None when w is not a solver's optimum with
-            multipliers: a closed-form interval, a kept or shortened step).
+            relaxation of the first level, the relaxed ones).
         """
         lo, hi = bounds
         if Z is None:
@@ -402,8 +385,7 @@ class HierarchySolver:
                 solution = LevelSolution(
                     w, True, INTERVAL_STATUS, 0, (time.perf_counter() - tic) * 1e6
                 )
-                return w, solution, (lo, hi), None
-        solved_lo, solved_hi = lo_w, hi_w  # the bounds of the solve that gives w
+                return w, solution, (lo, hi)
         w, sol = self._qp(name, A, target, Cz, lo_w, hi_w)
         if not sol.ok:
             # A proximal solver's failure is not a proof of infeasibility (degenerate feasible
@@ -422,7 +404,6 @@ class HierarchySolver:
             lo_r, hi_r, violation = self._relax(problem, lo, hi)
             lo, hi = lo_r, hi_r  # the hard set of every level from here on
             info.update(relaxed=True, hard_violation=violation)
-            solved_lo, solved_hi = lo_r, hi_r
             w, sol = self._qp(name, A, target, Cz, lo_r, hi_r)
             if not sol.ok:
                 w, sol = self._fallback(name, A, target, Cz, lo_r, hi_r)
@@ -431,50 +412,14 @@ class HierarchySolver:
             # optimum of the levels above, is feasible by construction; keep it, report.
             info.setdefault("failed_levels", []).append(name)
             w = np.zeros_like(w)
-            sol = sol._replace(
-                ok=True, status=f"{sol.status} (kept levels above)", multipliers=None
-            )
+            sol = sol._replace(ok=True, status=f"{sol.status} (kept levels above)")
         if not sol.ok:
             raise QPError(
                 f"level solve failed with status {sol.status}", level=name, status=sol.status
             )
         if k > 0:
-            kept = self._keep_feasible(name, w, Cz, lo_w, hi_w, info)
-            if kept is not w:  # shortened: no longer the solver's optimum
-                return kept, sol, (lo, hi), None
-        return w, sol, (lo, hi), self._active_rows(sol, A, target, w, Cz, solved_lo, solved_hi)
-
-    def _active_rows(
-        self,
-        sol: LevelSolution,
-        A: np.ndarray,
-        target: np.ndarray,
-        w: np.ndarray,
-        C: np.ndarray,
-        lo: np.ndarray,
-        hi: np.ndarray,
-    ) -> np.ndarray | None:
-        """The rows that hold the optimum w of ``min |A w - target|`` over ``lo <= C w <= hi``.
-
-        Only a task the hard rows keep from its target needs them: at the optimum
-        ``A^T (A w - t) + C^T z = 0``. When that task gradient vanishes (the task reached, or
-        its remaining error outside the freedom) no row is needed -- z = 0 is a valid
-        multiplier, and a solver's non-zero z then only reflects its own regularization, which
-        picks one point of the level's optimal set -- so none is kept. Otherwise a row counts
-        when its multiplier exceeds :data:`ACTIVE_MULTIPLIER` and it lies within 10 eps_abs of
-        the bound that multiplier belongs to (multipliers are only as exact as the solver).
-        """
-        if sol.multipliers is None:
-            return None
-        scale = max(float((A * A).sum(axis=0).max()), 1e-12)  # the level's Hessian scale
-        if float(np.abs(A.T @ (A @ w - target)).max()) <= ACTIVE_MULTIPLIER * scale:
-            return None
-        z = sol.multipliers
-        cw = C @ w
-        gap = 10.0 * self.eps_abs
-        upper = (z > ACTIVE_MULTIPLIER) & (cw >= hi - gap)
-        lower = (z < -ACTIVE_MULTIPLIER) & (cw <= lo + gap)
-        return np.flatnonzero(upper | lower)
+            w = self._keep_feasible(name, w, Cz, lo_w, hi_w, info)
+        return w, sol, (lo, hi)
 
     @staticmethod
     def _keep_feasible(

@@ -264,6 +264,7 @@ class TakeoffReference(Reference):
         return self.data
 
     def _com_velocity(self, state: RobotState, model: ModelPass | None = None) -> np.ndarray:
+        """The CoM velocity (3,) at ``state`` (m/s), from ``model`` when it serves."""
         return self._kinematics(state, model).vcom[0].copy()
 
     def update_phase(self, t: float, state: RobotState, model: ModelPass | None = None) -> str:
@@ -472,7 +473,7 @@ class TakeoffReference(Reference):
             if "posture" in wanted:
                 refs["posture"] = self._posture0
         else:  # RELEASE and FLIGHT: the CoM flies free; legs held, then to flight posture
-            data = self._kinematics(state, model)
+            data = self._kinematics(state, model) if wanted & _MOVING_TASKS else self.data
             if wanted & _COM_TASKS:
                 com, vcom = data.com[0].copy(), data.vcom[0].copy()
                 free = self._unloading_acceleration(t, state, model)
@@ -534,6 +535,7 @@ class TakeoffReference(Reference):
 
 _COM_TASKS = frozenset({"along", "cross", "com_x", "com_z"})
 _HIP_TASKS = frozenset({"hip_x", "hip_z"})
+_MOVING_TASKS = _COM_TASKS | _HIP_TASKS
 
 
 def _scalar_reference(position: float, velocity: float, acceleration: float) -> TaskReference:
