@@ -406,9 +406,13 @@ def contact_constraints(
     gblocks: list[np.ndarray] = []
     drift: list[np.ndarray] = []
     err: list[np.ndarray] = []
-    kinds: list[RowKind] = []
+    # The row layout, one (group index, element, axes) per block: the key of the cached row
+    # kinds, normal rows, pyramid and support rows (RowKinds are made only for a new layout).
+    layout: list[tuple[int, ContactElement, tuple[str, ...]]] = []
+    sliding_rows = False  # some G rows differ from J's (else G is J)
     planar = robot.kind == "planar"
     model = robot.model
+    placements = data.oMf
     polygons: list[tuple[int, SolePolygon, tuple[int, ...]]] = []
     for i, (foot, fc) in enumerate(zip(_groups(robot, state), state.feet, strict=True)):
         sliding = fc.friction_direction is not None
@@ -430,37 +434,40 @@ def contact_constraints(
                 if rank == 0:
                     sel = _XYZ
                 elif rank == 1:
-                    sel = _across(data, rows[0][1], fid)
+                    sel = _across(placements, rows[0][1], fid)
                 else:
                     sel = _Z
             elif element is T_ and J_ in fc.active:
                 # The tip's motion along the heel-toe line repeats the joint point's: drop the
                 # world axis closest to that line (x for a foot pointing forward).
-                sel = _Z if planar else _line_selection(data, foot)
+                sel = _Z if planar else _line_selection(placements, foot)
             else:
                 sel = _XZ if planar else _XYZ
-            jac = pin.getFrameJacobian(model, data, fid, WORLD)[:3]
+            # Every selection picks among the linear rows 0..2 of the 6-row Jacobian.
+            jac = pin.getFrameJacobian(model, data, fid, WORLD)
             acc = pin.getFrameClassicalAcceleration(model, data, fid, WORLD).linear
-            pos = data.oMf[fid].translation
+            pos = placements[fid].translation
             target = fc.anchors.get(element, pos).copy()
             target[2] = fc.ground_height
             rows_of, axes_of = sel
             blocks.append(jac[rows_of])
             if sliding:
-                gblocks.append((jac[2] + mu * (fc.friction_direction @ jac))[None, :])
+                linear = jac[:3]
+                gblocks.append((linear[2] + mu * (fc.friction_direction @ linear))[None, :])
+                sliding_rows = True
             else:
                 gblocks.append(blocks[-1])
             drift.append(acc[rows_of])
             err.append((pos - target)[rows_of])
-            kinds.extend(RowKind(i, element, ax) for ax in axes_of)
+            layout.append((i, element, axes_of))
         if S_ in fc.active and foot.stop is not None:
             _append_stop(robot, foot.stop, q, blocks, gblocks, drift, err)
-            kinds.append(RowKind(i, S_, "stop"))
-    for i in sorted(state.limits):
-        _append_stop(robot, robot.joint_stops[i], q, blocks, gblocks, drift, err)
-        kinds.append(RowKind(i, Element.LIMIT, "limit"))
-    m = len(kinds)
-    if m == 0:
+            layout.append((i, S_, _STOP_AXES))
+    if state.limits:
+        for i in sorted(state.limits):
+            _append_stop(robot, robot.joint_stops[i], q, blocks, gblocks, drift, err)
+            layout.append((i, Element.LIMIT, _LIMIT_AXES))
+    if not layout:
         empty = np.zeros((0, robot.nv))
         return ContactConstraints(
             empty,
@@ -475,28 +482,13 @@ def contact_constraints(
         )
     jacobian = np.concatenate(blocks)
     # Without a sliding foot G = J: the same array, so that callers can test ``is``.
-    force_map = (
-        jacobian
-        if all(g is b for g, b in zip(gblocks, blocks, strict=True))
-        else np.concatenate(gblocks)
-    )
+    force_map = np.concatenate(gblocks) if sliding_rows else jacobian
     drift_v = np.concatenate(drift)
     err_v = np.concatenate(err)
-    key = (tuple(kinds), mu, tuple((i, poly.active) for i, poly, _ in polygons))
+    key = (_LAYOUT_KEY, tuple(layout), mu, tuple((i, poly.active) for i, poly, _ in polygons))
     cached = cache.get(key) if cache is not None else None
     if cached is None:
-        soles = {i for i, _, _ in polygons}
-        normal = np.array(
-            [
-                k
-                for k, r in enumerate(kinds)
-                if r.axis in ("z", "stop", "limit") and not (r.foot in soles and r.axis == "z")
-            ],
-            dtype=int,
-        )
-        pyramid = friction_pyramid(kinds, mu, len(state.feet))
-        support, support_kinds = _support_rows(key[0], polygons)
-        cached = (key[0], normal, pyramid, support, support_kinds)
+        cached = _layout_rows(layout, mu, len(state.feet), polygons)
         if cache is not None:
             cache[key] = cached
     return ContactConstraints(
@@ -511,6 +503,43 @@ def contact_constraints(
         cached[3],
         cached[4],
     )
+
+
+_LAYOUT_KEY = "rows"
+"""First item of the cache keys of :func:`contact_constraints`' row layouts."""
+_STOP_AXES = ("stop",)
+_LIMIT_AXES = ("limit",)
+
+
+def _layout_rows(
+    layout: list[tuple[int, ContactElement, tuple[str, ...]]],
+    mu: float,
+    n_groups: int,
+    polygons: list[tuple[int, SolePolygon, tuple[int, ...]]],
+) -> tuple[tuple[RowKind, ...], np.ndarray, np.ndarray, np.ndarray, tuple[SupportKind, ...]]:
+    """What depends only on a row layout, computed once per layout.
+
+    Returns (row kinds, normal rows, friction pyramid, support rows, support kinds).
+
+    Args:
+        layout: one (group index, element, axes) per block of rows, in row order.
+        mu: the friction coefficient of the pyramid.
+        n_groups: the number of contact groups of the state.
+        polygons: the support polygons of the soles on three or more points.
+    """
+    kinds = tuple(RowKind(i, element, ax) for i, element, axes in layout for ax in axes)
+    soles = {i for i, _, _ in polygons}
+    normal = np.array(
+        [
+            k
+            for k, r in enumerate(kinds)
+            if r.axis in ("z", "stop", "limit") and not (r.foot in soles and r.axis == "z")
+        ],
+        dtype=int,
+    )
+    pyramid = friction_pyramid(kinds, mu, n_groups)
+    support, support_kinds = _support_rows(kinds, polygons)
+    return kinds, normal, pyramid, support, support_kinds
 
 
 def _groups(robot: RobotModel, state: ContactState) -> tuple[Foot, ...]:
@@ -605,15 +634,26 @@ def _append_stop(
     err.append(np.array([-stop.excess(q[stop.q])]))
 
 
-def _line_selection(data: pin.Data, foot: Foot) -> _Selection:
-    """Rows of a two-point foot's second point: z and the horizontal world axis across the line."""
-    line = data.oMf[foot.frame(T_)].translation - data.oMf[foot.frame(J_)].translation
+def _line_selection(placements: pin.StdVec_SE3, foot: Foot) -> _Selection:
+    """Rows of a two-point foot's second point: z and the horizontal world axis across the line.
+
+    Args:
+        placements: the frames' world placements (``data.oMf``).
+        foot: the two-point foot.
+    """
+    line = placements[foot.frame(T_)].translation - placements[foot.frame(J_)].translation
     return _YZ if abs(line[0]) >= abs(line[1]) else _XZ
 
 
-def _across(data: pin.Data, first: int, second: int) -> _Selection:
-    """Rows of a sole's second carrier: z and the horizontal world axis across the line."""
-    line = data.oMf[second].translation - data.oMf[first].translation
+def _across(placements: pin.StdVec_SE3, first: int, second: int) -> _Selection:
+    """Rows of a sole's second carrier: z and the horizontal world axis across the line.
+
+    Args:
+        placements: the frames' world placements (``data.oMf``).
+        first: the frame id of the first carrier.
+        second: the frame id of the second carrier.
+    """
+    line = placements[second].translation - placements[first].translation
     return _YZ if abs(line[0]) >= abs(line[1]) else _XZ
 
 

@@ -80,7 +80,7 @@ def compute_model_pass(
         forces: the external-force model to evaluate.
         q: configuration (nq,).
         v: velocity (nv,).
-        t: time (s), for time-dependent forces (a throttle schedule, a gust).
+        t: time (s), for time-dependent forces (a scheduled actuator, a gust).
 
     Returns:
         The :class:`ModelPass` at (q, v, t).

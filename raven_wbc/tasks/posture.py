@@ -25,11 +25,12 @@ class PostureTask(Task):
         self.joints = list(joints)
         self.dim = len(self.joints)
         super().__init__(name, kp, kd)
-        self._indices: tuple[np.ndarray, np.ndarray] | None = None
+        self._compiled: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._model_id: int | None = None
 
-    def _idx(self, robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
-        if self._indices is None or self._model_id != id(robot.model):
+    def _compile(self, robot: RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q indices, v indices, selection rows (k, nv), read-only), built once per model."""
+        if self._compiled is None or self._model_id != id(robot.model):
             qi, vi = [], []
             for j in self.joints:
                 if not robot.model.existJointName(j):
@@ -37,19 +38,20 @@ class PostureTask(Task):
                 jid = robot.model.getJointId(j)
                 qi.append(robot.model.idx_qs[jid])
                 vi.append(robot.model.idx_vs[jid])
-            self._indices = (np.array(qi), np.array(vi))
+            selection = np.zeros((self.dim, robot.nv))
+            selection[np.arange(self.dim), vi] = 1.0
+            selection.setflags(write=False)
+            self._compiled = (np.array(qi), np.array(vi), selection)
             self._model_id = id(robot.model)
-        return self._indices
+        return self._compiled
 
     def compute_value(self, robot: RobotModel, data: pin.Data, q: np.ndarray) -> np.ndarray:
         """Joint angles (rad)."""
-        return q[self._idx(robot)[0]].copy()
+        return q[self._compile(robot)[0]]  # indexing with an array copies
 
     def compute_jacobian(self, robot: RobotModel, data: pin.Data, q: np.ndarray) -> np.ndarray:
         """Selection rows (k, nv)."""
-        jac = np.zeros((self.dim, robot.nv))
-        jac[np.arange(self.dim), self._idx(robot)[1]] = 1.0
-        return jac
+        return self._compile(robot)[2].copy()
 
     def compute_drift(
         self, robot: RobotModel, data: pin.Data, q: np.ndarray, v: np.ndarray

@@ -180,11 +180,59 @@ class WholeBodyProblem:
 
 
 class _LayoutRows:
-    """The hard rows of one contact layout (compiled once, reused while the layout holds)."""
+    """The hard rows of one contact layout (compiled once, reused while the layout holds).
 
-    __slots__ = ("matrix", "lower", "upper", "names", "physical")
+    Besides the rows, it holds the buffers of the tick's arrays whose shapes depend on the
+    layout (the number of contact rows ``m``), with the views the tick writes through, so that
+    a tick allocates none of them: ``x_p`` and ``Z0`` (their rows of the torques and of the
+    unused force slots are constant), the contact solve's right-hand sides, and the scaled
+    hard rows.
 
-    def __init__(self, parts: Sequence[tuple[HardLimit, LimitRows]]) -> None:
+    Args:
+        parts: each limit with its rows for the layout.
+        space: the decision layout.
+        m: the layout's number of contact rows.
+        rhs: the workspace's right-hand sides of the M solve, [f_ext - h, S^T, G^T].
+        Z0_template: Z0 with its torque rows (the identity) and zeros elsewhere (n, na).
+    """
+
+    __slots__ = (
+        "matrix",
+        "lower",
+        "upper",
+        "names",
+        "physical",
+        "m",
+        "rhs_solve",
+        "rhs_forces",
+        "x_p",
+        "Z0",
+        "x_p_motion",
+        "Z0_motion",
+        "x_p_forces",
+        "Z0_forces",
+        "drhs",
+        "drhs_target",
+        "drhs_torques",
+        "l_in",
+        "u_in",
+        "C",
+        "C_columns",
+        "offset",
+        "norms",
+        "norms_column",
+        "scaled_lower",
+        "scaled_upper",
+    )
+
+    def __init__(
+        self,
+        parts: Sequence[tuple[HardLimit, LimitRows]],
+        space: DecisionSpace,
+        m: int,
+        rhs: np.ndarray,
+        Z0_template: np.ndarray,
+    ) -> None:
         self.matrix = np.ascontiguousarray(np.vstack([rows.matrix for _, rows in parts]))
         self.lower = np.concatenate([rows.lower for _, rows in parts])
         self.upper = np.concatenate([rows.upper for _, rows in parts])
@@ -193,6 +241,29 @@ class _LayoutRows:
             [np.full(rows.matrix.shape[0], limit.physical) for limit, rows in parts]
         )
         self.matrix.setflags(write=False)
+        nv, na, f0 = space.nv, space.na, space.force_offset
+        k = self.matrix.shape[0]
+        self.m = m
+        self.rhs_solve = rhs[:, : 1 + na + m]
+        self.rhs_forces = rhs[:, 1 + na : 1 + na + m]
+        self.x_p = np.zeros(space.n)
+        self.Z0 = Z0_template.copy()
+        self.x_p_motion = self.x_p[:nv]
+        self.Z0_motion = self.Z0[:nv]
+        self.x_p_forces = self.x_p[f0 : f0 + m]
+        self.Z0_forces = self.Z0[f0 : f0 + m]
+        self.drhs = np.zeros((m, 1 + na))
+        self.drhs_target = self.drhs[:, 0]
+        self.drhs_torques = self.drhs[:, 1:]
+        self.l_in = np.zeros(k)
+        self.u_in = np.zeros(k)
+        self.C = np.zeros((k, na))
+        self.C_columns = tuple(self.C[:, j] for j in range(na))
+        self.offset = np.zeros(k)
+        self.norms = np.zeros(k)
+        self.norms_column = self.norms[:, None]
+        self.scaled_lower = np.zeros(k)
+        self.scaled_upper = np.zeros(k)
 
 
 class ProblemWorkspace:
@@ -261,6 +332,31 @@ class ProblemWorkspace:
         self.task_rows = start
         self.level_rows.append(slice(start, start + n))
         self._level_starts = np.array([rows.start for rows in self.level_rows], dtype=np.intp)
+        # The stacked levels (T, t) of every tick and the task rows' parts, written in place.
+        self._T_all = np.zeros((self.task_rows + n, na))
+        self._t_all = np.zeros(self.task_rows + n)
+        self._T_tasks, self._t_tasks = self._T_all[: self.task_rows], self._t_all[: self.task_rows]
+        self._T_reg, self._t_reg = self._T_all[self.task_rows :], self._t_all[self.task_rows :]
+        self._blocks = tuple(
+            (name, self._T_all[rows], self._t_all[rows])
+            for name, rows in zip(self.level_names, self.level_rows, strict=True)
+        )
+        self._stacked = (self._T_all, self._t_all, self._level_starts)
+        self._task_jacobian = np.zeros((self.task_rows, nv))
+        self._task_desired: np.ndarray = np.zeros(self.task_rows)
+        self._task_drift: np.ndarray = np.zeros(self.task_rows)
+        self._reg_column = self._reg[:, None]
+        self._reg_negative = -self._reg
+        self._z_q, self._z_v = self._z[:na], self._z[na:]
+        self._eom_rhs = self._rhs[:, 0]
+        # Limits that keep the layout's constant bounds (the base update_bounds) need no call.
+        self._updated = [
+            (limit, sl)
+            for limit, sl in self._custom
+            if type(limit).update_bounds is not HardLimit.update_bounds
+        ]
+        self._last_layout: tuple | None = None
+        self._last_rows: _LayoutRows | None = None
         # Compile the flight layout now: a limit with inconsistent rows fails before any run.
         flight = self.layout_rows(
             ContactConstraints(
@@ -307,7 +403,7 @@ class ProblemWorkspace:
             if not parts:
                 empty = LimitRows(np.zeros((0, self.space.n)), np.zeros(0), np.zeros(0), ())
                 parts = [(HardLimit(), empty)]
-            rows = _LayoutRows(parts)
+            rows = _LayoutRows(parts, self.space, constraints.size, self._rhs, self._Z0_template)
             self._layouts[key] = rows
         return rows
 
@@ -330,30 +426,34 @@ class ProblemWorkspace:
                 (the rows of level k are ``level_rows[k]`` of their stack).
         """
         space = self.space
-        nv, na, f0, m_max = space.nv, space.na, space.force_offset, space.m_max
+        na, m_max = space.na, space.m_max
         m = constraints.size
         if m > m_max:
             raise QPError(f"{m} contact rows exceed the {m_max} the problem was sized for")
+        key = constraints.layout
+        if key is self._last_layout and self._last_rows is not None:
+            layout = self._last_rows
+        else:
+            layout = self.layout_rows(constraints)
+            self._last_layout, self._last_rows = key, layout
         mass = terms.mass_matrix
-        eom_rhs = external - terms.bias
-        rhs = self._rhs
-        rhs[:, 0] = eom_rhs
+        eom_rhs = self._eom_rhs
+        np.subtract(external, terms.bias, out=eom_rhs)
         if m:
-            rhs[:, 1 + na : 1 + na + m] = constraints.force_map.T
-        minv = np.asarray(eigenpy.LLT(mass).solve(rhs[:, : 1 + na + m]))
+            layout.rhs_forces[...] = constraints.force_map.T
+        minv = np.asarray(eigenpy.LLT(mass).solve(layout.rhs_solve))
         a0, a_s, a_g = minv[:, 0], minv[:, 1 : 1 + na], minv[:, 1 + na :]
-        x_p = np.zeros(space.n)
-        Z0 = self._Z0_template.copy()
+        x_p, Z0 = layout.x_p, layout.Z0
         kp, kd = self.baumgarte
         target = constraints.desired_acceleration(kp, kd)
         contact_range = None
         if m:
             jac = constraints.jacobian
             delassus = jac @ a_g
-            drhs = np.empty((m, 1 + na))
-            drhs[:, 0] = target - jac @ a0
-            np.matmul(jac, a_s, out=drhs[:, 1:])
-            np.negative(drhs[:, 1:], out=drhs[:, 1:])
+            drhs = layout.drhs
+            np.subtract(target, jac @ a0, out=layout.drhs_target)
+            np.matmul(jac, a_s, out=layout.drhs_torques)
+            np.negative(layout.drhs_torques, out=layout.drhs_torques)
             # The same decision and forces as the simulator (dynamics.solve_delassus): with
             # dependent rows (3D feet) the minimum-norm forces; the inconsistent part of the
             # Baumgarte targets of dependent rows is dropped. A regular system is solved by
@@ -376,24 +476,24 @@ class ProblemWorkspace:
                     sol = np.asarray(eigenpy.ColPivHouseholderQR(delassus).solve(drhs)).reshape(
                         m, 1 + na
                     )
-            x_p[:nv] = a0 + a_g @ sol[:, 0]
-            Z0[:nv] = a_s + a_g @ sol[:, 1:]
-            x_p[f0 : f0 + m] = sol[:, 0]
-            Z0[f0 : f0 + m] = sol[:, 1:]
+            forces_p, forces_z = sol[:, 0], sol[:, 1:]
+            np.add(a0, a_g @ forces_p, out=layout.x_p_motion)
+            np.add(a_s, a_g @ forces_z, out=layout.Z0_motion)
+            layout.x_p_forces[...] = forces_p
+            layout.Z0_forces[...] = forces_z
         else:
-            x_p[:nv] = a0
-            Z0[:nv] = a_s
-        layout = self.layout_rows(constraints)
-        l_in = layout.lower.copy()
-        u_in = layout.upper.copy()
+            layout.x_p_motion[...] = a0
+            layout.Z0_motion[...] = a_s
+        l_in, u_in = layout.l_in, layout.u_in
+        np.copyto(l_in, layout.lower)
+        np.copyto(u_in, layout.upper)
         if self._affine is not None:
-            z = self._z
-            z[:na] = state.q[space.actuated_q]
-            z[na:] = state.v[space.actuated_v]
-            self._affine.evaluate(z, self._affine_lower, self._affine_upper)
+            np.take(state.q, space.actuated_q, out=self._z_q)
+            np.take(state.v, space.actuated_v, out=self._z_v)
+            self._affine.evaluate(self._z, self._affine_lower, self._affine_upper)
             l_in[self._affine_rows] = self._affine_lower
             u_in[self._affine_rows] = self._affine_upper
-        for limit, sl in self._custom:
+        for limit, sl in self._updated:
             limit.update_bounds(state, l_in[sl], u_in[sl])
         if self._pair_a.size:
             a, b = self._pair_a, self._pair_b
@@ -404,35 +504,36 @@ class ProblemWorkspace:
                 for rows in (a[crossed], b[crossed]):
                     l_in[rows] = mid
                     u_in[rows] = mid
-        A_in = layout.matrix
-        C = A_in @ Z0
-        offset = A_in @ x_p
+        A_in, C, offset, norms = layout.matrix, layout.C, layout.offset, layout.norms
+        np.matmul(A_in, Z0, out=C)
+        np.matmul(A_in, x_p, out=offset)
         # Scale each row once per tick (the levels inherit it): the solution does not change,
         # the conditioning of every level's QP does.
-        norms = np.hypot(C[:, 0], C[:, 1]) if na == 2 else np.sqrt((C * C).sum(axis=1))
+        if na == 2:
+            np.hypot(layout.C_columns[0], layout.C_columns[1], out=norms)
+        else:
+            np.sqrt((C * C).sum(axis=1), out=norms)
         norms[norms < 1e-12] = 1.0
-        C /= norms[:, None]
-        lower = (l_in - offset) / norms
-        upper = (u_in - offset) / norms
-        # Every level's (T, t) is a view into one stack: T = [J; W Z0], t = [b - J x_p; -W x_p].
-        r_tasks = self.task_rows
-        T_all = np.empty((r_tasks + space.n, na))
-        t_all = np.empty(r_tasks + space.n)
-        if r_tasks:
-            jac = np.concatenate([eq.jacobian for eq in equations])
-            np.matmul(jac, Z0[:nv], out=T_all[:r_tasks])
-            np.subtract(
-                np.concatenate([eq.target for eq in equations]),
-                jac @ x_p[:nv],
-                out=t_all[:r_tasks],
+        np.divide(C, layout.norms_column, out=C)
+        lower, upper = layout.scaled_lower, layout.scaled_upper
+        np.subtract(l_in, offset, out=lower)
+        np.divide(lower, norms, out=lower)
+        np.subtract(u_in, offset, out=upper)
+        np.divide(upper, norms, out=upper)
+        # Every level's (T, t) is a view into one stack: T = [J; W Z0], t = [b - J x_p; -W x_p],
+        # with b = xddot_d - Jdot v of each task (its TaskEquation.target).
+        if self.task_rows:
+            jac = np.concatenate([eq.jacobian for eq in equations], out=self._task_jacobian)
+            b = np.concatenate(
+                [eq.desired_acceleration for eq in equations], out=self._task_desired
             )
-        w = self._reg
-        np.multiply(w[:, None], Z0, out=T_all[r_tasks:])
-        np.multiply(-w, x_p, out=t_all[r_tasks:])
-        blocks = tuple(
-            (name, T_all[rows], t_all[rows])
-            for name, rows in zip(self.level_names, self.level_rows, strict=True)
-        )
+            drift = np.concatenate([eq.drift for eq in equations], out=self._task_drift)
+            np.subtract(b, drift, out=b)
+            np.matmul(jac, layout.Z0_motion, out=self._T_tasks)
+            np.subtract(b, jac @ layout.x_p_motion, out=self._t_tasks)
+        np.multiply(self._reg_column, Z0, out=self._T_reg)
+        np.multiply(self._reg_negative, x_p, out=self._t_reg)
+        blocks = self._blocks
         return WholeBodyProblem(
             x_p=x_p,
             Z0=Z0,
@@ -454,7 +555,7 @@ class ProblemWorkspace:
             selection=self.selection,
             contact_target=target,
             m_max=m_max,
-            stacked=(T_all, t_all, self._level_starts),
+            stacked=self._stacked,
         )
 
 

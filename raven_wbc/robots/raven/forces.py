@@ -26,7 +26,6 @@ from raven_wbc.core.forces import (
     ExternalForces,
     point_force_to_generalized,
 )
-from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import StateError
 from raven_wbc.robots.raven.model import RavenFoot, RavenModel
 
@@ -108,12 +107,6 @@ def thrust_magnitude(robot: RavenModel, throttle: float) -> float:
     return a.max_thrust * throttle**a.thrust_exponent
 
 
-def _point_force_to_generalized(
-    robot: RobotModel, data: pin.Data, frame_id: int, force_world: np.ndarray
-) -> np.ndarray:
-    return point_force_to_generalized(robot.model, data, frame_id, force_world)
-
-
 def thrust_force(
     robot: RavenModel, data: pin.Data, throttle: float
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -122,14 +115,37 @@ def thrust_force(
     The thrust acts at the thrust point along the body's forward axis turned nose-up by the
     thrust angle offset.
     """
-    a = robot.params.aero
-    magnitude = thrust_magnitude(robot, throttle)
     fid = robot.frame_id("thrust_point")
-    offset = a.thrust_angle_offset
-    force = data.oMf[fid].rotation @ (
-        magnitude * np.array([math.cos(offset), 0.0, math.sin(offset)])
-    )
-    return _point_force_to_generalized(robot, data, fid, force), force
+    return _thrust_force(robot, data, data.oMf, throttle, fid, _thrust_direction(robot))
+
+
+def _thrust_direction(robot: RavenModel) -> np.ndarray:
+    """The thrust's unit direction in the thrust point's frame (3,)."""
+    offset = robot.params.aero.thrust_angle_offset
+    return np.array([math.cos(offset), 0.0, math.sin(offset)])
+
+
+def _thrust_force(
+    robot: RavenModel,
+    data: pin.Data,
+    placements: pin.StdVec_SE3,
+    throttle: float,
+    fid: int,
+    direction: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`thrust_force` with its inputs looked up once.
+
+    Args:
+        robot: the RAVEN model.
+        data: its data, holding the kinematics of (q, v).
+        placements: the frames' world placements (``data.oMf``).
+        throttle: the propeller command in [0, 1].
+        fid: the thrust point's frame id.
+        direction: the thrust's unit direction in that frame (3,).
+    """
+    magnitude = thrust_magnitude(robot, throttle)
+    force = placements[fid].rotation @ (magnitude * direction)
+    return point_force_to_generalized(robot.model, data, fid, force), force
 
 
 def lift_drag_coefficients(
@@ -155,6 +171,7 @@ def lift_drag_coefficients(
 def _surface_force(
     robot: RavenModel,
     data: pin.Data,
+    placements: pin.StdVec_SE3,
     frame_id: int,
     area: float,
     incidence: float,
@@ -162,10 +179,13 @@ def _surface_force(
     cd0: float,
     wind_world: np.ndarray | None,
 ) -> np.ndarray:
-    """Lift + drag (world, N) of one surface whose centre of pressure is ``frame_id``."""
+    """Lift + drag (world, N) of one surface whose centre of pressure is ``frame_id``.
+
+    ``placements`` are the frames' world placements (``data.oMf``).
+    """
     a = robot.params.aero
     vel = pin.getFrameVelocity(robot.model, data, frame_id, WORLD).linear
-    rotation = data.oMf[frame_id].rotation
+    rotation = placements[frame_id].rotation
     air = vel if wind_world is None else vel - wind_world
     bx, _, bz = (air @ rotation).tolist()  # air-relative velocity in the body frame
     airspeed = math.hypot(bx, bz)
@@ -190,12 +210,25 @@ def aero_forces(
     Needs ``pin.forwardKinematics(model, data, q, v)`` (velocities) in addition to the
     Jacobians. Wind is a uniform world-frame air velocity (m/s), default still air.
     """
+    wing_id, tail_id = robot.frame_id("wing_force_point"), robot.frame_id("tail_force_point")
+    return _aero_forces(robot, data, data.oMf, wind_world, wing_id, tail_id)
+
+
+def _aero_forces(
+    robot: RavenModel,
+    data: pin.Data,
+    placements: pin.StdVec_SE3,
+    wind_world: np.ndarray | None,
+    wing_id: int,
+    tail_id: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`aero_forces` with the frames' placements (``data.oMf``) and ids given."""
     a = robot.params.aero
     wind = None if wind_world is None else np.asarray(wind_world, dtype=float)
-    wing_id, tail_id = robot.frame_id("wing_force_point"), robot.frame_id("tail_force_point")
     wing = _surface_force(
         robot,
         data,
+        placements,
         wing_id,
         a.wing_area,
         a.wing_angle_offset,
@@ -206,6 +239,7 @@ def aero_forces(
     tail = _surface_force(
         robot,
         data,
+        placements,
         tail_id,
         a.tail_area,
         a.tail_angle_offset,
@@ -213,8 +247,8 @@ def aero_forces(
         a.tail_cd0,
         wind,
     )
-    gen = _point_force_to_generalized(robot, data, wing_id, wing)
-    gen += _point_force_to_generalized(robot, data, tail_id, tail)
+    gen = point_force_to_generalized(robot.model, data, wing_id, wing)
+    gen += point_force_to_generalized(robot.model, data, tail_id, tail)
     return gen, wing, tail
 
 
@@ -228,13 +262,50 @@ def force_parts(
     wind_world: np.ndarray | None = None,
 ) -> RavenForceParts:
     """RAVEN's springs, thrust and aerodynamics at (q, v) (``data`` holds their kinematics)."""
+    return _force_parts(robot, data, q, throttle, aero, wind_world, _RavenFrames.of(robot))
+
+
+class _RavenFrames(NamedTuple):
+    """The frame ids of RAVEN's point forces and the thrust's direction in its frame (3,)."""
+
+    thrust: int
+    wing: int
+    tail: int
+    thrust_direction: np.ndarray
+
+    @classmethod
+    def of(cls, robot: RavenModel) -> _RavenFrames:
+        """The frames of ``robot``."""
+        return cls(
+            robot.frame_id("thrust_point"),
+            robot.frame_id("wing_force_point"),
+            robot.frame_id("tail_force_point"),
+            _thrust_direction(robot),
+        )
+
+
+def _force_parts(
+    robot: RavenModel,
+    data: pin.Data,
+    q: np.ndarray,
+    throttle: float,
+    aero: bool,
+    wind_world: np.ndarray | None,
+    frames: _RavenFrames,
+) -> RavenForceParts:
+    """:func:`force_parts` with the force points' frames given (each placement read once)."""
     spring = spring_torques(robot, q)
+    placements = data.oMf
     if throttle > 0.0:
-        thrust, thrust_w = thrust_force(robot, data, throttle)
+        thrust, thrust_w = _thrust_force(
+            robot, data, placements, throttle, frames.thrust, frames.thrust_direction
+        )
     else:
         thrust, thrust_w = np.zeros(robot.nv), np.zeros(3)
     if aero:
-        aero_gen, wing_w, tail_w = aero_forces(robot, data, wind_world)
+        aero_gen, wing_w, tail_w = _aero_forces(
+            robot, data, placements, wind_world, frames.wing, frames.tail
+        )
     else:
         aero_gen, wing_w, tail_w = np.zeros(robot.nv), np.zeros(3), np.zeros(3)
     return RavenForceParts(
@@ -285,6 +356,7 @@ class RavenForces(ExternalForceModel):
         )
         self.aero = bool(aero)
         self.wind = wind
+        self._frames = _RavenFrames.of(robot)
 
     def _wind(self, t: float) -> np.ndarray | None:
         if self.wind is None:
@@ -300,20 +372,21 @@ class RavenForces(ExternalForceModel):
 
     def parts(self, data: pin.Data, q: np.ndarray, t: float) -> RavenForceParts:
         """The forces at (q, v, t) part by part (:class:`RavenForceParts`)."""
-        return force_parts(
+        return _force_parts(
             self.robot,
             data,
             q,
             float(self.throttle(t)),
-            aero=self.aero,
-            wind_world=self._wind(t),
+            self.aero,
+            self._wind(t),
+            self._frames,
         )
 
     def compute(self, data: pin.Data, q: np.ndarray, t: float) -> ExternalForces:
         """Springs + thrust + aerodynamics at (q, v, t) as one generalized force."""
         p = self.parts(data, q, t)
         return ExternalForces(
-            p.total, p.spring, np.stack((p.thrust_world, p.wing_world, p.tail_world))
+            p.total, p.spring, np.array((p.thrust_world, p.wing_world, p.tail_world))
         )
 
     def spring_torques(self, q: np.ndarray) -> np.ndarray:
