@@ -529,15 +529,7 @@ OPTIMALITY_BUGS = {
 )
 def test_level_residuals_match_independent_solve(robot, cases, backend):
     """Each level's residual equals the independent sequential solve's (1e-6 relative)."""
-    worst, where = 0.0, None
-    for config in CONFIGS:
-        for case in feasible(cases, config):
-            problem = case.problems[config]
-            ctl = controller(robot, case.refs, backend, config)
-            _, results, _ = ctl.solve(problem)
-            gaps = level_gaps(problem, [lr.residual for lr in results], case.reference[config][1])
-            if max(gaps) > worst:
-                worst, where = max(gaps), (config, case.index, int(np.argmax(gaps)))
+    worst, where = worst_level_gap(robot, cases, backend)
     print(f"{backend} vs independent solve: worst level residual gap {worst:.2e} at {where}")
     assert worst < 1e-6, (worst, where)
 
@@ -546,17 +538,24 @@ def test_level_residuals_match_independent_solve(robot, cases, backend):
 def test_level_residuals_match_independent_solve_without_shortcut(robot, cases, backend):
     """Every level through the solver (no closed-form shortcut, no interval): each level's
     residual still equals the independent sequential solve's (1e-6 relative)."""
+    worst, where = worst_level_gap(robot, cases, backend, shortcut=False)
+    print(f"{backend}, no shortcut: worst level residual gap {worst:.2e} at {where}")
+    assert worst < 1e-6, (worst, where)
+
+
+def worst_level_gap(robot, cases, backend, **kwargs) -> tuple[float, tuple | None]:
+    """The largest relative gap between a level's residual and the independent solve's, over
+    every feasible case and limit set, and where (config, case, level)."""
     worst, where = 0.0, None
     for config in CONFIGS:
         for case in feasible(cases, config):
             problem = case.problems[config]
-            ctl = controller(robot, case.refs, backend, config, shortcut=False)
+            ctl = controller(robot, case.refs, backend, config, **kwargs)
             _, results, _ = ctl.solve(problem)
             gaps = level_gaps(problem, [lr.residual for lr in results], case.reference[config][1])
             if max(gaps) > worst:
                 worst, where = max(gaps), (config, case.index, int(np.argmax(gaps)))
-    print(f"{backend}, no shortcut: worst level residual gap {worst:.2e} at {where}")
-    assert worst < 1e-6, (worst, where)
+    return worst, where
 
 
 def test_daqp_native_agrees_with_independent_solve_loosely(robot, cases):

@@ -361,14 +361,11 @@ def test_level_solvers_two_sided_rows_and_infinite_bounds(name):
     np.testing.assert_allclose(sol.x, [0.4, 0.5], atol=tolerance(name))
 
 
-@pytest.mark.parametrize("name", SOLVER_NAMES)
-def test_level_solvers_random_qps_match_references(name):
-    """Random strictly convex QPs with two-sided rows: the back-end finds quadprog's
-    optimum, which scipy SLSQP confirms independently."""
-    rng = np.random.default_rng(SEED)
-    solver = make(name)
-    worst = 0.0
-    for _ in range(15):
+def random_qps(seed: int, count: int):
+    """``count`` random strictly convex QPs (H, g, C, lo, hi) with two-sided rows, about 30 %
+    of their lower bounds infinite, feasible around a point near the origin."""
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
         n, m = int(rng.integers(2, 5)), int(rng.integers(1, 6))
         a = rng.normal(size=(n, n))
         H = a @ a.T + 0.1 * np.eye(n)
@@ -378,6 +375,16 @@ def test_level_solvers_random_qps_match_references(name):
         lo = center - rng.uniform(0.1, 1.0, m)
         hi = center + rng.uniform(0.1, 1.0, m)
         lo[rng.random(m) < 0.3] = -np.inf
+        yield H, g, C, lo, hi
+
+
+@pytest.mark.parametrize("name", SOLVER_NAMES)
+def test_level_solvers_random_qps_match_references(name):
+    """Random strictly convex QPs with two-sided rows: the back-end finds quadprog's
+    optimum, which scipy SLSQP confirms independently."""
+    solver = make(name)
+    worst = 0.0
+    for H, g, C, lo, hi in random_qps(SEED, 15):
         ref = reference_solve(H, g, C, lo, hi)
         np.testing.assert_allclose(ref, slsqp_solve(H, g, C, lo, hi), atol=1e-5)
         sol = solver.solve(H, g, C, lo, hi)
@@ -392,20 +399,11 @@ def test_level_solvers_random_qps_match_references(name):
 def test_level_solvers_multipliers_satisfy_kkt(name):
     """The reported multipliers z of the rows make H x + g + C^T z = 0, with z > 0 only on
     rows at their upper bound and z < 0 only on rows at their lower bound."""
-    rng = np.random.default_rng(SEED)  # the draws of the random-QP test above
     solver = make(name)
     tol = 1e3 * tolerance(name)
     active_seen = 0
-    for _ in range(15):
-        n, m = int(rng.integers(2, 5)), int(rng.integers(1, 6))
-        a = rng.normal(size=(n, n))
-        H = a @ a.T + 0.1 * np.eye(n)
-        g = rng.normal(size=n) * 3.0
-        C = rng.normal(size=(m, n))
-        center = C @ rng.normal(scale=0.1, size=n)
-        lo = center - rng.uniform(0.1, 1.0, m)
-        hi = center + rng.uniform(0.1, 1.0, m)
-        lo[rng.random(m) < 0.3] = -np.inf
+    for H, g, C, lo, hi in random_qps(SEED, 15):  # the random-QP test's problems
+        m = C.shape[0]
         sol = solver.solve(H, g, C, lo, hi)
         assert sol.ok
         assert sol.multipliers is not None  # every level solver reports them
