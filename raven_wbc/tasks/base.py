@@ -153,6 +153,21 @@ class Task(abc.ABC):
             parts.append(arr)
         return TaskReference(*parts)
 
+    def compute_kinematics(
+        self, robot: RobotModel, data: pin.Data, q: np.ndarray, v: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """What :meth:`compute_equation` needs at (q, v), in one call.
+
+        Returns:
+            (J (k, nv), the drift Jdot v (k,), the value x (k,), None for a velocity-level
+            task). A task whose three share work (a frame's roll-pitch-yaw angles) overrides
+            this to do it once.
+        """
+        jac = self.compute_jacobian(robot, data, q)
+        drift = self.compute_drift(robot, data, q, v)
+        value = None if self.velocity_level else self.compute_value(robot, data, q)
+        return jac, drift, value
+
     def compute_equation(
         self,
         robot: RobotModel,
@@ -168,14 +183,13 @@ class Task(abc.ABC):
         ``checked=True`` skips the reference validation (done by :func:`check_references`).
         """
         ref = reference if checked else self.check_reference(reference)
-        jac = self.compute_jacobian(robot, data, q)
+        jac, drift, value = self.compute_kinematics(robot, data, q, v)
         rate = jac @ v
-        drift = self.compute_drift(robot, data, q, v)
-        if self.velocity_level:
+        if value is None:  # a velocity-level task
             error = rate - ref.velocity
             desired = ref.acceleration - self.kd * error
         else:
-            error = self.position_error(self.compute_value(robot, data, q), ref.position)
+            error = self.position_error(value, ref.position)
             desired = ref.acceleration - self.kp * error - self.kd * (rate - ref.velocity)
         return TaskEquation(self.name, jac, drift, desired, error, rate)
 

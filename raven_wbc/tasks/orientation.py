@@ -72,14 +72,32 @@ class OrientationTask(Task):
     def compute_jacobian(self, robot: RobotModel, data: pin.Data, q: np.ndarray) -> np.ndarray:
         """Rows of E^-1 J_omega (k, nv)."""
         _, e_inv = self._rpy(robot, data)
-        jac = pin.getFrameJacobian(robot.model, data, robot.frame_id(self.frame), WORLD)[3:]
-        return (e_inv @ jac)[self.angles]
+        return self._jacobian(robot, data, e_inv)
 
     def compute_drift(
         self, robot: RobotModel, data: pin.Data, q: np.ndarray, v: np.ndarray
     ) -> np.ndarray:
         """E^-1 (Jdot_omega v - Edot rpy_dot) (rad/s^2)."""
+        return self._drift(robot, data, *self._rpy(robot, data))
+
+    def compute_kinematics(
+        self, robot: RobotModel, data: pin.Data, q: np.ndarray, v: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """(J, Jdot v, the angles) with the frame's roll-pitch-yaw and E^-1 computed once."""
         rpy, e_inv = self._rpy(robot, data)
+        return (
+            self._jacobian(robot, data, e_inv),
+            self._drift(robot, data, rpy, e_inv),
+            rpy[self.angles],
+        )
+
+    def _jacobian(self, robot: RobotModel, data: pin.Data, e_inv: np.ndarray) -> np.ndarray:
+        jac = pin.getFrameJacobian(robot.model, data, robot.frame_id(self.frame), WORLD)[3:]
+        return (e_inv @ jac)[self.angles]
+
+    def _drift(
+        self, robot: RobotModel, data: pin.Data, rpy: np.ndarray, e_inv: np.ndarray
+    ) -> np.ndarray:
         fid = robot.frame_id(self.frame)
         omega = pin.getFrameVelocity(robot.model, data, fid, WORLD).angular
         alpha = pin.getFrameAcceleration(robot.model, data, fid, WORLD).angular
