@@ -463,10 +463,9 @@ def contact_constraints(
         if S_ in fc.active and foot.stop is not None:
             _append_stop(robot, foot.stop, q, blocks, gblocks, drift, err)
             layout.append((i, S_, _STOP_AXES))
-    if state.limits:
-        for i in sorted(state.limits):
-            _append_stop(robot, robot.joint_stops[i], q, blocks, gblocks, drift, err)
-            layout.append((i, Element.LIMIT, _LIMIT_AXES))
+    for i in sorted(state.limits):
+        _append_stop(robot, robot.joint_stops[i], q, blocks, gblocks, drift, err)
+        layout.append((i, Element.LIMIT, _LIMIT_AXES))
     if not layout:
         empty = np.zeros((0, robot.nv))
         return ContactConstraints(
