@@ -144,6 +144,8 @@ class ControllerDefinition:
         verify: HQP re-checks every solution against the unreduced problem (slower; the
             tests and the benchmarks' correctness passes turn it on).
         limits, regularization: HQP hard level and last level.
+        phase_stacks: HQP, per phase of the reference, another priority order of the tasks:
+            (phase, levels) pairs, each level a tuple of task names (``[phase_stacks]``).
         damping, recursion, flight_hold: null-space settings (flight_hold is the PD of
             the ``hold`` kind too).
         diagnostics: null-space: evaluate what each command really does (a constrained
@@ -163,6 +165,7 @@ class ControllerDefinition:
     verify: bool = False
     limits: Limits = field(default_factory=Limits)
     regularization: Regularization = field(default_factory=Regularization)
+    phase_stacks: tuple[tuple[str, tuple[tuple[str, ...], ...]], ...] = ()
     damping: float = 1e-4
     recursion: str = "standard"
     flight_hold: tuple[float, float] = (5.0, 0.1)
@@ -185,6 +188,7 @@ class ControllerDefinition:
                 "regularization",
                 "nullspace",
                 "hold",
+                "phase_stacks",
             },
             "top level",
             source,
@@ -286,6 +290,14 @@ class ControllerDefinition:
         kwargs["regularization"] = Regularization(
             **{k: get_number(reg, k, 0.0, "regularization", source, minimum=0.0) for k in reg}
         )
+        stacks = table.get("phase_stacks", {})
+        if stacks:
+            if kind != "hqp":
+                raise ConfigError(
+                    "[phase_stacks] is for kind = 'hqp' (the cascade keeps the paper's order)",
+                    source=source,
+                )
+            kwargs["phase_stacks"] = _phase_stacks(stacks, names, source)
         ns = table.get("nullspace", {})
         check_keys(ns, TABLE_KEYS["nullspace"], "nullspace", source)
         if "diagnostics" in ns:
@@ -317,6 +329,49 @@ class ControllerDefinition:
         """Load a shipped definition by name (``hqp``, ``nullspace``...) or a TOML path."""
         path = resolve("controllers", name_or_path)
         return cls.from_dict(read_toml(path), source=str(path))
+
+
+def _phase_stacks(
+    table: Any, names: set[str], source: str | None
+) -> tuple[tuple[str, tuple[tuple[str, ...], ...]], ...]:
+    """The ``[phase_stacks]`` table: {phase: [task name or [names of one level], ...]}."""
+    if not isinstance(table, Mapping):
+        raise ConfigError(
+            f"[phase_stacks] must be a table of phase = [task names], got {table!r}",
+            source=source,
+        )
+    out = []
+    for phase, order in table.items():
+        where = f"[phase_stacks] {phase}"
+        if not isinstance(order, list) or not order:
+            raise ConfigError(
+                f"{where} must list task names in priority order, got {order!r}", source=source
+            )
+        levels = []
+        for item in order:
+            group = [item] if isinstance(item, str) else item
+            if (
+                not isinstance(group, list)
+                or not group
+                or not all(isinstance(n, str) for n in group)
+            ):
+                raise ConfigError(
+                    f"{where}: each level is a task name or a list of names, got {item!r}",
+                    source=source,
+                )
+            for name in group:
+                if name not in names:
+                    raise ConfigError(
+                        f"{where}: {name!r} is not the name of a [[tasks]] entry; valid names: "
+                        f"{', '.join(sorted(names))}",
+                        source=source,
+                    )
+            levels.append(tuple(group))
+        listed = [n for level in levels for n in level]
+        if len(set(listed)) != len(listed):
+            raise ConfigError(f"{where} names a task twice: {listed}", source=source)
+        out.append((str(phase), tuple(levels)))
+    return tuple(out)
 
 
 def build_task(
@@ -438,6 +493,10 @@ def build_controller(
             baumgarte=baumgarte,
             friction=friction,
             verify=definition.verify,
+            phase_stacks={
+                phase: [list(level) for level in levels]
+                for phase, levels in definition.phase_stacks
+            },
         )
     return NullSpaceController(
         robot,

@@ -53,6 +53,8 @@ class StepDiagnostics:
         dynamics_error: why the cascade's diagnostic dynamics failed, if it did.
         reference_phase: the reference's phase after the step (``PUSH``...; None for a
             reference without phases and for a joint hold).
+        released_contacts: contact elements (``foot.element``) the HQP planned as released
+            because no command within its hard limits kept them pushing (None: none).
         extra: anything else a caller attached (:meth:`update` with unknown keys).
     """
 
@@ -81,6 +83,7 @@ class StepDiagnostics:
     torque_excess: float | None = None
     dynamics_error: str | None = None
     reference_phase: str | None = None
+    released_contacts: list[str] | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     @classmethod

@@ -35,9 +35,12 @@ class Reference:
 
     Attributes:
         phase: the current phase of a reference with a state machine (None otherwise).
+        phases: the phases it can be in (empty: not declared); a controller checks the
+            phase names of its per-phase task orders against them.
     """
 
     phase: str | None = None
+    phases: tuple[str, ...] = ()
 
     def __call__(self, t: float, state: RobotState) -> dict[str, TaskReference]:
         """{task name: reference} at time ``t`` (s) for ``state``."""

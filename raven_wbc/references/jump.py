@@ -73,6 +73,8 @@ class VerticalJumpReference(BalanceReference):
         spec: the jump.
     """
 
+    phases = JUMP_PHASES
+
     def __init__(self, robot: RobotModel, q0: np.ndarray, spec: JumpSpec) -> None:
         super().__init__(robot, q0)
         self.spec = spec

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import abc
 import math
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -198,7 +199,7 @@ class Task(abc.ABC):
 
 
 def check_references(
-    tasks: list[Task], references: dict[str, TaskReference]
+    tasks: Sequence[Task], references: dict[str, TaskReference]
 ) -> dict[str, TaskReference]:
     """Validate (and normalize) the references of several tasks at once.
 

@@ -15,6 +15,9 @@ from raven_wbc.robots.raven.model import BODY_CONTACTS
 BODY_POINTS = (*BODY_CONTACTS, "base", "body_com", "thrust_point", "wing_force_point")
 IMPACT_PENETRATION = 2e-3  # m: a point crossing the ground moves at most a step before it
 RESTING = 1e-4  # m: a resting contact's drift (Baumgarte-corrected)
+AT_REST = 0.05  # m/s: a run ending with its CoM slower than this ends at rest (a run still
+# tumbling at its end, like the cascade's height jump, may have a sliding contact's drift
+# of a few 0.1 mm at a point that just lifted off: the impact bound above covers it)
 
 RAVEN = [n for n in shipped_names("sim") if not n.startswith(("solo12", "talos"))]
 LEGGED = [n for n in shipped_names("sim") if n.startswith(("solo12", "talos"))]
@@ -50,7 +53,8 @@ def test_raven_scenario_stays_physical(scenario, controller):
     assert joint_limit_excess(robot, log.q) < 1e-9
     heights = [lowest(robot, q, BODY_POINTS) for q in log.q[::4]]
     assert min(heights) > -IMPACT_PENETRATION
-    assert lowest(robot, log.q[-1], BODY_POINTS) > -RESTING
+    if np.linalg.norm(log.com_velocity[-1]) < AT_REST:  # resting contacts drift little
+        assert lowest(robot, log.q[-1], BODY_POINTS) > -RESTING
 
 
 @pytest.mark.parametrize("scenario", LEGGED)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,7 +21,7 @@ from raven_wbc.controllers.hqp.verification import (
 )
 from raven_wbc.controllers.nullspace import consistency_gap
 from raven_wbc.core.actuators import ActuatorModel
-from raven_wbc.core.contact import contact_constraints
+from raven_wbc.core.contact import ContactState, contact_constraints
 from raven_wbc.core.dynamics import DynamicsTerms
 from raven_wbc.core.forces import ExternalForceModel, check_force_model
 from raven_wbc.core.model import RobotModel
@@ -44,6 +44,25 @@ class Regularization:
     torque: float = 1e-3
     force: float = 1e-5
     epsilon: float = 1e-10
+
+
+@dataclass(frozen=True)
+class TaskStack:
+    """One priority order of the controller's tasks, with its own compiled problem.
+
+    Attributes:
+        levels: the tasks, level by level in priority order.
+        tasks: the tasks in that order, flattened.
+        level_names: each level's name (its tasks' names joined by ``+``).
+        workspace: the problem buffers sized for these levels.
+        solver: the hierarchy's solver (its warm starts belong to this order).
+    """
+
+    levels: tuple[tuple[Task, ...], ...]
+    tasks: tuple[Task, ...]
+    level_names: tuple[str, ...]
+    workspace: ProblemWorkspace
+    solver: HierarchySolver
 
 
 class HQPController:
@@ -75,6 +94,17 @@ class HQPController:
             forces and torque excess (the figures the cascade reports).
             Off, only the cheap invariants run (finite data, l <= u, solver status, the
             scaled hard rows at the solution).
+        phase_stacks: per phase of the reference (its :attr:`Reference.phase`), another
+            priority order of the tasks: {phase: [task name or [names sharing a level],
+            ...]}, a subset of ``tasks``; the tasks left out are not followed in that phase.
+            A phase not listed uses ``tasks``. E.g. a landing gives the posture priority over
+            the pitch in flight, where the legs cannot hold the pitch and reach for the ground
+            at once.
+        release_pulling: when the hard limits cannot all hold and the least-violation plan
+            makes a foot point or a toe stop pull on the ground, plan again with it released
+            (it is going to leave: the simulator releases a contact whose force crosses
+            zero), until no element pulls. The elements released are reported in the
+            diagnostics' ``released_contacts``. False: keep the least-violation plan.
     """
 
     def __init__(
@@ -97,6 +127,8 @@ class HQPController:
         shortcut: bool = True,
         verify: bool = False,
         extra_limits: Sequence[HardLimit] = (),
+        phase_stacks: Mapping[str, Sequence[str | Sequence[str]]] | None = None,
+        release_pulling: bool = True,
     ) -> None:
         if backend not in BACKENDS:
             raise UnknownNameError("back-end", backend, BACKENDS)
@@ -115,12 +147,9 @@ class HQPController:
         self.limits = limits or Limits()
         self.reg = regularization or Regularization()
         n_levels = len(self.levels) + 1
-        weights_ = (
-            list(weights) if weights is not None else [10.0 ** (-3 * k) for k in range(n_levels)]
-        )
-        if len(weights_) != n_levels:
+        if weights is not None and len(weights) != n_levels:
             raise ConfigError(
-                f"weights: need {n_levels} values (tasks + regularization), got {len(weights_)}"
+                f"weights: need {n_levels} values (tasks + regularization), got {len(weights)}"
             )
         self.forces = check_force_model(forces, robot.nv) or robot.forces
         self.baumgarte = baumgarte
@@ -135,6 +164,7 @@ class HQPController:
         ) * self.limits.friction_scale
         self.check_tolerance = check_tolerance
         self.verify = verify
+        self.release_pulling = release_pulling
         self.actuator = ActuatorModel(robot, torque_scale=self.limits.torque_scale)
         self.data = robot.model.createData()
         self.space = DecisionSpace.of(robot)
@@ -150,46 +180,111 @@ class HQPController:
             *build_limits(robot, self.limits, self.actuator),
             *extra_limits,
         )
-        self._level_names = ["+".join(t.name for t in level) for level in self.levels]
-        self._tasks = [task for level in self.levels for task in level]
-        reg_weights = np.concatenate(
+        self._reg_weights = np.concatenate(
             [
                 np.full(self.nv, np.sqrt(self.reg.qddot)),
                 np.full(self.na, np.sqrt(self.reg.torque)),
                 np.full(self.m_max, np.sqrt(self.reg.force)),
             ]
         )
-        self.workspace = ProblemWorkspace(
+        self._eps_abs, self._max_iter = eps_abs, max_iter
+        self._on_infeasible, self._shortcut = on_infeasible, shortcut
+        self._weights = None if weights is None else list(weights)
+        self._default_stack = self._compile(self.levels)
+        by_name = {t.name: t for level in self.levels for t in level}
+        self._stacks: dict[str, TaskStack] = {}
+        for phase, order in (phase_stacks or {}).items():
+            known = getattr(self.reference, "phases", ())
+            if known and phase not in known:
+                raise UnknownNameError("reference phase (phase_stacks)", str(phase), known)
+            levels = []
+            for item in order:
+                group = [item] if isinstance(item, str) else list(item)
+                for name in group:
+                    if name not in by_name:
+                        raise UnknownNameError(
+                            f"task (phase_stacks.{phase})", name, sorted(by_name)
+                        )
+                levels.append([by_name[name] for name in group])
+            listed = [t.name for level in levels for t in level]
+            if len(set(listed)) != len(listed) or not listed:
+                raise ConfigError(
+                    f"phase_stacks.{phase}: need one or more distinct task names, got {listed}"
+                )
+            self._stacks[phase] = self._compile(levels)
+        self._stack = self._default_stack
+        self._row_cache: dict = {}
+
+    def _compile(self, levels: Sequence[Sequence[Task]]) -> TaskStack:
+        """The workspace and solver of one priority order."""
+        level_names = tuple("+".join(t.name for t in level) for level in levels)
+        n_levels = len(levels) + 1
+        weights = (
+            self._weights
+            if self._weights is not None and len(self._weights) == n_levels
+            else [10.0 ** (-3 * k) for k in range(n_levels)]
+        )
+        workspace = ProblemWorkspace(
             self.space,
-            robot.selection,
+            self.robot.selection,
             self.hard_limits,
-            reg_weights,
-            baumgarte,
+            self._reg_weights,
+            self.baumgarte,
             [
                 (name, [t.dim for t in level])
-                for name, level in zip(self._level_names, self.levels, strict=True)
+                for name, level in zip(level_names, levels, strict=True)
             ],
         )
-        self.solver = HierarchySolver(
-            backend,
-            eps_abs=eps_abs,
-            max_iter=max_iter,
-            on_infeasible=on_infeasible,
+        solver = HierarchySolver(
+            self.backend,
+            eps_abs=self._eps_abs,
+            max_iter=self._max_iter,
+            on_infeasible=self._on_infeasible,
             epsilon=self.reg.epsilon,
-            shortcut=shortcut,
-            weights=weights_,
+            shortcut=self._shortcut,
+            weights=weights,
         )
-        self._row_cache: dict = {}
+        return TaskStack(
+            tuple(tuple(level) for level in levels),
+            tuple(t for level in levels for t in level),
+            level_names,
+            workspace,
+            solver,
+        )
 
     # ------------------------------------------------------------------ settings
     @property
+    def workspace(self) -> ProblemWorkspace:
+        """The problem buffers of the task order in use (the default before any tick)."""
+        return self._stack.workspace
+
+    @property
+    def solver(self) -> HierarchySolver:
+        """The hierarchy's solver of the task order in use."""
+        return self._stack.solver
+
+    @property
+    def _tasks(self) -> tuple[Task, ...]:
+        return self._stack.tasks
+
+    @property
+    def _level_names(self) -> tuple[str, ...]:
+        return self._stack.level_names
+
+    @property
+    def stacks(self) -> dict[str, TaskStack]:
+        """The per-phase task orders (phase: stack); phases not listed use the default."""
+        return dict(self._stacks)
+
+    @property
     def shortcut(self) -> bool:
         """Skip the solver for levels whose unconstrained optimum is feasible."""
-        return self.solver.shortcut
+        return self._default_stack.solver.shortcut
 
     @shortcut.setter
     def shortcut(self, value: bool) -> None:
-        self.solver.shortcut = bool(value)
+        for stack in (self._default_stack, *self._stacks.values()):
+            stack.solver.shortcut = bool(value)
 
     @property
     def on_infeasible(self) -> str:
@@ -209,8 +304,10 @@ class HQPController:
     # ------------------------------------------------------------------ API
     def reset(self) -> None:
         """Drop the persistent QP problems (warm starts) and reset the reference."""
-        self.solver.reset()
+        for stack in (self._default_stack, *self._stacks.values()):
+            stack.solver.reset()
         self.reference.reset()
+        self._stack = self._default_stack
 
     @property
     def level_names(self) -> list[str]:
@@ -223,13 +320,27 @@ class HQPController:
         model = compute_model_pass(self.robot, self.data, self.forces, state.q, state.v, t)
         q, v, terms, ext = model.q, model.v, model.terms, model.external
         t_model = time.perf_counter()
-        refs = check_references(self._tasks, self.reference.references(t, state, model))
+        refs = check_references(
+            self._default_stack.tasks, self.reference.references(t, state, model)
+        )
+        self._stack = self._stacks.get(self.reference.phase or "", self._default_stack)
         planned = self.reference.contact_plan(t, state)
         state = RobotState(q, v, planned if planned is not None else state.contact)
         t_reference = time.perf_counter()
         problem = self._assemble(state, terms, ext.total, refs)
         t_assembly = time.perf_counter()
         y, level_results, info = self.solver.solve(problem)
+        released: list[str] = []
+        while info.get("relaxed", False) and self.release_pulling:
+            lifted = self._pulling_elements(problem, y, state.contact)
+            if lifted is None:
+                break
+            contact, names = lifted
+            candidate = RobotState(q, v, contact)
+            problem_c = self._assemble(candidate, terms, ext.total, refs)
+            y_c, levels_c, info_c = self.solver.solve(problem_c)
+            released += names
+            state, problem, y, level_results, info = candidate, problem_c, y_c, levels_c, info_c
         t_solve = time.perf_counter()
         x = problem.x_p + problem.Z0 @ y
         nv, na = self.nv, self.na
@@ -246,6 +357,8 @@ class HQPController:
             diagnostics.hard_violation = physical_violation(problem, x)
         diagnostics.task_errors = {eq.name: eq.error for eq in problem.equations}
         diagnostics.reference_phase = self.reference.phase
+        if released:
+            diagnostics.released_contacts = released
         diagnostics.timing_us = {
             "model": (t_model - tic) * 1e6,
             "reference": (t_reference - t_model) * 1e6,
@@ -257,6 +370,36 @@ class HQPController:
         return ControlCommand(
             x[nv : nv + na], x[:nv], x[nv + na : nv + na + problem.constraints.size], diagnostics
         )
+
+    def _pulling_elements(
+        self, problem: WholeBodyProblem, y: np.ndarray, contact: ContactState
+    ) -> tuple[ContactState, list[str]] | None:
+        """The contact without the elements a relaxed plan made pull; None if none pulls.
+
+        A unilateral element (a foot point, a toe stop) that no command within the hard
+        limits keeps pushing is going to leave the ground (the simulator releases it when its
+        force crosses zero): planning it as released gives the command the robot will act
+        with, where keeping it asks for the least violation of every limit (the torque
+        envelope included).
+        """
+        cons = problem.constraints
+        if not cons.size:
+            return None
+        x = problem.x_p + problem.Z0 @ y
+        forces = x[self.nv + self.na : self.nv + self.na + cons.size]
+        drop: dict[int, set] = {}
+        for k in cons.normal_rows:
+            if forces[k] < -self.check_tolerance:
+                kind = cons.kinds[k]
+                drop.setdefault(kind.foot, set()).add(kind.element)
+        if not drop:
+            return None
+        feet = list(contact.feet)
+        names = []
+        for i, elements in drop.items():
+            feet[i] = feet[i].with_active(feet[i].active - frozenset(elements), {})
+            names += [f"{self.robot.feet[i].name}.{e.value}" for e in sorted(elements, key=str)]
+        return contact.with_feet(feet), names
 
     def _commanded(
         self,

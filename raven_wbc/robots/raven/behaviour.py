@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Collection, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -29,6 +30,8 @@ from raven_wbc.core.forces import ExternalForceModel
 from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import ConfigError
 from raven_wbc.experiments.behaviour import Behaviour
+from raven_wbc.robots.raven.landing import LandingSpec
+from raven_wbc.robots.raven.landing_summary import LandingMetrics, landing_metrics
 from raven_wbc.robots.raven.model import RavenModel
 from raven_wbc.robots.raven.summary import TakeoffMetrics, takeoff_metrics
 from raven_wbc.robots.raven.takeoff import TAKEOFF_TASKS, TakeoffReference, TakeoffSpec
@@ -147,3 +150,147 @@ class Takeoff(Behaviour):
 
 TAKEOFF = Takeoff()
 """The ``takeoff`` behaviour (registered under the ``raven_wbc.behaviours`` entry points)."""
+
+LANDING_KEYS = frozenset({"settle_s", "rest_height_m", "landing_posture_deg", "rest_speed_mps"})
+"""Keys of the ``[hop]`` table besides the take-off's (:data:`TAKEOFF_KEYS`)."""
+
+
+@dataclass(frozen=True)
+class HopSpec:
+    """A hop: a take-off, a flight, a landing.
+
+    Attributes:
+        takeoff: the push-off and the flight posture.
+        landing: how the robot lands.
+    """
+
+    takeoff: TakeoffSpec
+    landing: LandingSpec
+
+    @property
+    def direction(self) -> np.ndarray:
+        """The take-off direction d (3,)."""
+        return self.takeoff.direction
+
+    @property
+    def normal(self) -> np.ndarray:
+        """The cross-track direction n (3,)."""
+        return self.takeoff.normal
+
+
+@dataclass
+class HopMetrics:
+    """The hop section of a run's summary: its take-off and its landing."""
+
+    takeoff: TakeoffMetrics
+    landing: LandingMetrics
+
+
+class Hop(Behaviour):
+    """A hop or a jump that lands: the take-off's push, a flight, a landing at rest.
+
+    Its options are the scenario's ``[hop]`` table: the take-off's keys (see
+    :class:`Takeoff`) and the landing's::
+
+        settle_s = 0.1                    # time constant of the CoM's path to rest (s)
+        rest_height_m = 0.083             # CoM height at rest above the ground (default:
+                                          #   the initial crouch's)
+        landing_posture_deg = [215, 90]   # (hip, ankle) the legs reach for the ground with;
+                                          #   default: each foot flat, v_x settle_s ahead
+                                          #   of the CoM (landing.placement_posture)
+        rest_speed_mps = 0.05             # CoM speed counted as at rest
+    """
+
+    name = "hop"
+    section = "hop"
+    slow_motion = 10.0
+
+    def parse(self, table: Mapping[str, Any], source: str | None = None) -> HopSpec:
+        """The ``[hop]`` table as a :class:`HopSpec`."""
+        check_keys(table, TAKEOFF_KEYS | LANDING_KEYS, "hop", source)
+        takeoff = TAKEOFF.parse({k: v for k, v in table.items() if k in TAKEOFF_KEYS}, source)
+        kwargs: dict[str, Any] = {}
+        if "settle_s" in table:
+            kwargs["settle_s"] = get_number(table, "settle_s", 0.1, "hop", source, minimum=0)
+        if "rest_height_m" in table:
+            kwargs["rest_height"] = get_number(
+                table, "rest_height_m", 0.08, "hop", source, minimum=0
+            )
+        if "rest_speed_mps" in table:
+            kwargs["rest_speed"] = get_number(
+                table, "rest_speed_mps", 0.05, "hop", source, minimum=0
+            )
+        if "landing_posture_deg" in table:
+            angles = get_numbers(table, "landing_posture_deg", (), "hop", source, length=2)
+            kwargs["posture"] = (math.radians(angles[0]), math.radians(angles[1]))
+        try:
+            landing = LandingSpec(**kwargs)
+        except ConfigError as exc:
+            raise ConfigError(str(exc), source=source) from None
+        return HopSpec(takeoff, landing)
+
+    def check(self, robot: RobotModel, spec: Any, source: str | None = None) -> None:
+        """A hop needs RAVEN's legs, and legs that push."""
+        if not isinstance(robot, RavenModel):
+            raise ConfigError(
+                f"behaviour 'hop' is RAVEN's; robot {robot.name!r} cannot perform it (use jump)",
+                source=source,
+            )
+        if spec.takeoff.legs != "push":
+            raise ConfigError("[hop] legs must be 'push': a hop pushes off", source=source)
+
+    def reference(
+        self,
+        robot: RobotModel,
+        spec: Any,
+        q0: np.ndarray,
+        *,
+        forces: ExternalForceModel,
+        tasks: Collection[str],
+    ) -> TakeoffReference:
+        """The take-off state machine with its landing."""
+        assert isinstance(robot, RavenModel)  # checked by check()
+        return TakeoffReference(
+            robot,
+            spec.takeoff,
+            q0,
+            forces=forces,
+            tasks=sorted(set(tasks) & set(TAKEOFF_TASKS)),
+            landing=spec.landing,
+        )
+
+    def directions(self, spec: Any) -> Mapping[str, np.ndarray]:
+        """``takeoff`` (the commanded direction) and ``takeoff_normal`` (cross-track)."""
+        return TAKEOFF.directions(spec.takeoff)
+
+    def metrics(
+        self, robot: RobotModel, log: SimLog, spec: Any, recorder: RecordingController
+    ) -> HopMetrics:
+        """The take-off's metrics and the landing's."""
+        assert isinstance(robot, RavenModel)
+        takeoff = takeoff_metrics(robot, log, commanded_direction_deg=spec.takeoff.angle_deg)
+        return HopMetrics(
+            takeoff, landing_metrics(robot, log, takeoff.takeoff_time_s, spec.landing.rest_speed)
+        )
+
+    def key_instants(self, log: SimLog, metrics: Any) -> dict[str, int]:
+        """Initial, take-off, apex, touchdown, final (when they exist)."""
+        out = TAKEOFF.key_instants(log, metrics.takeoff)
+        if metrics.landing.touchdown_time_s is not None:
+            i_td = int(np.searchsorted(log.t, metrics.landing.touchdown_time_s))
+            out["touchdown"] = min(i_td, len(log) - 1)
+            if "apex" in out:
+                off = out["takeoff"]
+                out["apex"] = off + int(np.argmax(log.com[off : out["touchdown"] + 1, 2]))
+        out["final"] = len(log) - 1
+        return dict(sorted(out.items(), key=lambda kv: kv[1]))
+
+    def plot(self, run: Run, path: Path) -> Path:
+        """The take-off figure of the hop (joint angles, torques, forces, energies)."""
+        from raven_wbc.robots.raven.plots import plot_takeoff
+
+        return plot_takeoff(run, path.with_name("hop.png"), run.summary.metrics.takeoff)
+
+
+HOP = Hop()
+"""The ``hop`` behaviour (registered under the ``raven_wbc.behaviours`` entry points)."""

@@ -21,6 +21,7 @@ from raven_wbc.robots.raven.model import RavenModel  # noqa: E402
 
 if TYPE_CHECKING:  # pragma: no cover
     from raven_wbc.experiments.run import Run
+    from raven_wbc.robots.raven.summary import TakeoffMetrics
 
 
 def _save(fig: Any, path: str | Path) -> Path:
@@ -31,13 +32,15 @@ def _save(fig: Any, path: str | Path) -> Path:
     return path
 
 
-def plot_takeoff(run: Run, path: str | Path) -> Path:
+def plot_takeoff(run: Run, path: str | Path, metrics: TakeoffMetrics | None = None) -> Path:
     """Plot a take-off run (paper's Extended Data Fig. 5 layout).
 
     Panels: CoM trajectory, CoM velocity and speed, pitch, joint angles and rates, torques
     against their limits, contact forces and energies, with the take-off instant marked.
+    ``metrics``: the run's take-off metrics (default: the summary's section, a take-off's).
     """
-    log, robot, summary = run.log, run.robot, run.summary.metrics
+    log, robot = run.log, run.robot
+    summary = metrics if metrics is not None else run.summary.metrics
     if not isinstance(robot, RavenModel):
         raise ModelError(f"plot_takeoff draws RAVEN's take-off, not robot {robot.name!r}")
     t = log.t

@@ -25,6 +25,10 @@ is a small state machine evaluated at every control tick:
 ``FLIGHT``
     No foot on the ground: the legs go to and hold the flight posture (held where they are, or
     stretched back along the body).
+``LANDING``
+    Only with a :class:`~raven_wbc.robots.raven.landing.LandingSpec` (the ``hop`` behaviour):
+    the legs reach for the ground once the CoM falls, and from the first touchdown on the CoM
+    is brought to rest above the landed feet (see :mod:`raven_wbc.robots.raven.landing`).
 
 References are given for the task names of :data:`TAKEOFF_TASKS`; a controller definition may
 use any subset (e.g. ``com_x`` / ``com_z`` for the paper's horizontal and vertical tasks). In 3D,
@@ -45,12 +49,14 @@ import pinocchio as pin
 
 from raven_wbc.controllers.base import RobotState
 from raven_wbc.core.contact import ContactState, FootContact
+from raven_wbc.core.feet import Element
 from raven_wbc.core.forces import ExternalForceModel
 from raven_wbc.core.model_pass import ModelPass
 from raven_wbc.core.values import GRAVITY
 from raven_wbc.exceptions import ConfigError, UnknownNameError
 from raven_wbc.references.base import Reference
 from raven_wbc.robots.raven.forces import toe_spring_energy
+from raven_wbc.robots.raven.landing import LandingSpec, placement_posture, settle_profile
 from raven_wbc.robots.raven.model import RavenModel
 from raven_wbc.tasks.base import TaskReference, constant_reference
 
@@ -68,7 +74,7 @@ TAKEOFF_TASKS = (
     "roll_yaw",
 )
 """Task names a take-off reference provides references for."""
-PHASES = ("PUSH", "RELEASE", "FLIGHT")
+PHASES = ("PUSH", "RELEASE", "FLIGHT", "LANDING")
 MAX_RELEASE_TIME_S = 0.1
 """Longest release unloading or brake time constant accepted (s): the push takes 0.14 s."""
 MAX_RELEASE_DELAY_S = 0.05
@@ -178,9 +184,11 @@ class TakeoffReference(Reference):
         forces: the external forces the controller knows (for the free-flight acceleration
             the release unloads to: thrust, wing and tail); default the robot's own.
         tasks: the task names to serve (a subset of :data:`TAKEOFF_TASKS`; default all).
+        landing: land after the flight (None: fly on, the take-off alone).
     """
 
     phase: str = "PUSH"
+    phases = PHASES
 
     def __init__(
         self,
@@ -190,9 +198,11 @@ class TakeoffReference(Reference):
         *,
         forces: ExternalForceModel | None = None,
         tasks: Collection[str] | None = None,
+        landing: LandingSpec | None = None,
     ) -> None:
         self.robot = robot
         self.spec = spec
+        self.landing = landing
         self.forces = forces if forces is not None else robot.forces
         self.data = robot.model.createData()
         pin.centerOfMass(robot.model, self.data, q0)
@@ -218,6 +228,7 @@ class TakeoffReference(Reference):
         self.phase_times: dict[str, float] = {"PUSH": 0.0}
         self._flight_hold: TaskReference | None = None
         self._brake_hold: TaskReference | None = None
+        self._touchdown: _Touchdown | None = None
         names = TAKEOFF_TASKS if tasks is None else tuple(tasks)
         unknown = [name for name in names if name not in TAKEOFF_TASKS]
         if unknown:
@@ -229,6 +240,7 @@ class TakeoffReference(Reference):
         self._s0 = float(self._direction @ self.com0)
         self._n0 = float(self._normal @ self.com0)
         self._posture0 = constant_reference(self.posture0)
+        self._landing_posture = self._posture0
         self._mass = robot.total_mass  # the model's (kg): read on every tick
         self._gravity = np.array([0.0, 0.0, -GRAVITY])  # m/s^2
         self._gravity.setflags(write=False)
@@ -243,6 +255,14 @@ class TakeoffReference(Reference):
         for ref in (self._posture0, self._on_track, *self._fixed.values()):
             for part in ref:
                 part.setflags(write=False)  # shared by every tick's references
+        if landing is not None:
+            self._placement_data = robot.model.createData()
+            tips = [self.data.oMf[f.toe_tip_frame].translation[2] for f in robot.feet]
+            self._rest_height = (
+                landing.rest_height
+                if landing.rest_height is not None
+                else float(self.com0[2] - np.mean(tips))
+            )
 
     def reset(self) -> None:
         """Back to PUSH."""
@@ -250,6 +270,7 @@ class TakeoffReference(Reference):
         self.phase_times = {"PUSH": 0.0}
         self._flight_hold = None
         self._brake_hold = None
+        self._touchdown = None
 
     # ------------------------------------------------------------------ phases
     def _kinematics(self, state: RobotState, model: ModelPass | None) -> pin.Data:
@@ -268,12 +289,18 @@ class TakeoffReference(Reference):
         return self._kinematics(state, model).vcom[0].copy()
 
     def update_phase(self, t: float, state: RobotState, model: ModelPass | None = None) -> str:
-        """Advance the state machine (PUSH -> RELEASE -> FLIGHT; never back).
+        """Advance the state machine (PUSH -> RELEASE -> FLIGHT [-> LANDING]; never back).
 
         ``model``: the controller's model pass at ``state`` (None: evaluate the model here).
         """
         spec = self.spec
-        if self.phase != "FLIGHT" and not state.contact.in_contact:
+        if self.phase == "FLIGHT":
+            if self.landing is not None and self._supported(state):
+                self._land(t, state, model)
+        elif self.phase == "LANDING":
+            if not state.contact.in_contact:  # a bounce: reach for the ground again
+                self.phase = "FLIGHT"
+        elif not state.contact.in_contact:
             self._enter("FLIGHT", t)
         elif self.phase == "PUSH" and spec.legs == "push":
             data = self._kinematics(state, model)
@@ -365,6 +392,39 @@ class TakeoffReference(Reference):
     def _enter(self, phase: str, t: float) -> None:
         self.phase = phase
         self.phase_times.setdefault(phase, t)
+
+    def _supported(self, state: RobotState) -> bool:
+        """True when a foot can carry the body: its toe joint point down, or its toe stopped.
+
+        A toe tip alone on the ground is held by the light toe's spring only (a few N): the
+        legs keep reaching until the foot is down.
+        """
+        return any(
+            Element.JOINT_POINT in fc.active or Element.STOP in fc.active
+            for fc in state.contact.feet
+        )
+
+    def _land(self, t: float, state: RobotState, model: ModelPass | None) -> None:
+        """Enter LANDING at a touchdown: the CoM's path to rest starts here.
+
+        A later touchdown (after a bounce) starts the path again from there.
+        """
+        self.phase_times.pop("LANDING", None)
+        data = self._kinematics(state, model)
+        down = [
+            (f, fc) for f, fc in zip(self.robot.feet, state.contact.feet, strict=True) if fc.active
+        ]
+        middles = [
+            0.5 * (data.oMf[f.points[0][1]].translation + data.oMf[f.toe_tip_frame].translation)
+            for f, _ in down
+        ]
+        rest = np.mean(middles, axis=0)
+        rest[2] = float(np.mean([fc.ground_height for _, fc in down])) + self._rest_height
+        com = data.com[0].copy()
+        self._touchdown = _Touchdown(
+            t, com - rest, data.vcom[0].copy(), rest, data.oMf[self._base_id].translation - com
+        )
+        self._enter("LANDING", t)
 
     def _unloading_acceleration(
         self, t: float, state: RobotState, model: ModelPass | None
@@ -464,7 +524,9 @@ class TakeoffReference(Reference):
         fixed = self._fixed
         for name in fixed.keys() & wanted:
             refs[name] = fixed[name]
-        if phase == "PUSH" and spec.legs == "push":
+        if phase == "LANDING":
+            self._landing_references(refs, t)
+        elif phase == "PUSH" and spec.legs == "push":
             self._moving(refs, *self._push_profile(t))
             if "posture" in wanted:
                 refs["posture"] = self._posture0
@@ -492,8 +554,49 @@ class TakeoffReference(Reference):
                 if "hip_z" in wanted:
                     refs["hip_z"] = _scalar_reference(hip[2], 0.0, 0.0)
             if "posture" in wanted:
-                refs["posture"] = self._release_posture(t, phase, state)
+                if phase == "FLIGHT" and self.landing is not None and self._falling(state, model):
+                    refs["posture"] = self._reaching_posture(state, model)
+                else:
+                    refs["posture"] = self._release_posture(t, phase, state)
         return refs
+
+    def _reaching_posture(self, state: RobotState, model: ModelPass | None) -> TaskReference:
+        """The legs' reference while they reach for the ground (the landing's posture)."""
+        landing = self.landing
+        assert landing is not None
+        if landing.posture is not None:
+            legs = landing.posture
+        else:
+            speed = float(self._kinematics(state, model).vcom[0][0])
+            legs = placement_posture(self.robot, self._placement_data, state.q, speed)
+        self._landing_posture = constant_reference(np.tile(np.array(legs), len(self.robot.feet)))
+        return self._landing_posture
+
+    def _falling(self, state: RobotState, model: ModelPass | None) -> bool:
+        """True once the CoM moves down (the legs then reach for the ground)."""
+        return float(self._kinematics(state, model).vcom[0][2]) < 0.0
+
+    def _landing_references(self, refs: dict[str, TaskReference], t: float) -> None:
+        """References after the touchdown: the CoM's path to rest, the landing posture."""
+        td = self._touchdown
+        assert td is not None and self.landing is not None
+        e, de, dde = settle_profile(td.offset, td.velocity, self.landing.settle_s, t - td.t)
+        com = td.rest + e
+        d, n, wanted = self._direction, self._normal, self.tasks
+        values = {
+            "along": (d @ com, d @ de, d @ dde),
+            "cross": (n @ com, n @ de, n @ dde),
+            "com_x": (com[0], de[0], dde[0]),
+            "com_z": (com[2], de[2], dde[2]),
+            "hip_x": (com[0] + td.hip_offset[0], de[0], dde[0]),
+            "hip_z": (com[2] + td.hip_offset[2], de[2], dde[2]),
+        }
+        for name in values.keys() & wanted:
+            refs[name] = _scalar_reference(*values[name])
+        if "lateral" in wanted:
+            refs["lateral"] = _scalar_reference(com[1], de[1], dde[1])
+        if "posture" in wanted:
+            refs["posture"] = self._landing_posture
 
     def _release_posture(self, t: float, phase: str, state: RobotState) -> TaskReference:
         """The posture reference once the push is over: brake the legs, then fly."""
@@ -531,6 +634,25 @@ class TakeoffReference(Reference):
                 refs[name] = _scalar_reference(
                     start[axis] + d[axis] * travel, d[axis] * vel, d[axis] * acc
                 )
+
+
+@dataclass(frozen=True)
+class _Touchdown:
+    """Where the landing's path to rest starts (world frame).
+
+    Attributes:
+        t: touchdown time (s).
+        offset: the CoM's offset from the rest point (m).
+        velocity: the CoM's velocity (m/s).
+        rest: the rest point (m).
+        hip_offset: the hip from the CoM (m), kept on the way to rest.
+    """
+
+    t: float
+    offset: np.ndarray
+    velocity: np.ndarray
+    rest: np.ndarray
+    hip_offset: np.ndarray
 
 
 _COM_TASKS = frozenset({"along", "cross", "com_x", "com_z"})

@@ -1,0 +1,85 @@
+"""The HQP releases a contact that no command within its hard limits keeps pushing.
+
+The state is a touchdown of the planar RAVEN's hop (``height_jump`` at t = 0.544 s, recorded):
+the foot lands flat and slides back while the legs fold at 15 rad/s. No torque within the
+envelope keeps both points pushing: the least-violation plan of the relaxation pulls on the
+ground and asks for torques far beyond the motors. Planned with the pulling point released
+(it is going to leave), every hard limit holds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from raven_wbc.controllers.base import RobotState
+from raven_wbc.controllers.hqp import HQPController
+from raven_wbc.core.contact import ContactState, FootContact
+from raven_wbc.core.feet import Element
+from raven_wbc.robots.raven.model import load_raven
+from raven_wbc.tasks import PitchTask, PostureTask, constant_reference
+
+Q = np.array(
+    [
+        0.5963308134519335,
+        0.18770318888679233,
+        -0.03468123560870382,
+        4.23457665526877,
+        1.3011682460319387,
+        -0.0061436618197527,
+    ]
+)
+V = np.array(
+    [
+        1.306341230111839,
+        -1.0073366934650965,
+        1.4500063361961744,
+        -15.32137165098557,
+        15.638812701868744,
+        -1.767447387079345,
+    ]
+)
+ANCHORS = {
+    Element.JOINT_POINT: np.array([0.6451961222571079, 0.0, -0.00066300784472666]),
+    Element.TIP: np.array([0.7056185870520346, 0.0, 0.0]),
+}
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_raven("planar")
+
+
+def command(robot, release: bool):
+    contact = ContactState(
+        (FootContact(frozenset(ANCHORS), ANCHORS, 0.0, np.array([-1.0, 0.0, 0.0])),)
+    )
+    refs = {"pitch": constant_reference(Q[2]), "posture": constant_reference(Q[3:5])}
+    ctl = HQPController(
+        robot,
+        [PitchTask("pitch", 400.0, 40.0), PostureTask("posture", ["hip", "ankle"], 400.0, 40.0)],
+        lambda t, s: refs,
+        verify=True,
+        release_pulling=release,
+    )
+    return ctl.compute(RobotState(Q, V, contact), 0.0), ctl
+
+
+def test_the_least_violation_plan_pulls_and_overdrives_the_motors(robot):
+    cmd, ctl = command(robot, release=False)
+    assert cmd.info["relaxed"]
+    assert cmd.info["hard_violation"] > 1.0
+    assert cmd.info.get("released_contacts") is None
+    excess = ctl.actuator.excess(cmd.tau, V).max()
+    pulls = min(cmd.info["point_normal_forces"])
+    assert excess > 1.0 or pulls < -1e-3
+
+
+def test_the_pulling_point_is_released_and_every_limit_holds(robot):
+    cmd, ctl = command(robot, release=True)
+    assert cmd.info["released_contacts"]
+    assert all(name.startswith("leg.") for name in cmd.info["released_contacts"])
+    assert not cmd.info.get("relaxed")
+    assert ctl.actuator.excess(cmd.tau, V).max() <= 1e-9
+    assert min(cmd.info["point_normal_forces"], default=0.0) >= -1e-9
+    assert cmd.info["eom_residual"] < 1e-6
