@@ -27,6 +27,7 @@ from raven_wbc.exceptions import (
     RavenError,
     SimulationError,
     StateError,
+    TerrainCollisionError,
     UnknownNameError,
 )
 
@@ -52,6 +53,7 @@ if TYPE_CHECKING:
     from raven_wbc.core.feet import Foot, JointStop
     from raven_wbc.core.forces import ExternalForceModel, ExternalForces
     from raven_wbc.core.model import RobotModel
+    from raven_wbc.core.terrain import Terrain, TerrainPiece
     from raven_wbc.robots.legged import ContactPoint, legged_robot
 
 __version__ = "0.1.0"
@@ -71,6 +73,8 @@ _LAZY = {
     "JointStop": "raven_wbc.core.feet",
     "Phase": "raven_wbc.core.contact",
     "RobotModel": "raven_wbc.core.model",
+    "Terrain": "raven_wbc.core.terrain",
+    "TerrainPiece": "raven_wbc.core.terrain",
     "TorqueBounds": "raven_wbc.core.actuators",
     "compute_terms": "raven_wbc.core.dynamics",
     "constrained_dynamics": "raven_wbc.core.dynamics",
@@ -123,6 +127,9 @@ __all__ = [
     "RobotModel",
     "SimulationError",
     "StateError",
+    "Terrain",
+    "TerrainCollisionError",
+    "TerrainPiece",
     "TorqueBounds",
     "UnknownNameError",
     "__version__",

@@ -86,6 +86,19 @@ class SimulationError(RavenError):
     """The simulator was given bad settings or reached a state it cannot integrate."""
 
 
+class TerrainCollisionError(SimulationError):
+    """A point met the terrain where the contact model has no surface.
+
+    A box's or a gap's wall, or a foot across an edge (two surfaces at once).
+    """
+
+    def __init__(self, message: str, *, time_s: float, point: str, surface: str) -> None:
+        self.time_s = time_s
+        self.point = point
+        self.surface = surface
+        super().__init__(f"t = {time_s:.4f} s: {point}: {message}")
+
+
 class OutputError(RavenError):
     """An output folder cannot be written (not a folder, not writable, in use by another run)."""
 

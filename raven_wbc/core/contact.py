@@ -58,6 +58,7 @@ import pinocchio as pin
 
 from raven_wbc.core.feet import ContactElement, Element, Foot, JointStop, SolePoint
 from raven_wbc.core.model import RobotModel
+from raven_wbc.core.terrain import Terrain
 from raven_wbc.exceptions import StateError, UnknownNameError
 
 WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -559,22 +560,40 @@ GROUND_TOLERANCE = 1e-4
 """How far (m) a point may be from the ground and still count as on it at the start."""
 
 
-def with_body_contacts(robot: RobotModel, state: ContactState, q: np.ndarray) -> ContactState:
+def with_body_contacts(
+    robot: RobotModel, state: ContactState, q: np.ndarray, terrain: Terrain | None = None
+) -> ContactState:
     """``state`` (feet only) extended with the body contacts, checked against ``q``.
 
     A body point within :data:`GROUND_TOLERANCE` of the ground at ``q`` starts resting on it
-    (the tail of a robot standing on its tail); the body's ground is the lowest of the
-    feet's grounds.
+    (the tail of a robot standing on its tail). On flat ground (``terrain`` None or without
+    pieces) each foot's ground is its ``ground_height`` and the body's the lowest of them; on
+    terrain with pieces every point's ground is the surface under it, and a touching foot's
+    ``ground_height`` must be that surface.
 
     Raises:
-        StateError: a point of the robot is under the ground, or a foot said to touch the
-            ground is above it: a start no real robot can be in.
+        StateError: a point of the robot is under the ground, a foot said to touch the
+            ground is above it, or a touching foot's ground is not the terrain under it: a
+            start no real robot can be in.
     """
     data = robot.model.createData()
     pin.framesForwardKinematics(robot.model, data, q)
+    pieces = terrain is not None and not terrain.flat
     for foot, fc in zip(robot.feet, state.feet[: len(robot.feet)], strict=True):
         for element, fid in foot.points:
-            z = float(data.oMf[fid].translation[2]) - fc.ground_height
+            position = data.oMf[fid].translation
+            ground = fc.ground_height
+            if terrain is not None and pieces:
+                ground = terrain.height_at(position[0], position[1])
+                if element in fc.active and abs(ground - fc.ground_height) > GROUND_TOLERANCE:
+                    raise StateError(
+                        "q0",
+                        f"foot {foot.name!r} {element.value} stands on ground at "
+                        f"{fc.ground_height:.4g} m, but the terrain under it is "
+                        f"{terrain.surface_name(position[0], position[1])!r} at {ground:.4g} m "
+                        "(start the feet on the surface under them)",
+                    )
+            z = float(position[2]) - ground
             if z < -GROUND_TOLERANCE:
                 raise StateError(
                     "q0",
@@ -590,11 +609,16 @@ def with_body_contacts(robot: RobotModel, state: ContactState, q: np.ndarray) ->
                 )
     if len(state.feet) == len(robot.contact_groups):
         return state
-    ground = min((f.ground_height for f in state.feet), default=0.0)
+    lowest = min((f.ground_height for f in state.feet), default=0.0)
     body = []
     for group in robot.body_contacts:
         fid = group.points[0][1]
         position = data.oMf[fid].translation.copy()
+        ground = (
+            terrain.height_at(position[0], position[1])
+            if terrain is not None and pieces
+            else lowest
+        )
         z = float(position[2]) - ground
         if z < -GROUND_TOLERANCE:
             raise StateError(

@@ -25,6 +25,7 @@ from raven_wbc.controllers.definition import ControllerDefinition, build_control
 from raven_wbc.core.actuators import ActuatorModel
 from raven_wbc.core.contact import ContactState, with_body_contacts
 from raven_wbc.core.model import RobotModel
+from raven_wbc.core.terrain import Terrain
 from raven_wbc.experiments.scenario import RobotBuilder, RobotCache, Scenario
 from raven_wbc.experiments.summary import Summary, summarize
 from raven_wbc.io import OutputLock, output_folder, write_json_atomic
@@ -139,15 +140,18 @@ class Run:
     ticks: list[tuple[float, Any]] = field(default_factory=list)
 
 
-def check_start(robot: RobotModel, q0: np.ndarray, contact0: ContactState) -> None:
+def check_start(
+    robot: RobotModel, q0: np.ndarray, contact0: ContactState, terrain: Terrain | None = None
+) -> None:
     """Refuse a start that cannot stand: a robot on the ground with its CoM off its support.
 
     The support is every point touching the ground at t = 0 (feet and body contacts).
 
     Raises:
-        StateError: the CoM's ground projection is outside the support polygon.
+        StateError: the CoM's ground projection is outside the support polygon, a point is
+            under the ground (``terrain``'s surface under it), or a touching foot is not on it.
     """
-    contact = with_body_contacts(robot, contact0, q0)
+    contact = with_body_contacts(robot, contact0, q0, terrain)
     points = [
         anchor
         for fc in contact.feet
@@ -231,7 +235,7 @@ def run(
     sc = scenario if isinstance(scenario, Scenario) else Scenario.load(scenario, robot_builder=make)
     robot = make(sc.setup, sc.friction)
     q0, v0, contact0 = sc.setup.initial_state(robot)
-    check_start(robot, q0, contact0)
+    check_start(robot, q0, contact0, sc.terrain)
     definition, built = build(sc, robot, controller, q0, contact0, verify=verify)
     truth = sc.truth
     measured = (
@@ -259,6 +263,7 @@ def run(
         controller=recorder,
         forces=sim_setup.forces(sim_robot),
         pushes=sc.pushes,
+        terrain=sc.terrain,
         actuator=ActuatorModel(sim_robot, torque_scale=truth.torque_scale),
     )
     log = sim.run(q0, v0, contact0)

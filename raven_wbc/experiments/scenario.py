@@ -19,6 +19,11 @@
     [contact]
     friction = 0.8              # optional: the robot's by default
 
+    [[terrain]]                 # optional: boxes and gaps over the plane z = 0
+    kind = "box"                # raven_wbc.sim.scenario.parse_terrain
+    x_m = [0.45, 0.85]
+    height_m = 0.26
+
     [sim]                       # integrator settings (raven_wbc.sim.simulator.SimSettings)
     duration_s = 0.8
 
@@ -38,16 +43,28 @@ from typing import Any
 from raven_wbc.config import check_keys, get_number, read_toml
 from raven_wbc.controllers.definition import BASE
 from raven_wbc.core.model import RobotModel
+from raven_wbc.core.terrain import FLAT_GROUND, Terrain
 from raven_wbc.exceptions import ConfigError, RavenError
 from raven_wbc.experiments.behaviour import Behaviour, behaviour
 from raven_wbc.experiments.behaviour import behaviour as behaviour_named
 from raven_wbc.resources import resolve
 from raven_wbc.robots.registry import ModelSetup, RobotSetup, robot_name, robot_plugin
-from raven_wbc.sim.scenario import parse_friction, parse_pushes, parse_settings
+from raven_wbc.sim.scenario import parse_friction, parse_pushes, parse_settings, parse_terrain
 from raven_wbc.sim.simulator import ExternalPush, SimSettings
 
 TOP_KEYS = frozenset(
-    {"name", "description", "robot", "behaviour", "controller", "push", "contact", "sim", "truth"}
+    {
+        "name",
+        "description",
+        "robot",
+        "behaviour",
+        "controller",
+        "push",
+        "contact",
+        "sim",
+        "truth",
+        "terrain",
+    }
 )
 """Top-level keys every scenario may have (robots and behaviours add their tables)."""
 
@@ -179,6 +196,7 @@ class Scenario:
         friction: friction coefficient (None: the robot's).
         settings: integrator settings.
         truth: how the simulated world differs from the controller's knowledge.
+        terrain: the ground: the plane z = 0, or boxes and gaps over it.
         source: the file it came from.
     """
 
@@ -195,6 +213,7 @@ class Scenario:
     truth: Truth = field(default_factory=Truth)
     source: str | None = None
     behaviour_given: Behaviour | None = None
+    terrain: Terrain = FLAT_GROUND
 
     @property
     def behaviour_object(self) -> Behaviour:
@@ -240,6 +259,13 @@ class Scenario:
         spec = chosen.parse(table.get(chosen.section, {}) if chosen.section else {}, source)
         pushes = parse_pushes(table.get("push", []), source, default_frame=setup.default_push_frame)
         truth = parse_truth(table.get("truth", {}), source)
+        terrain = parse_terrain(table.get("terrain", []), source)
+        if not terrain.flat and "ground_height" in contact:
+            raise ConfigError(
+                "[contact] ground_height and [[terrain]] both set the ground: give one (a "
+                "terrain's feet start on the surface under them)",
+                source=source,
+            )
         scenario = cls(
             name=str(table["name"]),
             robot=name,
@@ -253,6 +279,7 @@ class Scenario:
             settings=settings,
             truth=truth,
             source=source,
+            terrain=terrain,
         )
         if truth.params:
             setup.truth(dict(truth.params), source)  # names, types and ranges checked now
@@ -280,6 +307,7 @@ class Scenario:
         pushes: Sequence[ExternalPush] = (),
         friction: float | None = None,
         settings: SimSettings | None = None,
+        terrain: Terrain | None = None,
     ) -> Scenario:
         """A scenario of a robot model built in Python, validated like a file's.
 
@@ -295,6 +323,7 @@ class Scenario:
             pushes: forces the controller does not know about.
             friction: friction coefficient (None: the robot's).
             settings: integrator settings (default: ``SimSettings(duration=duration_s)``).
+            terrain: the ground (default the plane z = 0).
 
         Raises:
             ConfigError: an unknown behaviour or option, an argument of the wrong type, a push
@@ -312,6 +341,8 @@ class Scenario:
             isinstance(friction, int | float) and not isinstance(friction, bool) and friction >= 0
         ):
             raise ConfigError(f"friction must be a number >= 0, got {friction!r}")
+        if terrain is not None and not isinstance(terrain, Terrain):
+            raise ConfigError(f"terrain must be a Terrain, got {type(terrain).__name__}")
         if settings is not None and not isinstance(settings, SimSettings):
             raise ConfigError(f"settings must be SimSettings, got {type(settings).__name__}")
         if not (isinstance(duration_s, int | float) and not isinstance(duration_s, bool)):
@@ -334,6 +365,7 @@ class Scenario:
             friction=None if friction is None else float(friction),
             settings=chosen_settings,
             behaviour_given=act if isinstance(behaviour, Behaviour) else None,
+            terrain=terrain or FLAT_GROUND,
         )
         try:
             scenario = replace(scenario, pushes=resolve_push_frames(robot, scenario.pushes))

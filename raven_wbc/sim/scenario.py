@@ -1,4 +1,7 @@
-"""Parsers of the scenario tables every robot shares: ``[sim]``, ``[contact]``, ``[[push]]``."""
+"""Parsers of the scenario tables every robot shares.
+
+``[sim]``, ``[contact]``, ``[[push]]`` and ``[[terrain]]``.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +10,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from raven_wbc.config import check_keys, get_number, get_numbers
+from raven_wbc.core.terrain import FLAT_GROUND, KINDS, Terrain, TerrainPiece
 from raven_wbc.exceptions import ConfigError, SimulationError
 from raven_wbc.sim.simulator import ExternalPush, SimSettings
 
@@ -16,6 +20,8 @@ SIM_KEYS = frozenset(
 """Keys of the ``[sim]`` table."""
 PUSH_KEYS = frozenset({"frame", "force_n", "start_s", "duration_s"})
 """Keys of a ``[[push]]`` table."""
+TERRAIN_KEYS = frozenset({"kind", "name", "x_m", "y_m", "height_m", "depth_m"})
+"""Keys of a ``[[terrain]]`` table (a box has ``height_m``, a gap ``depth_m``)."""
 
 
 def get_bool(
@@ -125,3 +131,71 @@ def numbers(value: Any, n: int, label: str, source: str | None) -> list[float]:
         what = "a number" if n == 1 else f"{n} finite numbers"
         raise ConfigError(f"{label} must be {what}, got {value!r}", source=source)
     return [float(x) for x in value]
+
+
+def parse_terrain(pieces: Any, source: str | None = None) -> Terrain:
+    """The ``[[terrain]]`` tables of a scenario as a :class:`Terrain` over the plane z = 0.
+
+    ::
+
+        [[terrain]]
+        kind = "box"            # a block: its top at height_m
+        name = "obstacle"       # optional: box_0, gap_1, ... by default
+        x_m = [0.45, 0.85]      # world x range (m)
+        y_m = [-0.3, 0.3]       # optional world y range (m): the whole width by default
+        height_m = 0.26
+
+        [[terrain]]
+        kind = "gap"            # a pit: its floor depth_m under the ground
+        x_m = [0.10, 0.215]
+        depth_m = 0.5
+
+    Raises:
+        ConfigError: not an array of tables, an unknown key or kind, a missing or
+            non-positive height or depth, a bad range, overlapping pieces.
+    """
+    if not isinstance(pieces, list) or not all(isinstance(p, Mapping) for p in pieces):
+        raise ConfigError(
+            f'terrain must be an array of tables ([[terrain]] with kind = "box" or "gap", '
+            f"x_m, ...), got {pieces!r}",
+            source=source,
+        )
+    out = []
+    for i, table in enumerate(pieces):
+        where = f"terrain {i}"
+        kind = table.get("kind")
+        if kind not in KINDS:
+            raise ConfigError(
+                f"[{where}] kind must be one of {', '.join(KINDS)}, got {kind!r}", source=source
+            )
+        size = "height_m" if kind == "box" else "depth_m"
+        other = "depth_m" if kind == "box" else "height_m"
+        check_keys(table, TERRAIN_KEYS - {other}, where, source, required=("kind", "x_m", size))
+        name = table.get("name", f"{kind}_{i}")
+        if not isinstance(name, str) or not name:
+            raise ConfigError(
+                f"[{where}] name must be a non-empty string, got {name!r}", source=source
+            )
+        x = numbers(table["x_m"], 2, f"[{where}] x_m ([x_min, x_max], m)", source)
+        y = (
+            numbers(table["y_m"], 2, f"[{where}] y_m ([y_min, y_max], m)", source)
+            if "y_m" in table
+            else [-math.inf, math.inf]
+        )
+        value = get_number(table, size, 0.0, where, source)
+        if value <= 0.0:
+            raise ConfigError(f"[{where}] {size} must be > 0 (m), got {value!r}", source=source)
+        try:
+            out.append(
+                TerrainPiece(
+                    name, str(kind), (x[0], x[1]), (y[0], y[1]), value if kind == "box" else -value
+                )
+            )
+        except ConfigError as exc:
+            raise ConfigError(f"[{where}] {exc}", source=source) from None
+    if not out:
+        return FLAT_GROUND
+    try:
+        return Terrain(tuple(out))
+    except ConfigError as exc:
+        raise ConfigError(str(exc), source=source) from None

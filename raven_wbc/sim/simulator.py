@@ -16,6 +16,12 @@ Each integration step of length ``dt``:
 5. activation: a point that crossed the ground moving down (touchdown) or a toe that crossed
    its stop moving up engages, with the plastic impact map applied to v+.
 
+The ground is a :class:`~raven_wbc.core.terrain.Terrain`: the plane z = 0 by default, or
+boxes and gaps over it. A point touches down on the surface under it; a point that reaches a
+piece's wall (under a surface it was already below) or a foot across an edge ends the run with
+a :class:`~raven_wbc.exceptions.TerrainCollisionError`; a sliding point that leaves the
+surface its foot stands on over lower ground lifts off (``liftoff``, rule "slid off ...").
+
 Drift of a holding contact is kept small with Baumgarte terms on the constraint acceleration.
 """
 
@@ -25,7 +31,7 @@ import math
 import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -55,7 +61,8 @@ from raven_wbc.core.dynamics import (
 from raven_wbc.core.feet import point_slot
 from raven_wbc.core.forces import ExternalForceModel, ExternalForces, check_force_model
 from raven_wbc.core.model import RobotModel
-from raven_wbc.exceptions import SimulationError, StateError
+from raven_wbc.core.terrain import FLAT_GROUND, Terrain
+from raven_wbc.exceptions import SimulationError, StateError, TerrainCollisionError
 from raven_wbc.sim.log import Event, SimLog
 
 WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -65,6 +72,10 @@ MAX_STEPS = 10_000_000
 """Most integration steps a run may take (about an hour at this simulator's speed)."""
 STICK_SPEED = 1e-4
 """Tangential speed (m/s) below which a sliding foot sticks again."""
+WALL_TOLERANCE = 1e-6
+"""Height difference (m) below which two surfaces, or a point and a surface, are level: a
+point that moves from over lower ground to over a surface while this far under it met the
+surface's wall."""
 
 
 def force_slots(robot: RobotModel) -> tuple[int, dict[tuple[int, ContactElement, str], int]]:
@@ -335,9 +346,13 @@ class Simulator:
         torque_disturbance: optional function t -> generalized force (nv,) added to the
             dynamics (pushes and gusts the controller does not know about).
         pushes: forces on frames the controller does not know about (:class:`ExternalPush`).
+        terrain: the ground (default the plane z = 0). A foot's ``ground_height`` in the
+            contact state must then be the surface under its touching points at the start;
+            it becomes, at each touchdown of a foot in the air, the surface it lands on.
 
     Raises:
         FrameNotFoundError: a push names a frame the robot does not have.
+        SimulationError: ``terrain`` is not a :class:`~raven_wbc.core.terrain.Terrain`.
     """
 
     def __init__(
@@ -349,8 +364,14 @@ class Simulator:
         actuator: ActuatorModel | None = None,
         torque_disturbance: Callable[[float], np.ndarray] | None = None,
         pushes: tuple[ExternalPush, ...] | list[ExternalPush] = (),
+        terrain: Terrain | None = None,
     ) -> None:
         self.robot = robot
+        if terrain is not None and not isinstance(terrain, Terrain):
+            raise SimulationError(
+                f"terrain must be a raven_wbc.core.terrain.Terrain, got {type(terrain).__name__}"
+            )
+        self.terrain = terrain or FLAT_GROUND
         self.settings = settings or SimSettings()
         if controller is not None and not (
             callable(getattr(controller, "compute", None))
@@ -377,6 +398,7 @@ class Simulator:
             self._n_points += len(group.points)
         self._points = tuple(points)
         self._landing: tuple[ContactState | None, tuple[_Points, ...]] = (None, ())
+        self._surfaces = [0.0] * self._n_points  # step start: the ground under each point (m)
         self._slot_width, self._slots = force_slots(robot)
         self._log_slots: dict[tuple[RowKind, ...], _RowSlots] = {}
         self.mu = (
@@ -401,27 +423,71 @@ class Simulator:
         return self._landing[1]
 
     def _ground_heights(self, state: ContactState, heights: list[float]) -> None:
-        """Write the height above its ground (m) of every inactive point into ``heights``.
+        """Write the height (m) of every inactive point into ``heights``.
 
-        ``heights`` is indexed by the point's index among all the points; the active points'
-        entries are left as they are. Needs the placements in ``data``.
+        Above its foot's ground on flat terrain; on terrain with pieces the world z, and the
+        height of the surface under it into ``self._surfaces`` (it changes as the point
+        moves: :meth:`_activate` compares the two ends of the step). ``heights`` is indexed
+        by the point's index among all the points; the active points' entries are left as
+        they are. Needs the placements in ``data``.
         """
         oMf = self.data.oMf
+        terrain = self.terrain
         for fc, points in zip(state.feet, self._landing_points(state), strict=True):
             for p, _, fid in points:
-                heights[p] = oMf[fid].translation[2] - fc.ground_height
+                pos = oMf[fid].translation
+                if terrain.flat:
+                    heights[p] = pos[2] - fc.ground_height
+                else:
+                    heights[p] = pos[2]
+                    self._surfaces[p] = terrain.height_at(pos[0], pos[1])
 
-    def _update_sliding(self, v: np.ndarray, state: ContactState) -> ContactState:
+    def _wall(self, point: str, surface: str, t: float, depth: float) -> TerrainCollisionError:
+        """The error for a point that reached a surface's wall ``depth`` (m) under its top."""
+        return TerrainCollisionError(
+            f"met the wall of {surface!r} {depth:.3g} m under its top (it came from the "
+            "side: the contact model has surfaces, not walls; start farther from the piece or "
+            "jump higher)",
+            time_s=t,
+            point=point,
+            surface=surface,
+        )
+
+    def _update_sliding(
+        self, v: np.ndarray, state: ContactState, t: float, events: list[Event]
+    ) -> ContactState:
         """Sliding feet: turn friction against the sliding velocity; re-stick when it stops.
 
-        Needs the kinematics of (q, v) in ``data``; returns ``state`` itself when no foot
-        slides.
+        On terrain with pieces, a sliding point that has left its foot's surface lifts off
+        over lower ground (a ``liftoff`` event at ``t``) and raises
+        :class:`TerrainCollisionError` over higher ground (it slid into a wall). Needs the
+        kinematics of (q, v) in ``data``; returns ``state`` itself when no foot slides.
         """
         feet: list[FootContact] | None = None
         for i, fc in enumerate(state.feet):
             if not fc.sliding:
                 continue
             foot = self.robot.contact_groups[i]
+            if not self.terrain.flat:
+                off = self._slid_off(i, fc, t)
+                if off:
+                    feet = list(state.feet) if feet is None else feet
+                    feet[i] = fc.with_active(fc.active - set(off), {})
+                    for element, surface in off.items():
+                        events.append(
+                            Event(
+                                t,
+                                "liftoff",
+                                foot.name,
+                                element.value,
+                                f"slid off the edge of {surface!r}",
+                                fc.phase_name,
+                                feet[i].phase_name,
+                            )
+                        )
+                    fc = feet[i]
+                    if not fc.touching:
+                        continue
             fid = next(f for e, f in foot.points if e in fc.active)
             vel = pin.getFrameVelocity(self.robot.model, self.data, fid, WORLD).linear.copy()
             vel[2] = 0.0
@@ -437,6 +503,40 @@ class Simulator:
                 feet[i] = fc.sliding_along(-vel / speed)
         return state if feet is None else state.with_feet(feet)
 
+    def _slid_off(self, i: int, fc: FootContact, t: float) -> dict[ContactElement, str]:
+        """The active points of sliding group ``i`` now over ground lower than its own.
+
+        Each with the name of the surface it left. Needs the placements in ``data``.
+
+        Raises:
+            TerrainCollisionError: a point over higher ground (it slid into a wall).
+        """
+        group = self.robot.contact_groups[i]
+        off: dict[ContactElement, str] = {}
+        for element, fid in group.points:
+            if element not in fc.active:
+                continue
+            pos = self.data.oMf[fid].translation
+            ground = self.terrain.height_at(pos[0], pos[1])
+            if ground > fc.ground_height + WALL_TOLERANCE:
+                raise self._wall(
+                    f"{group.name} {element.value}",
+                    self.terrain.surface_name(pos[0], pos[1]),
+                    t,
+                    ground - fc.ground_height,
+                )
+            if ground < fc.ground_height - WALL_TOLERANCE:
+                # The surface it left: the one at the foot's height next to the point.
+                off[element] = next(
+                    (
+                        p.name
+                        for p in self.terrain.pieces
+                        if abs(p.height - fc.ground_height) <= WALL_TOLERANCE
+                    ),
+                    "ground",
+                )
+        return off
+
     def _activate(
         self,
         q: np.ndarray,
@@ -450,31 +550,61 @@ class Simulator:
         """Engage points that crossed the ground and stops that were crossed; impact map.
 
         ``prev`` holds the heights (m) at ``q_prev`` of the points inactive in ``state``
-        (:meth:`_ground_heights`). A joint that crossed one of its position limits moving
-        outward engages that joint stop (:attr:`RobotModel.joint_stops`) the same way: a
-        plastic impact stops it. A joint engaging a stop (a joint limit or a toe's stop) is
-        also put back onto it: ``q`` is changed in place, so that no step ends beyond a
-        limit. Returns ``(v, state)`` themselves when nothing engages.
+        (:meth:`_ground_heights`). On terrain with pieces a point lands on the surface under
+        it, and a foot in the air takes that surface's height as its ground. A joint that
+        crossed one of its position limits moving outward engages that joint stop
+        (:attr:`RobotModel.joint_stops`) the same way: a plastic impact stops it. A joint
+        engaging a stop (a joint limit or a toe's stop) is also put back onto it: ``q`` is
+        changed in place, so that no step ends beyond a limit. Returns ``(v, state)``
+        themselves when nothing engages.
+
+        Raises:
+            TerrainCollisionError: a point under a surface it was already below at the step's
+                start (it met the piece's wall), or a foot whose points touch down on two
+                surfaces (across an edge).
         """
         robot, model, data = self.robot, self.robot.model, self.data
         pin.forwardKinematics(model, data, q, v)
         pin.updateFramePlacements(model, data)
         oMf = data.oMf
         engaged: dict[int, tuple[set[ContactElement], dict[ContactElement, np.ndarray]]] = {}
+        grounds: dict[int, float] = {}  # on terrain with pieces: the surface a group lands on
         fired: list[Event] = []
         dt = self.settings.dt
+        terrain = None if self.terrain.flat else self.terrain
         groups = zip(robot.contact_groups, state.feet, self._landing_points(state), strict=True)
         for i, (foot, fc, points) in enumerate(groups):
             for p, element, fid in points:
-                z = oMf[fid].translation[2] - fc.ground_height
-                if z < 0.0 and pin.getFrameVelocity(model, data, fid, WORLD).linear[2] < 0.0:
-                    z_prev = prev[p]
+                pos = oMf[fid].translation
+                ground = fc.ground_height if terrain is None else terrain.height_at(pos[0], pos[1])
+                z = pos[2] - ground
+                if z >= 0.0:
+                    continue
+                z_prev = prev[p] if terrain is None else prev[p] - ground
+                if terrain is not None:
+                    name = f"{foot.name} {element.value}"
+                    surface = terrain.surface_name(pos[0], pos[1])
+                    came_from = self._surfaces[p]
+                    if came_from < ground - WALL_TOLERANCE and z_prev < -WALL_TOLERANCE:
+                        raise self._wall(name, surface, t, -z_prev)
+                    foot_ground = grounds.get(i, fc.ground_height if fc.touching else ground)
+                    if abs(foot_ground - ground) > WALL_TOLERANCE:
+                        raise TerrainCollisionError(
+                            f"touches down on {surface!r} at {ground:.4g} m while its foot "
+                            f"stands at {foot_ground:.4g} m: a foot across an edge (the model "
+                            "has one surface per foot)",
+                            time_s=t,
+                            point=name,
+                            surface=surface,
+                        )
+                if pin.getFrameVelocity(model, data, fid, WORLD).linear[2] < 0.0:
                     frac = min(max(z_prev / (z_prev - z), 0.0), 1.0) if z_prev > z else 1.0
                     add, anchors = engaged.setdefault(i, (set(), {}))
                     add.add(element)
-                    pos = oMf[fid].translation.copy()
-                    pos[2] = fc.ground_height
-                    anchors[element] = pos
+                    grounds[i] = ground
+                    anchor = pos.copy()
+                    anchor[2] = ground
+                    anchors[element] = anchor
                     fired.append(
                         Event(
                             t - dt + frac * dt,
@@ -525,7 +655,10 @@ class Simulator:
             return v, state
         new_feet = list(state.feet)
         for i, (add, anchors) in engaged.items():
-            new_feet[i] = state.feet[i].with_active(state.feet[i].active | add, anchors)
+            fc = state.feet[i]
+            if i in grounds and grounds[i] != fc.ground_height:  # a foot lands on a piece
+                fc = replace(fc, ground_height=grounds[i])
+            new_feet[i] = fc.with_active(fc.active | add, anchors)
         new_state = ContactState(tuple(new_feet), frozenset(limits))
         released: list[tuple[int, ContactElement]] = []  # elements the impact lifts
         # Plastic impact with the new active set. First let a foot slide if sticking needs a
@@ -613,7 +746,7 @@ class Simulator:
             )
         if self.controller is not None:
             self.controller.reset()
-        state = with_body_contacts(robot, contact0, q)  # checks the start, adds the body
+        state = with_body_contacts(robot, contact0, q, self.terrain)  # checks it, adds the body
         n_feet = len(robot.feet)
         n_steps = int(round(s.duration / s.dt))
         dt, steps_per_tick = s.dt, s.steps_per_tick
@@ -641,7 +774,7 @@ class Simulator:
                     tau_cmd = robot.check_torque(command.tau, name="controller tau")
             terms = compute_terms(robot, self.data, q, v)  # finite, shape, unit quaternion
             step = self._applied_forces(q, v, t, tau_cmd)
-            before = self._update_sliding(v, state)
+            before = self._update_sliding(v, state, t, events)
             # Includes last step's touchdowns; the state changes only where a call says so.
             was_in_contact = in_contact if before is state else feet_in_contact(robot, before)
             result, state, released = unilateral_dynamics(
