@@ -114,7 +114,7 @@ def common_task_errors(result: Run, push: list[int]) -> dict[str, list[np.ndarra
             break
         compute_terms(robot, data, q, v)
         for spec, task in zip(COMMON_TASKS, tasks, strict=True):
-            if same(spec):
+            if same(spec) and task.name in info.task_errors:
                 out[task.name].append(info.task_errors[task.name])
             else:
                 eq = task.compute_equation(robot, data, q, v, refs[task.name])
@@ -158,7 +158,10 @@ def analyse(label: str, runs: list[Run | str], diag: Run | str) -> dict[str, Any
             {
                 "level": i + 1,
                 "task": t["name"],
-                "rms": common.rms([x.task_errors[t["name"]] for x in infos]),
+                # A phase's own order (phase_stacks) may leave a task out of a tick.
+                "rms": common.rms(
+                    [x.task_errors[t["name"]] for x in infos if t["name"] in x.task_errors]
+                ),
             }
             for i, t in enumerate(d.tasks)
         ],

@@ -89,7 +89,9 @@ _LIMIT_KEYS = {
 
 
 TABLE_KEYS = {
-    "solver": frozenset({"backend", "eps_abs", "max_iter", "on_infeasible", "weights", "verify"}),
+    "solver": frozenset(
+        {"backend", "eps_abs", "max_iter", "on_infeasible", "weights", "verify", "release_pulling"}
+    ),
     "limits": frozenset(_LIMIT_KEYS),
     "regularization": frozenset({"qddot", "torque", "force", "epsilon"}),
     "nullspace": frozenset({"damping", "recursion", "flight_hold", "diagnostics"}),
@@ -143,6 +145,8 @@ class ControllerDefinition:
         backend, eps_abs, max_iter, on_infeasible, weights: HQP solver settings.
         verify: HQP re-checks every solution against the unreduced problem (slower; the
             tests and the benchmarks' correctness passes turn it on).
+        release_pulling: HQP, when relaxed, re-plans with the contact elements its plan makes
+            pull released (:class:`~raven_wbc.controllers.hqp.HQPController`); default true.
         limits, regularization: HQP hard level and last level.
         phase_stacks: HQP, per phase of the reference, another priority order of the tasks:
             (phase, levels) pairs, each level a tuple of task names (``[phase_stacks]``).
@@ -163,6 +167,7 @@ class ControllerDefinition:
     on_infeasible: str = "relax"
     weights: tuple[float, ...] | None = None
     verify: bool = False
+    release_pulling: bool = True
     limits: Limits = field(default_factory=Limits)
     regularization: Regularization = field(default_factory=Regularization)
     phase_stacks: tuple[tuple[str, tuple[tuple[str, ...], ...]], ...] = ()
@@ -243,13 +248,14 @@ class ControllerDefinition:
         kwargs: dict[str, Any] = {}
         solver = table.get("solver", {})
         check_keys(solver, TABLE_KEYS["solver"], "solver", source)
-        if "verify" in solver:
-            if not isinstance(solver["verify"], bool):
-                raise ConfigError(
-                    f"[solver] verify must be true or false, got {solver['verify']!r}",
-                    source=source,
-                )
-            kwargs["verify"] = solver["verify"]
+        for flag in ("verify", "release_pulling"):
+            if flag in solver:
+                if not isinstance(solver[flag], bool):
+                    raise ConfigError(
+                        f"[solver] {flag} must be true or false, got {solver[flag]!r}",
+                        source=source,
+                    )
+                kwargs[flag] = solver[flag]
         if "backend" in solver:
             if solver["backend"] not in BACKENDS:
                 raise UnknownNameError("QP back-end", str(solver["backend"]), BACKENDS)
@@ -493,6 +499,7 @@ def build_controller(
             baumgarte=baumgarte,
             friction=friction,
             verify=definition.verify,
+            release_pulling=definition.release_pulling,
             phase_stacks={
                 phase: [list(level) for level in levels]
                 for phase, levels in definition.phase_stacks

@@ -139,6 +139,8 @@ def test_reset_returns_to_the_default_order(robot):
         ({"AIR": ["posture", "posture"]}, "twice|distinct"),
         ({"AIR": []}, "one or more"),
         ({"FLYING": ["posture"]}, "FLYING"),
+        ({"AIR": [[], "posture"]}, "empty level"),
+        ({"AIR": "posture"}, "list of task names"),
     ],
 )
 def test_bad_phase_stacks_are_named_errors(robot, stacks, match):
@@ -147,6 +149,63 @@ def test_bad_phase_stacks_are_named_errors(robot, stacks, match):
         HQPController(
             robot, tasks(), PhasedReference(references(robot, state.q)), phase_stacks=stacks
         )
+
+
+def test_phase_stacks_need_a_reference_that_names_its_phases(robot):
+    """A reference without phases would never switch order: refused, not ignored."""
+
+    class Unphased(PhasedReference):
+        phases = ()
+
+    refs = references(robot, robot.q0)
+    with pytest.raises(ConfigError, match="names none"):
+        HQPController(robot, tasks(), Unphased(refs), phase_stacks={"AIR": AIR_ORDER})
+
+
+def test_weights_must_fit_every_phase_order(robot):
+    refs = references(robot, robot.q0)
+    with pytest.raises(ConfigError, match="weights give 5 values"):
+        HQPController(
+            robot,
+            tasks(),
+            PhasedReference(refs),
+            weights=[1.0, 1e-3, 1e-6, 1e-9, 1e-12],
+            phase_stacks={"AIR": AIR_ORDER},
+        )
+
+
+def test_a_phase_needs_references_only_for_its_own_tasks(robot):
+    """In the air the order is posture > pitch: com_x and com_z need no reference there."""
+    state = states(robot)["air"]
+    refs = references(robot, state.q)
+    air_only = {name: refs[name] for name in AIR_ORDER}
+    ctl = HQPController(
+        robot, tasks(), PhasedReference(air_only, "AIR"), phase_stacks={"AIR": AIR_ORDER}
+    )
+    assert level_names(ctl.compute(state, 0.0)) == [*AIR_ORDER, "regularization"]
+    ctl.reference.phase = "STAND"  # the default order needs them all
+    with pytest.raises(UnknownNameError, match="com_x"):
+        ctl.compute(states(robot)["ground"], 0.0)
+
+
+def test_assemble_takes_the_order_of_the_phase_it_is_given(robot):
+    state = states(robot)["air"]
+    refs = references(robot, state.q)
+    ctl = HQPController(
+        robot, tasks(), PhasedReference(refs, "STAND"), phase_stacks={"AIR": AIR_ORDER}
+    )
+    from raven_wbc.core.dynamics import compute_terms
+
+    terms = compute_terms(robot, ctl.data, state.q, state.v)
+    ext = np.zeros(robot.nv)
+    air = ctl.assemble(state, terms, ext, refs, phase="AIR")
+    assert [eq.name for eq in air.equations] == AIR_ORDER
+    y_air, levels, _ = ctl.solve(air)
+    assert [lr.name for lr in levels] == [*AIR_ORDER, "regularization"]
+    stand = ctl.assemble(state, terms, ext, refs, phase="STAND")
+    assert [eq.name for eq in stand.equations] == ["pitch", "com_x", "com_z", "posture"]
+    with pytest.raises(UnknownNameError, match="FLYING"):
+        ctl.assemble(state, terms, ext, refs, phase="FLYING")
 
 
 BASE = {

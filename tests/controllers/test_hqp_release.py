@@ -83,3 +83,23 @@ def test_the_pulling_point_is_released_and_every_limit_holds(robot):
     assert ctl.actuator.excess(cmd.tau, V).max() <= 1e-9
     assert min(cmd.info["point_normal_forces"], default=0.0) >= -1e-9
     assert cmd.info["eom_residual"] < 1e-6
+
+
+def test_a_definition_sets_release_pulling(robot):
+    from raven_wbc.controllers.definition import ControllerDefinition, build_controller
+    from raven_wbc.exceptions import ConfigError
+
+    table = {
+        "name": "no_release",
+        "kind": "hqp",
+        "solver": {"release_pulling": False},
+        "tasks": [{"name": "pitch", "type": "pitch"}],
+    }
+    definition = ControllerDefinition.from_dict(table)
+    assert definition.release_pulling is False
+    refs = {"pitch": constant_reference(Q[2])}
+    ctl = build_controller(definition, robot, lambda t, s: refs)
+    assert ctl.release_pulling is False
+    assert ControllerDefinition.from_dict({**table, "solver": {}}).release_pulling is True
+    with pytest.raises(ConfigError, match="release_pulling must be true or false"):
+        ControllerDefinition.from_dict({**table, "solver": {"release_pulling": "yes"}})

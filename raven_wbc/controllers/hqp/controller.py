@@ -193,13 +193,25 @@ class HQPController:
         self._default_stack = self._compile(self.levels)
         by_name = {t.name: t for level in self.levels for t in level}
         self._stacks: dict[str, TaskStack] = {}
+        known = tuple(getattr(self.reference, "phases", ()))
+        if phase_stacks and not known:
+            raise ConfigError(
+                f"phase_stacks needs a reference that names its phases (Reference.phases); "
+                f"{type(self.reference).__name__} names none, so no order would ever apply"
+            )
         for phase, order in (phase_stacks or {}).items():
-            known = getattr(self.reference, "phases", ())
-            if known and phase not in known:
+            if phase not in known:
                 raise UnknownNameError("reference phase (phase_stacks)", str(phase), known)
+            if isinstance(order, str) or not isinstance(order, Sequence):
+                raise ConfigError(
+                    f"phase_stacks.{phase}: an order is a list of task names (or of lists of "
+                    f"names: one level each), got {order!r}"
+                )
             levels = []
             for item in order:
                 group = [item] if isinstance(item, str) else list(item)
+                if not group:
+                    raise ConfigError(f"phase_stacks.{phase}: an empty level in {order!r}")
                 for name in group:
                     if name not in by_name:
                         raise UnknownNameError(
@@ -211,6 +223,12 @@ class HQPController:
                 raise ConfigError(
                     f"phase_stacks.{phase}: need one or more distinct task names, got {listed}"
                 )
+            if self._weights is not None and len(levels) + 1 != len(self._weights):
+                raise ConfigError(
+                    f"phase_stacks.{phase}: {len(levels)} levels, but weights give "
+                    f"{len(self._weights)} values (for {len(self.levels)} levels + "
+                    "regularization): give every phase's order as many levels, or no weights"
+                )
             self._stacks[phase] = self._compile(levels)
         self._stack = self._default_stack
         self._row_cache: dict = {}
@@ -221,7 +239,7 @@ class HQPController:
         n_levels = len(levels) + 1
         weights = (
             self._weights
-            if self._weights is not None and len(self._weights) == n_levels
+            if self._weights is not None
             else [10.0 ** (-3 * k) for k in range(n_levels)]
         )
         workspace = ProblemWorkspace(
@@ -320,10 +338,9 @@ class HQPController:
         model = compute_model_pass(self.robot, self.data, self.forces, state.q, state.v, t)
         q, v, terms, ext = model.q, model.v, model.terms, model.external
         t_model = time.perf_counter()
-        refs = check_references(
-            self._default_stack.tasks, self.reference.references(t, state, model)
-        )
+        raw = self.reference.references(t, state, model)  # advances the reference's phase
         self._stack = self._stacks.get(self.reference.phase or "", self._default_stack)
+        refs = check_references(self._tasks, raw)  # the tasks of this phase's order
         planned = self.reference.contact_plan(t, state)
         state = RobotState(q, v, planned if planned is not None else state.contact)
         t_reference = time.perf_counter()
@@ -427,11 +444,23 @@ class HQPController:
         terms: DynamicsTerms,
         external: np.ndarray,
         references: dict[str, TaskReference],
+        phase: str | None = None,
     ) -> WholeBodyProblem:
         """The reduced QP data of this tick (``data`` holds the state's kinematics).
 
+        ``phase``: the reference phase whose task order to use (:attr:`stacks`); it becomes
+        the order in use, which :meth:`solve` then solves. None keeps the one in use (the
+        last :meth:`compute`'s, the default before any tick or after :meth:`reset`).
         Returns an independent copy (the controller's workspace reuses its buffers).
+
+        Raises:
+            UnknownNameError: ``phase`` has no order of its own and is not the reference's.
         """
+        if phase is not None:
+            known = tuple(getattr(self.reference, "phases", ()))
+            if phase not in self._stacks and phase not in known:
+                raise UnknownNameError("reference phase", phase, known or tuple(self._stacks))
+            self._stack = self._stacks.get(phase, self._default_stack)
         refs = check_references(self._tasks, references)
         return self._assemble(state, terms, external, refs).copy()
 
@@ -464,5 +493,9 @@ class HQPController:
         check_problem(problem)
 
     def solve(self, problem: WholeBodyProblem) -> tuple[np.ndarray, list[LevelResult], dict]:
-        """Solve the hierarchy of ``problem``; returns (y, level results, info)."""
+        """Solve the hierarchy of ``problem`` with the task order in use.
+
+        Returns (y, level results, info). ``problem`` must come from :meth:`assemble` with
+        the same order (its levels are that order's).
+        """
         return self.solver.solve(problem)

@@ -196,8 +196,9 @@ class Hop(Behaviour):
         rest_height_m = 0.083             # CoM height at rest above the ground (default:
                                           #   the initial crouch's)
         landing_posture_deg = [215, 90]   # (hip, ankle) the legs reach for the ground with;
-                                          #   default: each foot flat, v_x settle_s ahead
-                                          #   of the CoM (landing.placement_posture)
+                                          #   default: each foot flat at the capture
+                                          #   point, v_x sqrt(h / g) ahead of the CoM
+                                          #   (landing.placement_posture)
         rest_speed_mps = 0.05             # CoM speed counted as at rest
     """
 

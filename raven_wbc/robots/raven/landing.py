@@ -6,11 +6,15 @@ The landing continues the take-off's state machine
 ``FLIGHT`` (with a landing)
     While the CoM rises the legs hold the take-off's flight posture (retracted: clear of the
     ground); once it falls they reach for the ground with the landing posture: by default
-    each foot flat (its toe at its spring's rest) and its middle a distance v_x tau ahead of
-    the CoM (:func:`placement_posture`), where v_x is the CoM's forward speed. Landed there,
-    the CoM's forward path to rest above the foot is a plain exponential decay (no
-    overshoot past the foot, which no foot force could bring back), with the deceleration
-    v_x / tau at the touchdown.
+    each foot flat (its toe at its spring's rest) and its middle at the capture point,
+    v_x sqrt(h / g) ahead of the CoM (:func:`placement_posture`), where v_x is the CoM's
+    forward speed and h its height above the foot: the point over which an inverted
+    pendulum of height h comes to rest. The path to rest below is planned with its own time
+    constant tau (``settle_s``); with tau = sqrt(h / g) (about 0.14 s for RAVEN's crouch) the
+    path to the foot is a plain decay, with a longer tau the planned CoM passes the foot
+    before it returns (the deceleration v_x / tau is smaller than the pendulum's), which
+    the foot's forces bound. After a bounce (every foot off the ground again) the same:
+    the flight posture while the CoM rises, reaching once it falls.
 ``LANDING``
     From the first touchdown on, the controller plans with the measured contacts. The CoM
     is brought from its touchdown position c_0 and velocity v_0 to rest at the rest point c*

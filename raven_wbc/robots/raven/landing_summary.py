@@ -18,8 +18,6 @@ from raven_wbc.experiments.summary import base_tilts, started_on_the_ground
 from raven_wbc.robots.raven.model import RavenModel
 from raven_wbc.sim.log import SimLog
 
-FLIGHT_PHASES = ("FLIGHT", "FLIGHT_STOP")
-
 
 @dataclass
 class LandingMetrics:

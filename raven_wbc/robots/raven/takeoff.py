@@ -229,6 +229,7 @@ class TakeoffReference(Reference):
         self._flight_hold: TaskReference | None = None
         self._brake_hold: TaskReference | None = None
         self._touchdown: _Touchdown | None = None
+        self.touchdown_times: list[float] = []  # each landing touchdown (s): bounces land again
         names = TAKEOFF_TASKS if tasks is None else tuple(tasks)
         unknown = [name for name in names if name not in TAKEOFF_TASKS]
         if unknown:
@@ -271,6 +272,8 @@ class TakeoffReference(Reference):
         self._flight_hold = None
         self._brake_hold = None
         self._touchdown = None
+        self._landing_posture = self._posture0
+        self.touchdown_times = []
 
     # ------------------------------------------------------------------ phases
     def _kinematics(self, state: RobotState, model: ModelPass | None) -> pin.Data:
@@ -289,7 +292,12 @@ class TakeoffReference(Reference):
         return self._kinematics(state, model).vcom[0].copy()
 
     def update_phase(self, t: float, state: RobotState, model: ModelPass | None = None) -> str:
-        """Advance the state machine (PUSH -> RELEASE -> FLIGHT [-> LANDING]; never back).
+        """Advance the state machine (PUSH -> RELEASE -> FLIGHT [-> LANDING]).
+
+        The take-off's phases never go back; with a landing, a bounce (every foot off the
+        ground in LANDING) returns to FLIGHT and the next touchdown to LANDING.
+        :attr:`phase_times` keeps each phase's first entry (the take-off's FLIGHT, the first
+        landing), :attr:`touchdown_times` every landing touchdown.
 
         ``model``: the controller's model pass at ``state`` (None: evaluate the model here).
         """
@@ -298,7 +306,7 @@ class TakeoffReference(Reference):
             if self.landing is not None and self._supported(state):
                 self._land(t, state, model)
         elif self.phase == "LANDING":
-            if not state.contact.in_contact:  # a bounce: reach for the ground again
+            if not state.contact.in_contact:  # a bounce: fly, and reach again once falling
                 self.phase = "FLIGHT"
         elif not state.contact.in_contact:
             self._enter("FLIGHT", t)
@@ -409,7 +417,7 @@ class TakeoffReference(Reference):
 
         A later touchdown (after a bounce) starts the path again from there.
         """
-        self.phase_times.pop("LANDING", None)
+        self.touchdown_times.append(t)
         data = self._kinematics(state, model)
         down = [
             (f, fc) for f, fc in zip(self.robot.feet, state.contact.feet, strict=True) if fc.active
@@ -554,6 +562,9 @@ class TakeoffReference(Reference):
                 if "hip_z" in wanted:
                     refs["hip_z"] = _scalar_reference(hip[2], 0.0, 0.0)
             if "posture" in wanted:
+                # After a bounce as after the take-off: the flight posture while the CoM
+                # rises, the legs reaching once it falls (reaching at once, tried, flipped
+                # the height jump onto its back: 163 deg against 72 deg of pitch change).
                 if phase == "FLIGHT" and self.landing is not None and self._falling(state, model):
                     refs["posture"] = self._reaching_posture(state, model)
                 else:

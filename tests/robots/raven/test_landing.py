@@ -161,10 +161,47 @@ def test_the_landing_follows_the_touchdowns(robot):
     pin.centerOfMass(robot.model, data, q)
     np.testing.assert_allclose(refs["com_x"].position, data.com[0][0])  # the path starts here
     np.testing.assert_allclose(refs["com_x"].velocity, v[0], atol=1e-12)
-    ref(0.35, RobotState(q, v, air))
-    assert ref.phase == "FLIGHT"  # a bounce: reach again
-    ref(0.4, RobotState(q, v, flat))
-    assert ref.phase == "LANDING" and ref.phase_times["LANDING"] == 0.4  # a new path
+    rising = v.copy()
+    rising[1] = 0.5
+    ref(0.35, RobotState(q, rising, air))
+    assert ref.phase == "FLIGHT"  # a bounce
+    refs = ref(0.36, RobotState(q, v, air))  # falling again: reach for the ground
+    np.testing.assert_allclose(
+        refs["posture"].position, placement_posture(robot, data, q, float(v[0]))
+    )
+    refs = ref(0.4, RobotState(q, v, flat))
+    assert ref.phase == "LANDING"
+    assert ref.touchdown_times == [0.32, 0.4]  # every landing touchdown
+    assert ref.phase_times["FLIGHT"] == 0.3 and ref.phase_times["LANDING"] == 0.32  # first ones
+    np.testing.assert_allclose(refs["com_x"].velocity, v[0], atol=1e-12)  # a new path
+
+
+def test_reset_forgets_the_previous_landing(robot):
+    """A run after reset() is the run of a new reference: a touchdown while the CoM still
+    rises (no reaching tick before it) lands with the initial posture, not the last run's."""
+    q0 = robot.q0.copy()
+    q = q0.copy()
+    q[1] += 0.2
+    air = ContactState((FootContact(),))
+    flat = initial_contact(robot, q, "FLAT")
+    fall, rise = np.zeros(robot.nv), np.zeros(robot.nv)
+    fall[0], fall[1] = 1.0, -1.5
+    rise[0], rise[1] = 1.0, 0.5
+
+    def rising_touchdown(ref):
+        ref(0.30, RobotState(q, rise, air))
+        return ref(0.31, RobotState(q, rise, flat))
+
+    fresh = rising_touchdown(landing_reference(robot, q0))
+    used = landing_reference(robot, q0)
+    used(0.30, RobotState(q, fall, air))
+    used(0.32, RobotState(q, fall, flat))
+    used.reset()
+    assert used.touchdown_times == [] and used.phase == "PUSH"
+    again = rising_touchdown(used)
+    assert used.phase == "LANDING"
+    np.testing.assert_array_equal(again["posture"].position, fresh["posture"].position)
+    np.testing.assert_array_equal(again["posture"].position, used.posture0)
 
 
 def test_without_a_landing_the_take_off_flies_on(robot):
