@@ -54,6 +54,16 @@ METRIC_ROWS = (
     ("efficiency", "efficiency", "{:.4f}"),
 )
 """Rows of a behaviour's metrics that :func:`print_summary` shows, when the section has them."""
+LANDING_ROWS = (
+    ("touchdown_time_s", "touchdown (s)", "{:.4f}"),
+    ("apex_height_m", "CoM apex (m)", "{:.4f}"),
+    ("hop_distance_m", "hop distance (m)", "{:.4f}"),
+    ("time_to_rest_s", "time to rest (s)", "{:.3f}"),
+    ("at_rest", "at rest at the end", "{}"),
+    ("final_pitch_deg", "final pitch (deg)", "{:.1f}"),
+    ("max_torque_ratio", "max |tau| / envelope, landing", "{:.3f}"),
+)
+"""Rows of a landing section (``metrics.landing``: a hop's) that :func:`print_summary` shows."""
 GENERIC_ROWS = (
     ("fell", "fell", "{}"),
     ("max_base_tilt_deg", "max base roll/pitch (deg)", "{:.3f}"),
@@ -85,11 +95,23 @@ def print_summary(summary: dict, stream=None) -> None:  # noqa: ANN001
         file=stream,
     )
     metrics = summary.get("metrics") or {}
-    for key, label, fmt in METRIC_ROWS:
-        if key in metrics:
-            print(f"  {label:34s} {_fmt(fmt, metrics[key])}", file=stream)
+    sections = [metrics.get("takeoff") or {}, metrics] if "landing" in metrics else [metrics]
+    for section in sections:
+        for key, label, fmt in METRIC_ROWS:
+            if key in section:
+                print(f"  {label:34s} {_fmt(fmt, section[key])}", file=stream)
+    for key, label, fmt in LANDING_ROWS:
+        landing = metrics.get("landing") or {}
+        if key in landing:
+            print(f"  {label:34s} {_fmt(fmt, landing[key])}", file=stream)
     for key, label, fmt in GENERIC_ROWS:
         print(f"  {label:34s} {_fmt(fmt, summary.get(key))}", file=stream)
+    surfaces = summary.get("feet_final_surface") or {}
+    if summary.get("gaps_cleared") or any(s != "ground" for s in surfaces.values()):
+        ends = ", ".join(f"{foot} on {where}" for foot, where in surfaces.items())
+        print(f"  {'feet at the end':34s} {ends}", file=stream)
+        for gap, cleared in (summary.get("gaps_cleared") or {}).items():
+            print(f"  {'gap ' + repr(gap) + ' cleared':34s} {cleared}", file=stream)
     if summary.get("fall_reason"):
         print(f"  {'fall':34s} {summary['fall_reason']}", file=stream)
     steps = summary.get("control_step_us", {})
@@ -248,7 +270,13 @@ def cmd_poses(args: argparse.Namespace) -> int:
         page = pose_html(run.robot, chosen, tmp / "poses.html", title=title).name
         slow = animation_pace(sc, args.slow_motion)
         anim = animation_html(
-            run.robot, run.log.t, run.log.q, tmp / "animation.html", slow_motion=slow, title=title
+            run.robot,
+            run.log.t,
+            run.log.q,
+            tmp / "animation.html",
+            slow_motion=slow,
+            title=title,
+            terrain=run.scenario.terrain,
         )
     print(f"wrote {out / page}\nwrote {out / anim.name}")
     return 0

@@ -44,6 +44,7 @@ import numpy as np
 import pinocchio as pin
 
 from raven_wbc.core.model import RobotModel
+from raven_wbc.core.terrain import Terrain
 from raven_wbc.exceptions import ModelError, RavenError, StateError, UnknownNameError
 from raven_wbc.io import write_text_atomic
 
@@ -79,6 +80,8 @@ _ASSUMED_ASPECT = 4.0 / 3.0  # frame for a 4:3 window; wider windows only add ma
 _VIEW_DIRECTION = _frozen([0.3, -1.0, 0.18])  # centre -> camera; low: wings must not hide legs
 _GROUND_RGBA = (0.80, 0.82, 0.78, 1.0)
 _GROUND_THICKNESS = 0.004  # m
+_BOX_RGBA = (0.62, 0.50, 0.38, 1.0)  # a terrain box: wood
+_GAP_RGBA = (0.12, 0.12, 0.14, 1.0)  # a terrain gap: a dark pit
 _CAMERA_NEAR = 0.05  # m
 _SKY_TOP = (0.98, 0.98, 1.0)
 _SKY_BOTTOM = (0.72, 0.78, 0.86)
@@ -170,6 +173,7 @@ def animation_html(
     fps: float | None = None,
     slow_motion: float = 1.0,
     title: str | None = None,
+    terrain: Terrain | None = None,
 ) -> Path:
     """Write a meshcat page with an animation of a run that plays offline.
 
@@ -187,6 +191,7 @@ def animation_html(
             ``fps / slow_motion`` frames per second of the viewer's clock; the factor is in
             the title and the caption.
         title: the page title; default ``"<robot name> run"``.
+        terrain: the run's boxes and gaps, drawn on the ground (default none).
 
     Returns:
         ``path`` as a :class:`~pathlib.Path`.
@@ -213,6 +218,7 @@ def animation_html(
         fps=fps,
         slow_motion=slow_motion,
         title=title or f"{robot.name} run",
+        terrain=terrain,
     )
 
 
@@ -304,6 +310,7 @@ def scene_animation_html(
     slow_motion: float = 1.0,
     title: str | None = None,
     ground: bool = True,
+    terrain: Terrain | None = None,
 ) -> Path:
     """Write a meshcat page with an animation of any Pinocchio model that plays offline.
 
@@ -319,6 +326,8 @@ def scene_animation_html(
             frames per second of the viewer's clock); in the title when not 1.
         title: the page title.
         ground: draw a ground slab whose top is the world plane z = 0.
+        terrain: boxes and gaps to draw with it (a box as a block up to its top, a gap as a
+            dark pit), clipped to the ground slab (the run's extent and 0.5 m around).
 
     Returns:
         ``path`` as a :class:`~pathlib.Path`.
@@ -342,7 +351,7 @@ def scene_animation_html(
     hi = np.max([b[1] for b in boxes], axis=0)
 
     with _visualizer() as vis:
-        _setup_scene(vis, lo, hi, ground=ground)
+        _setup_scene(vis, lo, hi, ground=ground, terrain=terrain)
         groups = _load_robot(vis, "scene/robot", visual_model, parts)
         for group, pose in zip(groups, placements[0], strict=True):
             vis[group].set_transform(pose)
@@ -647,8 +656,19 @@ def _load_robot(
     return groups
 
 
-def _setup_scene(vis: meshcat.Visualizer, lo: np.ndarray, hi: np.ndarray, *, ground: bool) -> None:
+def _setup_scene(
+    vis: meshcat.Visualizer,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    *,
+    ground: bool,
+    terrain: Terrain | None = None,
+) -> None:
     """Centre the scene on the box (lo, hi), aim the camera at it, add the ground.
+
+    ``terrain``'s pieces are drawn over the ground slab's rectangle (the box and 0.5 m
+    around it): a box as a block from the base ground up to its top, a gap as a dark block
+    from its floor up to just above the ground (a pit seen from above).
 
     meshcat 0.3.2's orbit controls always look at the world origin, so the scene (under
     ``/meshcat/scene``) is shifted to put the box's centre there; the grid is shifted with
@@ -669,12 +689,34 @@ def _setup_scene(vis: meshcat.Visualizer, lo: np.ndarray, hi: np.ndarray, *, gro
         vis["scene/ground"].set_transform(
             _translation([centre[0], centre[1], top - 0.5 * _GROUND_THICKNESS])
         )
+    if terrain is not None:
+        _draw_terrain(vis, terrain, lo[:2] - 0.5, hi[:2] + 0.5)
     eye = _camera_offset(hi - lo)
     # The camera sits in "/Cameras/default/rotated", a y-up frame: world (x, y, z) is (x, z, -y).
     camera = vis["/Cameras/default/rotated/<object>"]
     camera.set_property("fov", _VERTICAL_FOV_DEG)
     camera.set_property("near", _CAMERA_NEAR)  # meshcat's 0.01 m hides the grid in the ground
     camera.set_property("position", [float(eye[0]), float(eye[2]), float(-eye[1])])
+
+
+def _draw_terrain(
+    vis: meshcat.Visualizer, terrain: Terrain, lo: np.ndarray, hi: np.ndarray
+) -> None:
+    """Draw each piece of ``terrain`` clipped to the rectangle (lo, hi) of the x-y plane (m)."""
+    base = terrain.base_height
+    for piece in terrain.pieces:
+        x0, x1 = max(piece.x_range[0], lo[0]), min(piece.x_range[1], hi[0])
+        y0, y1 = max(piece.y_range[0], lo[1]), min(piece.y_range[1], hi[1])
+        if x0 >= x1 or y0 >= y1:
+            continue  # outside what the run shows
+        if piece.kind == "box":
+            bottom, top, rgba = base - _GROUND_THICKNESS, piece.height, _BOX_RGBA
+        else:
+            bottom, top, rgba = piece.height, base + 0.001, _GAP_RGBA
+        block = mg.Box([x1 - x0, y1 - y0, top - bottom])
+        node = vis[f"scene/terrain/{_safe(piece.name)}"]
+        node.set_object(block, _material(np.array(rgba)))
+        node.set_transform(_translation([0.5 * (x0 + x1), 0.5 * (y0 + y1), 0.5 * (top + bottom)]))
 
 
 def _camera_offset(extent: np.ndarray) -> np.ndarray:

@@ -4,6 +4,7 @@ render of the pages in headless Chromium."""
 from __future__ import annotations
 
 import base64
+import math
 import os
 import re
 import subprocess
@@ -16,6 +17,7 @@ import pytest
 import umsgpack
 
 from raven_wbc import viz
+from raven_wbc.core.terrain import Terrain, TerrainPiece
 from raven_wbc.exceptions import ModelError, RavenError, StateError, UnknownNameError
 from raven_wbc.robots.raven.model import load_raven
 from raven_wbc.robots.raven.visuals import raven_visual_model
@@ -527,3 +529,35 @@ def test_robot_pose_page_renders_its_meshes(talos_pages, tmp_path):
     rgb = image[30:, :, :3]
     dark = (rgb.max(axis=2) < 0.25).sum()  # the legs' black shells
     assert dark > 0.02 * rgb.shape[0] * rgb.shape[1]
+
+
+def test_animation_draws_the_terrain_where_it_is(planar, tmp_path):
+    """A box and a gap: a block from the ground up to the box's top, a dark block from the
+    gap's floor to the ground, each over its rectangle (clipped to the scene's ground)."""
+
+    terrain = Terrain(
+        (
+            TerrainPiece("pit", "gap", (0.05, 0.165), (-math.inf, math.inf), -0.3),
+            TerrainPiece("box", "box", (0.3, 0.6), (-0.2, 0.2), 0.26),
+        )
+    )
+    times, qs = planar_run(planar, duration=0.2)
+    page = viz.animation_html(planar, times, qs, tmp_path / "t.html", terrain=terrain)
+    cmds = commands(page.read_text())
+    boxes = {
+        c["path"]: c["object"]["geometries"][0]
+        for c in cmds
+        if c["type"] == "set_object" and c["path"].startswith("/meshcat/scene/terrain/")
+    }
+    assert sorted(boxes) == ["/meshcat/scene/terrain/box", "/meshcat/scene/terrain/pit"]
+    where = transforms(cmds)
+    box, pit = boxes["/meshcat/scene/terrain/box"], boxes["/meshcat/scene/terrain/pit"]
+    assert box["width"] == pytest.approx(0.3) and box["height"] == pytest.approx(0.4)
+    top = where["/meshcat/scene/terrain/box"][2, 3] + 0.5 * box["depth"]
+    assert top == pytest.approx(0.26)
+    assert pit["width"] == pytest.approx(0.115)
+    floor = where["/meshcat/scene/terrain/pit"][2, 3] - 0.5 * pit["depth"]
+    assert floor == pytest.approx(-0.3)
+    assert where["/meshcat/scene/terrain/pit"][0, 3] == pytest.approx(0.1075)
+    # Unbounded in y: clipped to the ground slab (the run's extent and 0.5 m around it).
+    assert 1.0 < pit["height"] < 3.0

@@ -277,6 +277,7 @@ def run(
         controller=definition.name,
         recorder=recorder,
         metrics=act.metrics(sim_robot, log, sc.spec, recorder),
+        terrain=sc.terrain,
     )
     return Run(sc, sim_robot, definition.name, log, summary, recorder.ticks)
 
@@ -333,6 +334,7 @@ def write_outputs(
                 tmp / "animation.html",
                 slow_motion=animation_pace(result.scenario, slow_motion),
                 title=title,
+                terrain=result.scenario.terrain,
             ).name
         names["summary"] = write_json_atomic(tmp / "summary.json", result.summary.to_dict()).name
     return {kind: out / name for kind, name in names.items()}

@@ -22,6 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from raven_wbc.core.model import RobotModel
+from raven_wbc.core.terrain import FLAT_GROUND, Terrain
 from raven_wbc.io import json_ready
 from raven_wbc.sim.log import SimLog
 
@@ -62,6 +63,10 @@ class Summary:
         controller_diagnostics: aggregates of the controller's per-tick diagnostics.
         task_residuals: per task level, how often it gave way on the ground and its worst
             acceleration residual.
+        feet_final_surface: per foot, the terrain surface under it at the end (``ground``,
+            or a box's or gap's name: :mod:`raven_wbc.core.terrain`).
+        gaps_cleared: per gap of the terrain, True if every foot started before it (in x)
+            and ends beyond it, on a surface (not in the gap).
         events: the contact events.
         metrics: the behaviour's section.
     """
@@ -86,6 +91,8 @@ class Summary:
     control_step_us: dict[str, float]
     controller_diagnostics: dict[str, float] = field(default_factory=dict)
     task_residuals: dict[str, dict[str, float]] = field(default_factory=dict)
+    feet_final_surface: dict[str, str] = field(default_factory=dict)
+    gaps_cleared: dict[str, bool] = field(default_factory=dict)
     events: list[dict[str, Any]] = field(default_factory=list)
     metrics: Any = None
 
@@ -167,8 +174,12 @@ def summarize(
     controller: str,
     recorder: RecordingController,
     metrics: Any,
+    terrain: Terrain | None = None,
 ) -> Summary:
-    """The summary of a run (generic metrics) with the behaviour's ``metrics``."""
+    """The summary of a run (generic metrics) with the behaviour's ``metrics``.
+
+    ``terrain``: the ground the run had (default the plane z = 0).
+    """
     heights = base_heights(robot, log.q)
     tilts = base_tilts(robot, log.q)
     reason = fall_verdict(robot, log, heights, tilts)
@@ -182,6 +193,7 @@ def summarize(
     )
     dt = np.diff(log.t, prepend=log.t[0])
     power = log.power_legs + log.power_external
+    surfaces, cleared = terrain_outcome(robot, log, terrain or FLAT_GROUND)
     return Summary(
         scenario=scenario,
         robot=robot.name,
@@ -203,9 +215,49 @@ def summarize(
         control_step_us=step_time_stats(log.meta.get("control_step_us", [])),
         controller_diagnostics=recorder.diagnostics(),
         task_residuals=recorder.task_residuals(),
+        feet_final_surface=surfaces,
+        gaps_cleared=cleared,
         events=[e.as_dict() for e in log.events],
         metrics=metrics,
     )
+
+
+def terrain_outcome(
+    robot: RobotModel, log: SimLog, terrain: Terrain
+) -> tuple[dict[str, str], dict[str, bool]]:
+    """Where the feet end on ``terrain``, and which of its gaps they crossed.
+
+    Returns (the surface under each foot's points at the end, by foot: a foot over two
+    surfaces gets both names joined by ``+``; per gap, True if every point of every foot
+    was before its x range at the start and is beyond it at the end). The feet's points
+    are their contact points.
+    """
+    data = robot.model.createData()
+
+    def points(q: np.ndarray) -> dict[str, np.ndarray]:
+        pin.framesForwardKinematics(robot.model, data, q)
+        return {
+            foot.name: np.array([data.oMf[fid].translation for _, fid in foot.points])
+            for foot in robot.feet
+        }
+
+    start, end = points(log.q[0]), points(log.q[-1])
+    surfaces = {
+        name: "+".join(dict.fromkeys(terrain.surface_name(p[0], p[1]) for p in pts))
+        for name, pts in end.items()
+    }
+    first = np.concatenate(list(start.values()))
+    last = np.concatenate(list(end.values()))
+    cleared = {
+        gap.name: bool(
+            np.all(first[:, 0] < gap.x_range[0])
+            and np.all(last[:, 0] > gap.x_range[1])
+            and all(gap.name not in s.split("+") for s in surfaces.values())
+        )
+        for gap in terrain.pieces
+        if gap.kind == "gap"
+    }
+    return surfaces, cleared
 
 
 def interpolate(t: np.ndarray, values: np.ndarray, at: float) -> np.ndarray:

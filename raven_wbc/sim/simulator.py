@@ -61,7 +61,7 @@ from raven_wbc.core.dynamics import (
 from raven_wbc.core.feet import point_slot
 from raven_wbc.core.forces import ExternalForceModel, ExternalForces, check_force_model
 from raven_wbc.core.model import RobotModel
-from raven_wbc.core.terrain import FLAT_GROUND, Terrain
+from raven_wbc.core.terrain import FLAT_GROUND, Terrain, TerrainPiece
 from raven_wbc.exceptions import SimulationError, StateError, TerrainCollisionError
 from raven_wbc.sim.log import Event, SimLog
 
@@ -398,7 +398,8 @@ class Simulator:
             self._n_points += len(group.points)
         self._points = tuple(points)
         self._landing: tuple[ContactState | None, tuple[_Points, ...]] = (None, ())
-        self._surfaces = [0.0] * self._n_points  # step start: the ground under each point (m)
+        # Step start: the terrain piece under each inactive point (None: the base ground).
+        self._surfaces: list[TerrainPiece | None] = [None] * self._n_points
         self._slot_width, self._slots = force_slots(robot)
         self._log_slots: dict[tuple[RowKind, ...], _RowSlots] = {}
         self.mu = (
@@ -426,7 +427,7 @@ class Simulator:
         """Write the height (m) of every inactive point into ``heights``.
 
         Above its foot's ground on flat terrain; on terrain with pieces the world z, and the
-        height of the surface under it into ``self._surfaces`` (it changes as the point
+        terrain piece under it into ``self._surfaces`` (it changes as the point
         moves: :meth:`_activate` compares the two ends of the step). ``heights`` is indexed
         by the point's index among all the points; the active points' entries are left as
         they are. Needs the placements in ``data``.
@@ -440,14 +441,20 @@ class Simulator:
                     heights[p] = pos[2] - fc.ground_height
                 else:
                     heights[p] = pos[2]
-                    self._surfaces[p] = terrain.height_at(pos[0], pos[1])
+                    self._surfaces[p] = terrain.piece_at(pos[0], pos[1])
 
-    def _wall(self, point: str, surface: str, t: float, depth: float) -> TerrainCollisionError:
-        """The error for a point that reached a surface's wall ``depth`` (m) under its top."""
+    def _wall(
+        self, point: str, surface: str, t: float, depth: float, came_from: str = ""
+    ) -> TerrainCollisionError:
+        """The error for a point that reached a surface's wall ``depth`` (m) under its top.
+
+        ``came_from``: the surface it was over before (a gap's name for its far wall).
+        """
+        where = f" from over {came_from!r}" if came_from else ""
         return TerrainCollisionError(
-            f"met the wall of {surface!r} {depth:.3g} m under its top (it came from the "
-            "side: the contact model has surfaces, not walls; start farther from the piece or "
-            "jump higher)",
+            f"moved{where} into the side of {surface!r}, {depth:.3g} m under its top: the "
+            "contact model has surfaces, not walls (start farther from the piece, jump higher "
+            "or farther)",
             time_s=t,
             point=point,
             surface=surface,
@@ -584,9 +591,11 @@ class Simulator:
                 if terrain is not None:
                     name = f"{foot.name} {element.value}"
                     surface = terrain.surface_name(pos[0], pos[1])
-                    came_from = self._surfaces[p]
+                    was_over = self._surfaces[p]
+                    came_from = terrain.base_height if was_over is None else was_over.height
                     if came_from < ground - WALL_TOLERANCE and z_prev < -WALL_TOLERANCE:
-                        raise self._wall(name, surface, t, -z_prev)
+                        origin = "ground" if was_over is None else was_over.name
+                        raise self._wall(name, surface, t, -z_prev, origin)
                     foot_ground = grounds.get(i, fc.ground_height if fc.touching else ground)
                     if abs(foot_ground - ground) > WALL_TOLERANCE:
                         raise TerrainCollisionError(

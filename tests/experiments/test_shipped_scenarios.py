@@ -8,6 +8,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from raven_wbc.core.terrain import FLAT_GROUND
+from raven_wbc.exceptions import TerrainCollisionError
 from raven_wbc.experiments.run import run as run_scenario
 from raven_wbc.resources import shipped_names
 from raven_wbc.robots.raven.model import BODY_CONTACTS
@@ -36,25 +38,41 @@ def joint_limit_excess(robot, q):
     return float(np.max(np.maximum(q[:, idx] - hi, lo - q[:, idx]), initial=0.0))
 
 
-def lowest(robot, q, frames):
+def lowest(robot, q, frames, terrain=FLAT_GROUND):
+    """Lowest height (m) of ``frames`` above the terrain's surface under each."""
     data = robot.model.createData()
     pin.framesForwardKinematics(robot.model, data, q)
-    return min(float(data.oMf[robot.frame_id(f)].translation[2]) for f in frames)
+    positions = [data.oMf[robot.frame_id(f)].translation for f in frames]
+    return min(float(p[2]) - terrain.height_at(p[0], p[1]) for p in positions)
 
 
 def test_the_shipped_scenarios_are_all_covered():
     assert "jumping_takeoff" in RAVEN and "passive_drop" in RAVEN and len(LEGGED) == 4
 
 
+TERRAIN_COLLISIONS = {
+    ("hop_gap", "nullspace"): "leg tip: moved from over 'gap' into the side of 'ground'",
+}
+"""Runs that end in an error because a point met a terrain piece's wall (the contact model
+has none): the cascade, which plans no landing, stretches its leg down into the gap and its
+toe tip meets the gap's far wall."""
+
+
 @pytest.mark.parametrize(("scenario", "controller"), CASES, ids=lambda x: str(x))
 def test_raven_scenario_stays_physical(scenario, controller):
+    wall = TERRAIN_COLLISIONS.get((scenario, controller))
+    if wall is not None:
+        with pytest.raises(TerrainCollisionError, match=wall):
+            run_scenario(scenario, controller, verify=True)
+        return
     run = run_scenario(scenario, controller, verify=True)
     robot, log = run.robot, run.log
     assert joint_limit_excess(robot, log.q) < 1e-9
-    heights = [lowest(robot, q, BODY_POINTS) for q in log.q[::4]]
+    terrain = run.scenario.terrain
+    heights = [lowest(robot, q, BODY_POINTS, terrain) for q in log.q[::4]]
     assert min(heights) > -IMPACT_PENETRATION
     if np.linalg.norm(log.com_velocity[-1]) < AT_REST:  # resting contacts drift little
-        assert lowest(robot, log.q[-1], BODY_POINTS) > -RESTING
+        assert lowest(robot, log.q[-1], BODY_POINTS, terrain) > -RESTING
 
 
 @pytest.mark.parametrize("scenario", LEGGED)

@@ -109,7 +109,8 @@ def test_a_wall_met_from_the_side_is_an_error_at_the_time_it_is_met(robot):
             break
     assert crossing is not None
     wall = Terrain((TerrainPiece("step", "box", (0.0, 0.5), ALL_Y, 0.1),))
-    with pytest.raises(TerrainCollisionError, match="nose tip: met the wall of 'step'") as err:
+    side = "nose tip: moved from over 'ground' into the side of 'step'"
+    with pytest.raises(TerrainCollisionError, match=side) as err:
         simulate(robot, q0, wall, v0=v0, duration=0.2)
     assert err.value.surface == "step"
     assert err.value.point == "nose tip"
@@ -182,6 +183,9 @@ def test_a_scenario_drop_onto_a_box_lands_the_feet_on_its_top():
     table = {**SCENARIO, "terrain": [{"kind": "box", "x_m": [-0.5, 0.5], "height_m": 0.1}]}
     on_box = run_scenario(Scenario.from_dict(table))
     flat = run_scenario(Scenario.from_dict(SCENARIO))
+    assert on_box.summary.feet_final_surface == {"leg": "box_0"}  # the default name
+    assert flat.summary.feet_final_surface == {"leg": "ground"}
+    assert on_box.summary.gaps_cleared == {} == flat.summary.gaps_cleared
     first = on_box.log.events_of("touchdown")[0]
     flat_first = flat.log.events_of("touchdown")[0]
     assert first.foot == "leg"

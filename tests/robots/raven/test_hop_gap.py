@@ -1,0 +1,72 @@
+"""The forward hop over a gap (``hop_gap``): the feet clear the 11.5 cm gap and land beyond
+it, within the torque envelope and the joint limits; coming to rest is a known limit (strict
+xfail, as for the height jump)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from raven_wbc.experiments.run import run
+from raven_wbc.robots.raven.model import BODY_CONTACTS
+
+PAPER_GAP_M = 0.115
+
+
+@pytest.fixture(scope="module")
+def hop_gap():
+    return run("hop_gap", verify=True)
+
+
+def test_the_scenario_has_the_papers_gap_ahead_of_the_feet(hop_gap):
+    (gap,) = hop_gap.scenario.terrain.pieces
+    assert gap.kind == "gap" and gap.x_range[1] - gap.x_range[0] == pytest.approx(PAPER_GAP_M)
+    data = hop_gap.robot.model.createData()
+    pin.framesForwardKinematics(hop_gap.robot.model, data, hop_gap.log.q[0])
+    toes = [data.oMf[fid].translation[0] for f in hop_gap.robot.feet for _, fid in f.points]
+    assert max(toes) < gap.x_range[0]  # the feet start before the gap
+
+
+def test_the_hop_clears_the_gap_and_lands_within_its_limits(hop_gap):
+    summary = hop_gap.summary
+    off, landing = summary.metrics.takeoff, summary.metrics.landing
+    (gap,) = hop_gap.scenario.terrain.pieces
+    assert off.took_off and off.torque_limit_excess_Nm == 0.0
+    assert landing.landed and landing.torque_limit_excess_Nm < 1e-9
+    assert landing.joint_limit_excess_deg < 1e-9
+    assert summary.gaps_cleared == {"gap": True}
+    assert summary.feet_final_surface == {"leg": "ground"}
+    # Every touchdown after the take-off is on the far side: each touching point lands past
+    # the gap's far edge (the toe joint may still be over the gap when the tip lands).
+    robot, log = hop_gap.robot, hop_gap.log
+    data = robot.model.createData()
+    frames = {(f.name, e.value): fid for f in robot.feet for e, fid in f.points}
+    landings = [
+        e
+        for e in log.events_of("touchdown")
+        if e.time_s > off.takeoff_time_s and (e.foot, e.element) in frames
+    ]
+    assert landings
+    for event in landings:
+        k = min(int(np.searchsorted(log.t, event.time_s)), len(log) - 1)
+        pin.framesForwardKinematics(robot.model, data, log.q[k])
+        assert data.oMf[frames[(event.foot, event.element)]].translation[0] > gap.x_range[1]
+    assert landing.hop_distance_m > PAPER_GAP_M
+    # Nothing of the body went into the gap (its floor is 0.3 m down).
+    body = [robot.frame_id(n) for n in BODY_CONTACTS]
+    lowest = np.inf
+    for q in log.q[::10]:
+        pin.framesForwardKinematics(robot.model, data, q)
+        lowest = min(lowest, min(data.oMf[fid].translation[2] for fid in body))
+    assert lowest > -2e-3
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="as the height jump: on one foot (3 degrees of freedom, 2 motors) the landing holds "
+    "the pitch and the CoM height and the forward motion carries the body over the toe tip",
+)
+def test_the_hop_comes_to_rest_within_one_second(hop_gap):
+    landing = hop_gap.summary.metrics.landing
+    assert landing.at_rest and landing.time_to_rest_s < 1.0 and not hop_gap.summary.fell
