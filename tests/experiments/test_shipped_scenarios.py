@@ -52,10 +52,11 @@ def test_the_shipped_scenarios_are_all_covered():
 
 TERRAIN_COLLISIONS = {
     ("hop_gap", "nullspace"): "leg tip: moved from over 'gap' into the side of 'ground'",
+    ("obstacle_jump", "nullspace"): "leg tip: moved from over 'ground' into the side of 'box'",
 }
 """Runs that end in an error because a point met a terrain piece's wall (the contact model
 has none): the cascade, which plans no landing, stretches its leg down into the gap and its
-toe tip meets the gap's far wall."""
+toe tip meets the gap's far wall; on the obstacle jump its toe meets the box's near face."""
 
 
 @pytest.mark.parametrize(("scenario", "controller"), CASES, ids=lambda x: str(x))
