@@ -23,6 +23,7 @@ SCRIPTS = (
     "scaling",
     "asymmetry",
     "push_recovery",
+    "gaits",
     "sim_speed",
     "sweep_speed",
 )

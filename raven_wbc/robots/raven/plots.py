@@ -6,6 +6,7 @@ Every figure is written atomically (rendered to a temporary file, then renamed).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -122,5 +123,54 @@ def plot_takeoff(run: Run, path: str | Path, metrics: TakeoffMetrics | None = No
         else f"no take-off ({summary.no_takeoff_reason})"
     )
     fig.suptitle(f"{run.scenario.name} / {run.controller_name}: {outcome}")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_gaits(runs: Sequence[Run], path: str | Path) -> Path:
+    """The paper's Fig. 3 d-f panels for several runs (gaits, controllers).
+
+    Panels: the CoM trajectories (x, z) over each run's terrain (boxes filled, gaps dark),
+    the horizontal CoM speed against time, and the electrical energy drawn (legs and force
+    actuators, J) against time; one line per run, labelled scenario / controller.
+
+    Raises:
+        ModelError: no run to plot.
+    """
+    if not runs:
+        raise ModelError("plot_gaits needs at least one run")
+    fig, (ax_path, ax_speed, ax_energy) = plt.subplots(1, 3, figsize=(16, 4.8))
+    drawn: set[tuple[str, str, float, float]] = set()
+    for k, run in enumerate(runs):
+        log, colour = run.log, f"C{k % 10}"
+        label = f"{run.scenario.name} / {run.controller_name}"
+        ax_path.plot(log.com[:, 0], log.com[:, 2], color=colour, label=label)
+        ax_speed.plot(log.t, log.com_velocity[:, 0], color=colour, label=label)
+        dt = np.diff(log.t, prepend=log.t[0])
+        energy = np.cumsum((log.power_legs + log.power_external) * dt)
+        ax_energy.plot(log.t, energy, color=colour, label=label)
+        for piece in run.scenario.terrain.pieces:
+            key = (piece.name, piece.kind, *piece.x_range)
+            if key in drawn:
+                continue
+            drawn.add(key)
+            x0, x1 = piece.x_range
+            bottom, top = sorted((run.scenario.terrain.base_height, piece.height))
+            ax_path.fill_between(
+                [x0, x1],
+                [bottom, bottom],
+                [top, top],
+                color="0.15" if piece.kind == "gap" else "tan",
+                alpha=0.6,
+                label=f"{piece.kind} {piece.name!r} ({run.scenario.name})",
+            )
+    ax_path.axhline(0.0, color="0.4", lw=0.8)
+    ax_path.set(xlabel="CoM x (m)", ylabel="CoM z (m)", title="CoM trajectories")
+    ax_path.set_aspect("equal", adjustable="datalim")
+    ax_speed.set(xlabel="t (s)", ylabel="CoM v_x (m/s)", title="Horizontal CoM speed")
+    ax_energy.set(xlabel="t (s)", ylabel="E_in (J)", title="Electrical energy drawn")
+    for ax in (ax_path, ax_speed, ax_energy):
+        ax.grid(True, alpha=0.3)
+    ax_path.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     return _save(fig, path)

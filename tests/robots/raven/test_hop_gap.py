@@ -70,3 +70,20 @@ def test_the_hop_clears_the_gap_and_lands_within_its_limits(hop_gap):
 def test_the_hop_comes_to_rest_within_one_second(hop_gap):
     landing = hop_gap.summary.metrics.landing
     assert landing.at_rest and landing.time_to_rest_s < 1.0 and not hop_gap.summary.fell
+
+
+def test_the_gaits_figure_draws_the_run_and_its_gap(hop_gap, tmp_path):
+    import matplotlib.image
+
+    from raven_wbc.exceptions import ModelError
+    from raven_wbc.robots.raven.plots import plot_gaits
+
+    path = plot_gaits([hop_gap], tmp_path / "gaits.png")
+    image = matplotlib.image.imread(path)
+    assert image.shape[0] > 400 and image.shape[1] > 1500  # three panels side by side
+    # The gap is drawn dark grey (0.15) in the trajectory panel, the leftmost third.
+    left = image[:, : image.shape[1] // 3, :3]
+    dark = np.all(np.abs(left - 0.15 * 0.6 - 0.4) < 0.06, axis=2)  # 0.15 at alpha 0.6 on white
+    assert dark.sum() > 200
+    with pytest.raises(ModelError, match="at least one run"):
+        plot_gaits([], tmp_path / "none.png")
