@@ -90,14 +90,10 @@ def parse_pushes(
     default_frame: str,
 ) -> tuple[ExternalPush, ...]:
     """The ``[[push]]`` tables of a scenario (validated); frames default to ``default_frame``."""
-    if not isinstance(pushes, list):
-        raise ConfigError(
-            f"push must be an array of tables ([[push]] with frame, force_n, start_s, "
-            f"duration_s), got {pushes!r}",
-            source=source,
-        )
     out = []
-    for i, push in enumerate(pushes):
+    for i, push in enumerate(
+        table_array(pushes, "push", "frame, force_n, start_s, duration_s", source)
+    ):
         where = f"push {i}"
         check_keys(push, PUSH_KEYS, where, source, required=("force_n",))
         force = numbers(push["force_n"], 3, f"[{where}] force_n (N)", source)
@@ -115,6 +111,20 @@ def parse_pushes(
         except SimulationError as exc:
             raise ConfigError(f"[{where}] {exc}", source=source) from None
     return tuple(out)
+
+
+def table_array(value: Any, name: str, keys: str, source: str | None) -> list[Mapping[str, Any]]:
+    """``value`` as the array of tables ``[[name]]`` (``keys``: its keys, for the message).
+
+    Raises:
+        ConfigError: not a list of tables.
+    """
+    if not isinstance(value, list) or not all(isinstance(item, Mapping) for item in value):
+        raise ConfigError(
+            f"{name} must be an array of tables ([[{name}]] with {keys}), got {value!r}",
+            source=source,
+        )
+    return value
 
 
 def numbers(value: Any, n: int, label: str, source: str | None) -> list[float]:
@@ -154,14 +164,10 @@ def parse_terrain(pieces: Any, source: str | None = None) -> Terrain:
         ConfigError: not an array of tables, an unknown key or kind, a missing or
             non-positive height or depth, a bad range, overlapping pieces.
     """
-    if not isinstance(pieces, list) or not all(isinstance(p, Mapping) for p in pieces):
-        raise ConfigError(
-            f'terrain must be an array of tables ([[terrain]] with kind = "box" or "gap", '
-            f"x_m, ...), got {pieces!r}",
-            source=source,
-        )
     out = []
-    for i, table in enumerate(pieces):
+    for i, table in enumerate(
+        table_array(pieces, "terrain", 'kind = "box" or "gap", x_m, ...', source)
+    ):
         where = f"terrain {i}"
         kind = table.get("kind")
         if kind not in KINDS:

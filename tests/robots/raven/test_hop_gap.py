@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from hop_runs import landing_touchdowns, start_feet_x
 
 from raven_wbc.experiments.run import run
 from raven_wbc.robots.raven.model import BODY_CONTACTS
@@ -22,10 +23,7 @@ def hop_gap():
 def test_the_scenario_has_the_papers_gap_ahead_of_the_feet(hop_gap):
     (gap,) = hop_gap.scenario.terrain.pieces
     assert gap.kind == "gap" and gap.x_range[1] - gap.x_range[0] == pytest.approx(PAPER_GAP_M)
-    data = hop_gap.robot.model.createData()
-    pin.framesForwardKinematics(hop_gap.robot.model, data, hop_gap.log.q[0])
-    toes = [data.oMf[fid].translation[0] for f in hop_gap.robot.feet for _, fid in f.points]
-    assert max(toes) < gap.x_range[0]  # the feet start before the gap
+    assert max(start_feet_x(hop_gap)) < gap.x_range[0]  # the feet start before the gap
 
 
 def test_the_hop_clears_the_gap_and_lands_within_its_limits(hop_gap):
@@ -39,21 +37,13 @@ def test_the_hop_clears_the_gap_and_lands_within_its_limits(hop_gap):
     assert summary.feet_final_surface == {"leg": "ground"}
     # Every touchdown after the take-off is on the far side: each touching point lands past
     # the gap's far edge (the toe joint may still be over the gap when the tip lands).
-    robot, log = hop_gap.robot, hop_gap.log
-    data = robot.model.createData()
-    frames = {(f.name, e.value): fid for f in robot.feet for e, fid in f.points}
-    landings = [
-        e
-        for e in log.events_of("touchdown")
-        if e.time_s > off.takeoff_time_s and (e.foot, e.element) in frames
-    ]
+    landings = landing_touchdowns(hop_gap)
     assert landings
-    for event in landings:
-        k = min(int(np.searchsorted(log.t, event.time_s)), len(log) - 1)
-        pin.framesForwardKinematics(robot.model, data, log.q[k])
-        assert data.oMf[frames[(event.foot, event.element)]].translation[0] > gap.x_range[1]
+    assert all(point[0] > gap.x_range[1] for _, point in landings)
     assert landing.hop_distance_m > PAPER_GAP_M
     # Nothing of the body went into the gap (its floor is 0.3 m down).
+    robot, log = hop_gap.robot, hop_gap.log
+    data = robot.model.createData()
     body = [robot.frame_id(n) for n in BODY_CONTACTS]
     lowest = np.inf
     for q in log.q[::10]:

@@ -4,9 +4,8 @@ limit (strict xfail, as for the other hops)."""
 
 from __future__ import annotations
 
-import numpy as np
-import pinocchio as pin
 import pytest
+from hop_runs import landing_touchdowns, start_feet_x
 
 from raven_wbc.experiments.run import run
 
@@ -21,11 +20,7 @@ def obstacle_jump():
 def test_the_scenario_has_the_papers_box_ahead_of_the_feet(obstacle_jump):
     (box,) = obstacle_jump.scenario.terrain.pieces
     assert box.kind == "box" and box.height == pytest.approx(PAPER_BOX_M)
-    robot, log = obstacle_jump.robot, obstacle_jump.log
-    data = robot.model.createData()
-    pin.framesForwardKinematics(robot.model, data, log.q[0])
-    toes = [data.oMf[fid].translation[0] for f in robot.feet for _, fid in f.points]
-    assert max(toes) < box.x_range[0]  # the feet start before the box
+    assert max(start_feet_x(obstacle_jump)) < box.x_range[0]  # the feet start before it
 
 
 def test_the_jump_lands_on_the_box_top_within_its_limits(obstacle_jump):
@@ -40,22 +35,10 @@ def test_the_jump_lands_on_the_box_top_within_its_limits(obstacle_jump):
     # Every foot touchdown after the take-off is on the box top; the first one (the landing)
     # at its height, to one step's travel (later ones of a sliding toe that chatters on and
     # off sink further: tests/experiments/test_feet_above_ground.py).
-    robot, log = obstacle_jump.robot, obstacle_jump.log
-    data = robot.model.createData()
-    frames = {(f.name, e.value): fid for f in robot.feet for e, fid in f.points}
-    landings = [
-        e
-        for e in log.events_of("touchdown")
-        if e.time_s > off.takeoff_time_s and (e.foot, e.element) in frames
-    ]
+    landings = landing_touchdowns(obstacle_jump)
     assert landings
-    heights = []
-    for event in landings:
-        k = min(int(np.searchsorted(log.t, event.time_s)), len(log) - 1)
-        pin.framesForwardKinematics(robot.model, data, log.q[k])
-        point = data.oMf[frames[(event.foot, event.element)]].translation
-        assert box.x_range[0] <= point[0] <= box.x_range[1]
-        heights.append(float(point[2]))
+    assert all(box.x_range[0] <= point[0] <= box.x_range[1] for _, point in landings)
+    heights = [float(point[2]) for _, point in landings]
     assert heights[0] == pytest.approx(PAPER_BOX_M, abs=2e-3)
     assert min(heights) > PAPER_BOX_M - 0.01
 
