@@ -47,7 +47,6 @@ def figures(run: Run) -> dict[str, Any]:
     """The figures of one gait run."""
     s = run.summary
     off, landing = s.metrics.takeoff, s.metrics.landing
-    com0 = float(run.log.com[0, 2])
     distance = landing.hop_distance_m
     weight = run.robot.total_mass * GRAVITY
     return {
@@ -55,7 +54,7 @@ def figures(run: Run) -> dict[str, Any]:
         "takeoff_speed_mps": off.takeoff_speed_mps,
         "takeoff_direction_deg": off.takeoff_direction_deg,
         "commanded_direction_deg": off.commanded_direction_deg,
-        "apex_gain_m": None if landing.apex_height_m is None else landing.apex_height_m - com0,
+        "apex_gain_m": landing.apex_height_m,  # above the start
         "hop_distance_m": distance,
         "feet_final_surface": s.feet_final_surface,
         "gaps_cleared": s.gaps_cleared,

@@ -56,7 +56,7 @@ METRIC_ROWS = (
 """Rows of a behaviour's metrics that :func:`print_summary` shows, when the section has them."""
 LANDING_ROWS = (
     ("touchdown_time_s", "touchdown (s)", "{:.4f}"),
-    ("apex_height_m", "CoM apex (m)", "{:.4f}"),
+    ("apex_height_m", "CoM apex above the start (m)", "{:.4f}"),
     ("hop_distance_m", "hop distance (m)", "{:.4f}"),
     ("time_to_rest_s", "time to rest (s)", "{:.3f}"),
     ("at_rest", "at rest at the end", "{}"),

@@ -591,7 +591,8 @@ def with_body_contacts(
                         f"foot {foot.name!r} {element.value} stands on ground at "
                         f"{fc.ground_height:.4g} m, but the terrain under it is "
                         f"{terrain.surface_name(position[0], position[1])!r} at {ground:.4g} m "
-                        "(start the feet on the surface under them)",
+                        "(start the robot beside the terrain's pieces: the start puts its "
+                        "feet on the plane z = 0)",
                     )
             z = float(position[2]) - ground
             if z < -GROUND_TOLERANCE:

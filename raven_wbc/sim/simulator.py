@@ -434,14 +434,17 @@ class Simulator:
         """
         oMf = self.data.oMf
         terrain = self.terrain
-        for fc, points in zip(state.feet, self._landing_points(state), strict=True):
+        groups = zip(state.feet, self._landing_points(state), strict=True)
+        if terrain.flat:
+            for fc, points in groups:
+                for p, _, fid in points:
+                    heights[p] = oMf[fid].translation[2] - fc.ground_height
+            return
+        for _, points in groups:
             for p, _, fid in points:
                 pos = oMf[fid].translation
-                if terrain.flat:
-                    heights[p] = pos[2] - fc.ground_height
-                else:
-                    heights[p] = pos[2]
-                    self._surfaces[p] = terrain.piece_at(pos[0], pos[1])
+                heights[p] = pos[2]
+                self._surfaces[p] = terrain.piece_at(pos[0], pos[1])
 
     def _wall(
         self, point: str, surface: str, t: float, depth: float, came_from: str = ""
@@ -524,24 +527,16 @@ class Simulator:
             if element not in fc.active:
                 continue
             pos = self.data.oMf[fid].translation
-            ground = self.terrain.height_at(pos[0], pos[1])
+            piece = self.terrain.piece_at(pos[0], pos[1])
+            ground = self.terrain.base_height if piece is None else piece.height
             if ground > fc.ground_height + WALL_TOLERANCE:
-                raise self._wall(
-                    f"{group.name} {element.value}",
-                    self.terrain.surface_name(pos[0], pos[1]),
-                    t,
-                    ground - fc.ground_height,
-                )
+                name = "ground" if piece is None else piece.name
+                depth = ground - fc.ground_height
+                raise self._wall(f"{group.name} {element.value}", name, t, depth)
             if ground < fc.ground_height - WALL_TOLERANCE:
-                # The surface it left: the one at the foot's height next to the point.
-                off[element] = next(
-                    (
-                        p.name
-                        for p in self.terrain.pieces
-                        if abs(p.height - fc.ground_height) <= WALL_TOLERANCE
-                    ),
-                    "ground",
-                )
+                # The surface it left: the one under the point where it touched down.
+                anchor = fc.anchors.get(element, pos)
+                off[element] = self.terrain.surface_name(anchor[0], anchor[1])
         return off
 
     def _activate(
@@ -783,9 +778,10 @@ class Simulator:
                     tau_cmd = robot.check_torque(command.tau, name="controller tau")
             terms = compute_terms(robot, self.data, q, v)  # finite, shape, unit quaternion
             step = self._applied_forces(q, v, t, tau_cmd)
+            n_events = len(events)  # this step's lift-offs (slide-offs, releases) follow
+            was_in_contact = in_contact  # includes last step's touchdowns
+            previous = state
             before = self._update_sliding(v, state, t, events)
-            # Includes last step's touchdowns; the state changes only where a call says so.
-            was_in_contact = in_contact if before is state else feet_in_contact(robot, before)
             result, state, released = unilateral_dynamics(
                 robot,
                 self.data,
@@ -798,12 +794,12 @@ class Simulator:
                 mu=self.mu,
                 cache=self._row_cache,
             )
-            in_contact = was_in_contact if state is before else feet_in_contact(robot, state)
+            in_contact = was_in_contact if state is previous else feet_in_contact(robot, state)
             if released:
                 self._release_events(events, released, prev_result, before, state, t)
             prev_result = result
             if was_in_contact and not in_contact:
-                lifts = [e.time_s for e in events[-len(released) :] if e.kind == "liftoff"]
+                lifts = [e.time_s for e in events[n_events:] if e.kind == "liftoff"]
                 t_release = max(lifts) if lifts else t  # a toe-stop release is not ground
                 events.append(Event(t_release, "takeoff", "", "", "last ground contact released"))
                 takeoff_time = t_release  # the latest lift-off: bounces restart the count

@@ -243,3 +243,30 @@ def test_terrain_and_per_foot_ground_heights_are_exclusive():
 def test_terrain_must_be_an_array_of_tables():
     with pytest.raises(ConfigError, match=r"\[\[terrain\]\]"):
         Scenario.from_dict({**SCENARIO, "terrain": {"kind": "box"}})
+
+
+def test_a_foot_sliding_off_entirely_is_a_take_off(robot):
+    """The crouch on a frictionless table, sliding backward: the toe joint point, then the
+    tip slide off its rear edge; the last one's slide-off is the take-off instant."""
+    from dataclasses import replace
+
+    q0 = np.array(robot.q0, dtype=float)
+    q0[1] += 0.05
+    feet_x = [p[0] for p in positions(robot, q0, ("toe_joint_point", "toe_tip")).values()]
+    table = TerrainPiece("table", "box", (min(feet_x) - 0.003, 1.0), ALL_Y, 0.05)
+    flat = initial_contact(robot, q0, "FLAT")
+    contact = flat.with_feet([replace(f, ground_height=0.05) for f in flat.feet])
+    v0 = np.zeros(robot.nv)
+    v0[0] = -1.0
+    log = Simulator(
+        robot,
+        SimSettings(duration=0.08, friction=0.0),
+        controller=ZeroTorque(robot),
+        forces=robot.external_force_model(aero=False),
+        terrain=Terrain((table,)),
+    ).run(q0, v0, contact)
+    off = [e for e in log.events if e.rule == "slid off the edge of 'table'"]
+    assert [e.element for e in off] == ["joint_point", "tip"]
+    assert off[1].phase_after == "FLIGHT"
+    takeoffs = log.events_of("takeoff")
+    assert takeoffs and takeoffs[0].time_s == pytest.approx(off[1].time_s)

@@ -419,9 +419,9 @@ class TakeoffReference(Reference):
         """
         self.touchdown_times.append(t)
         data = self._kinematics(state, model)
-        down = [
-            (f, fc) for f, fc in zip(self.robot.feet, state.contact.feet, strict=True) if fc.active
-        ]
+        feet = list(zip(self.robot.feet, state.contact.feet, strict=True))
+        # The feet on the ground (a foot on its toe stop alone keeps the ground it left).
+        down = [p for p in feet if p[1].touching] or [p for p in feet if p[1].active]
         middles = [
             0.5 * (data.oMf[f.points[0][1]].translation + data.oMf[f.toe_tip_frame].translation)
             for f, _ in down

@@ -31,7 +31,7 @@ def test_the_jump_lands_on_the_box_top_within_its_limits(obstacle_jump):
     assert landing.landed and landing.torque_limit_excess_Nm < 1e-9
     assert landing.joint_limit_excess_deg < 1e-9
     assert summary.feet_final_surface == {"leg": "box"}
-    assert landing.apex_height_m > PAPER_BOX_M + 0.1  # the CoM rises well above the top
+    assert landing.apex_height_m > PAPER_BOX_M + 0.05  # the CoM's rise above its start
     # Every foot touchdown after the take-off is on the box top; the first one (the landing)
     # at its height, to one step's travel (later ones of a sliding toe that chatters on and
     # off sink further: tests/experiments/test_feet_above_ground.py).
