@@ -192,7 +192,7 @@ def summarize(
         0.0, np.maximum(log.tau_command - log.torque_upper, log.torque_lower - log.tau_command)
     )
     dt = np.diff(log.t, prepend=log.t[0])
-    power = log.power_legs + log.power_external
+    power = log.power_in
     surfaces, cleared = terrain_outcome(robot, log, terrain or FLAT_GROUND)
     return Summary(
         scenario=scenario,

@@ -152,6 +152,19 @@ class SimLog:
         return self.kinetic_energy + self.potential_energy + self.spring_energy
 
     @property
+    def power_in(self) -> np.ndarray:
+        """Electrical power drawn (N,), W: the joints' and the force actuators'."""
+        return self.power_legs + self.power_external
+
+    @property
+    def energy_in(self) -> np.ndarray:
+        """Electrical energy drawn since the start (N,), J.
+
+        Each row's power counts over the step that ends at it (the first row's is empty).
+        """
+        return np.cumsum(self.power_in * np.diff(self.t, prepend=self.t[0]))
+
+    @property
     def n_feet(self) -> int:
         """Number of feet (columns of ``phase_codes``)."""
         return int(self.phase_codes.shape[1]) if self.phase_codes.ndim == 2 else 1

@@ -159,3 +159,17 @@ def test_a_thinned_log_is_not_thinned_again_when_saved_again(tmp_path):
     second = SimLog.load(first.save(tmp_path / "b.npz"))
     assert len(second) == len(first) == pytest.approx(len(log) / 10, abs=2)
     assert first.meta["saved_every"] == 10
+
+
+def test_energy_in_is_the_running_integral_of_the_power_drawn():
+    """On a run: it starts at 0, each step adds that step's power times its length, and
+    the last value is the summary's energy drawn."""
+    from raven_wbc.experiments.run import run
+
+    result = run("passive_drop")
+    log = result.log
+    np.testing.assert_allclose(log.power_in, log.power_legs + log.power_external)
+    assert log.energy_in[0] == 0.0
+    assert log.energy_in[-1] == pytest.approx(result.summary.energy_in_J, rel=1e-12)
+    steps = np.diff(log.energy_in)
+    np.testing.assert_allclose(steps, log.power_in[1:] * np.diff(log.t), rtol=1e-9, atol=1e-15)

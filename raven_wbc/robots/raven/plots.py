@@ -146,9 +146,7 @@ def plot_gaits(runs: Sequence[Run], path: str | Path) -> Path:
         label = f"{run.scenario.name} / {run.controller_name}"
         ax_path.plot(log.com[:, 0], log.com[:, 2], color=colour, label=label)
         ax_speed.plot(log.t, log.com_velocity[:, 0], color=colour, label=label)
-        dt = np.diff(log.t, prepend=log.t[0])
-        energy = np.cumsum((log.power_legs + log.power_external) * dt)
-        ax_energy.plot(log.t, energy, color=colour, label=label)
+        ax_energy.plot(log.t, log.energy_in, color=colour, label=label)
         for piece in run.scenario.terrain.pieces:
             key = (piece.name, piece.kind, *piece.x_range)
             if key in drawn:

@@ -144,7 +144,7 @@ def takeoff_metrics(
         ratio = np.where(normal > 1e-9, tangential / normal, 0.0)
     max_ratio = float(ratio[in_contact & upto[:, None]].max(initial=0.0))
     dt = np.diff(t, prepend=t[0])
-    power = log.power_legs + log.power_external
+    power = log.power_in
     e_in = float(np.sum(power[upto] * dt[upto]))
     e_out = 0.5 * mass * speed**2 + mass * GRAVITY * height
     accel = speed / t_off if took_off and t_off > 0 else float("nan")
