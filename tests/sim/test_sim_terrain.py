@@ -38,14 +38,19 @@ def level_body(robot, x=0.0, z=0.02):
     return robot.configuration(x, z, 0.0, math.radians(90), math.radians(60), 0.0)
 
 
-def simulate(robot, q0, terrain=None, v0=None, duration=0.3, friction=None):
+def simulate(robot, q0, terrain=None, v0=None, duration=0.3, friction=None, contact=None):
+    """A passive run (zero torque, no aerodynamics); ``contact`` default: all in flight."""
     return Simulator(
         robot,
         SimSettings(duration=duration, friction=friction),
         controller=ZeroTorque(robot),
         forces=robot.external_force_model(aero=False),
         terrain=terrain,
-    ).run(q0, np.zeros(robot.nv) if v0 is None else v0, initial_contact(robot, q0, "FLIGHT"))
+    ).run(
+        q0,
+        np.zeros(robot.nv) if v0 is None else v0,
+        initial_contact(robot, q0, "FLIGHT") if contact is None else contact,
+    )
 
 
 def lifted(robot, q, dz):
@@ -127,13 +132,7 @@ def test_a_point_sliding_off_an_edge_lifts_off_and_lands_below(robot):
     state = with_body_contacts(robot, initial_contact(robot, q0, "FLIGHT"), q0, Terrain((box,)))
     assert {fc.ground_height for fc in state.feet[1:]} == {0.05}
     assert state.feet[1].touching and state.feet[2].touching  # tail and nose on the top
-    log = Simulator(
-        robot,
-        SimSettings(duration=0.6, friction=0.0),
-        controller=ZeroTorque(robot),
-        forces=robot.external_force_model(aero=False),
-        terrain=Terrain((box,)),
-    ).run(q0, v0, initial_contact(robot, q0, "FLIGHT"))
+    log = simulate(robot, q0, Terrain((box,)), v0=v0, duration=0.6, friction=0.0)
     off = [e for e in log.events if e.rule == "slid off the edge of 'table'"]
     assert off and off[0].foot == "nose" and off[0].kind == "liftoff"
     # When it slid off, the nose was past the edge (within one step's travel).
@@ -258,13 +257,9 @@ def test_a_foot_sliding_off_entirely_is_a_take_off(robot):
     contact = flat.with_feet([replace(f, ground_height=0.05) for f in flat.feet])
     v0 = np.zeros(robot.nv)
     v0[0] = -1.0
-    log = Simulator(
-        robot,
-        SimSettings(duration=0.08, friction=0.0),
-        controller=ZeroTorque(robot),
-        forces=robot.external_force_model(aero=False),
-        terrain=Terrain((table,)),
-    ).run(q0, v0, contact)
+    log = simulate(
+        robot, q0, Terrain((table,)), v0=v0, duration=0.08, friction=0.0, contact=contact
+    )
     off = [e for e in log.events if e.rule == "slid off the edge of 'table'"]
     assert [e.element for e in off] == ["joint_point", "tip"]
     assert off[1].phase_after == "FLIGHT"
