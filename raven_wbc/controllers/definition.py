@@ -85,12 +85,22 @@ _LIMIT_KEYS = {
     "speed_horizon",
     "torque_scale",
     "friction_scale",
+    "torque_rate",
 }
 
 
 TABLE_KEYS = {
     "solver": frozenset(
-        {"backend", "eps_abs", "max_iter", "on_infeasible", "weights", "verify", "release_pulling"}
+        {
+            "backend",
+            "eps_abs",
+            "max_iter",
+            "on_infeasible",
+            "weights",
+            "verify",
+            "release_pulling",
+            "plan_resting_stops",
+        }
     ),
     "limits": frozenset(_LIMIT_KEYS),
     "regularization": frozenset({"qddot", "torque", "force", "epsilon"}),
@@ -147,6 +157,8 @@ class ControllerDefinition:
             tests and the benchmarks' correctness passes turn it on).
         release_pulling: HQP, when relaxed, re-plans with the contact elements its plan makes
             pull released (:class:`~raven_wbc.controllers.hqp.HQPController`); default true.
+        plan_resting_stops: HQP plans a toe resting on its just-released stop as on it
+            (``[solver] plan_resting_stops``); default true.
         limits, regularization: HQP hard level and last level.
         phase_stacks: HQP, per phase of the reference, another priority order of the tasks:
             (phase, levels) pairs, each level a tuple of task names (``[phase_stacks]``).
@@ -168,6 +180,7 @@ class ControllerDefinition:
     weights: tuple[float, ...] | None = None
     verify: bool = False
     release_pulling: bool = True
+    plan_resting_stops: bool = True
     limits: Limits = field(default_factory=Limits)
     regularization: Regularization = field(default_factory=Regularization)
     phase_stacks: tuple[tuple[str, tuple[tuple[str, ...], ...]], ...] = ()
@@ -248,7 +261,7 @@ class ControllerDefinition:
         kwargs: dict[str, Any] = {}
         solver = table.get("solver", {})
         check_keys(solver, TABLE_KEYS["solver"], "solver", source)
-        for flag in ("verify", "release_pulling"):
+        for flag in ("verify", "release_pulling", "plan_resting_stops"):
             if flag in solver:
                 if not isinstance(solver[flag], bool):
                     raise ConfigError(
@@ -500,6 +513,7 @@ def build_controller(
             friction=friction,
             verify=definition.verify,
             release_pulling=definition.release_pulling,
+            plan_resting_stops=definition.plan_resting_stops,
             phase_stacks={
                 phase: [list(level) for level in levels]
                 for phase, levels in definition.phase_stacks

@@ -635,6 +635,46 @@ def with_body_contacts(
     return ContactState((*state.feet, *body), state.limits)
 
 
+RESTING_STOP_ANGLE = 1e-4
+"""How close to its stop (rad) a joint counts as resting on it, for :func:`with_resting_stops`."""
+RESTING_STOP_SPEED = 0.1
+"""How fast (rad/s) a joint may be leaving its stop and still count as resting on it."""
+
+
+def with_resting_stops(
+    robot: RobotModel,
+    q: np.ndarray,
+    v: np.ndarray,
+    state: ContactState,
+    angle: float = RESTING_STOP_ANGLE,
+    speed: float = RESTING_STOP_SPEED,
+) -> ContactState:
+    """``state`` with the stop of every touching foot engaged where its joint rests on it.
+
+    A stop rests when its joint is within ``angle`` (rad) of it and leaves it no faster than
+    ``speed`` (rad/s). For a controller's plan: the simulator releases a stop in the step
+    its reaction crosses zero, so a plan that keeps the reaction near zero leaves the joint
+    a few 1e-5 rad off the stop at the next tick, leaving it at 0.02-0.06 rad/s; planned
+    without the stop, that tick's command drives the toe back onto it, the next tick's plan
+    has the stop again, and so on: a stop engaged and released every tick (measured on the
+    planar take-off with 30 % weaker motors than the controller knows: 8 cycles in 16 ms,
+    and take-off speeds 5-6 % over the commanded). Planned as engaged, the stop's reaction
+    is bounded >= 0 like any contact element's, and a plan that would need it to pull
+    releases it (the HQP's ``release_pulling``). A toe that bounces off its stop is not
+    resting: with 1e-3 rad and 0.5 rad/s the nominal take-off's toe, which touches its
+    stop for 0.1 ms and rebounds, was held on it, and left at 2.56 m/s instead of 2.48.
+    """
+    feet: list[FootContact] | None = None
+    for i, (foot, fc) in enumerate(zip(robot.feet, state.feet, strict=False)):
+        stop = foot.stop
+        if stop is None or Element.STOP in fc.active or not fc.touching:
+            continue
+        if stop.excess(q[stop.q]) >= -angle and stop.side * v[stop.v] >= -speed:
+            feet = list(state.feet) if feet is None else feet
+            feet[i] = fc.with_active(fc.active | {Element.STOP}, {})
+    return state if feet is None else state.with_feet(feet)
+
+
 def feet_in_contact(robot: RobotModel, state: ContactState) -> bool:
     """True if a foot (not the body) touches the ground."""
     return any(f.touching for f in state.feet[: len(robot.feet)])

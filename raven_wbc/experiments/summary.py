@@ -292,15 +292,20 @@ def takeoff_instant(log: SimLog, min_flight: float = 0.02) -> float | None:
     """The take-off instant, or None.
 
     The first lift-off of all feet that is not followed by a touchdown within ``min_flight``
-    seconds (a shorter flight is a bounce of the light toe, not the take-off). A run that
-    starts in the air has no take-off: its bounces are landings.
+    seconds (a shorter flight is a bounce of the light toe, not the take-off). "Followed" is
+    the order of the log's events: a touchdown in the same integration step as the lift-off
+    (a toe-stop impact lifting the tip as it crosses the ground again) carries the earlier
+    time of its crossing within the step, and is a bounce too. A run that starts in the air
+    has no take-off: its bounces are landings.
     """
     if not started_on_the_ground(log):
         return None
-    touchdowns = [e.time_s for e in log.events_of("touchdown")]
-    for event in log.events_of("takeoff"):
-        later = [td for td in touchdowns if td > event.time_s]
-        if not later or min(later) - event.time_s >= min_flight:
+    events = log.events
+    for k, event in enumerate(events):
+        if event.kind != "takeoff":
+            continue
+        later = next((e for e in events[k + 1 :] if e.kind == "touchdown"), None)
+        if later is None or later.time_s - event.time_s >= min_flight:
             return event.time_s
     return None
 

@@ -17,6 +17,7 @@ from raven_wbc.controllers.hqp import (
     LimitRows,
     Limits,
     TorqueEnvelope,
+    TorqueRate,
 )
 from raven_wbc.core.actuators import ActuatorModel
 from raven_wbc.core.contact import initial_contact
@@ -218,6 +219,71 @@ def test_limits_reject_non_positive_horizons():
         Limits(horizon=0.0)
     with pytest.raises(raven_wbc.RavenError, match="speed_horizon"):
         Limits(speed_horizon=-1.0)
+
+
+@pytest.mark.parametrize("rate", [0.0, -5.0, float("nan"), float("inf")])
+def test_limits_reject_a_torque_rate_that_is_not_a_positive_number(rate):
+    with pytest.raises(ConfigError, match="torque_rate must be a finite number > 0"):
+        Limits(torque_rate=rate)
+
+
+def test_the_torque_rate_bounds_each_command_around_the_last_one(robot):
+    """A standing tick, then the push: with the rate limit each push command stays within
+    r dt of the last one (its rows active) and walks towards the unbounded push command; the
+    first tick, a tick at the same time (no slew computable) and the first after reset()
+    are unbounded."""
+    q = robot.q0.copy()
+    state = RobotState(q, np.zeros(robot.nv), initial_contact(robot, q, "FLAT", 0.0))
+    push = pushing_refs(robot, q)
+    stand = {**push, "com": constant_reference(push["com"].position)}
+    refs = {"now": stand}
+    forces = robot.external_force_model(aero=False)
+
+    def controller(limits=None):
+        return HQPController(
+            robot,
+            stack(),
+            lambda t, s: refs["now"],
+            forces=forces,
+            limits=limits or Limits(),
+            verify=True,
+        )
+
+    refs["now"] = push
+    free = controller().compute(state, 0.0).tau
+    refs["now"] = stand
+    standing = controller().compute(state, 0.0).tau
+    rate, step = 100.0, 1e-3  # N m/s: 0.1 N m per 1 ms tick
+    assert np.abs(free - standing).max() > 5 * rate * step  # the push is far from standing
+    ctl = controller(Limits(torque_rate=rate))
+    (limit,) = [lim for lim in ctl.hard_limits if isinstance(lim, TorqueRate)]
+    assert not limit.physical  # a design bound: relaxed before any physical limit
+    last = ctl.compute(state, 0.0).tau
+    np.testing.assert_allclose(last, standing, atol=1e-9)
+    refs["now"] = push
+    for k in range(1, 4):
+        cmd = ctl.compute(state, k * step)
+        assert np.all(np.abs(cmd.tau - last) <= rate * step + 1e-9)
+        assert any(name.startswith("tau_rate_") for name in cmd.info["active"])
+        assert np.abs(cmd.tau - free).max() < np.abs(last - free).max()  # on its way
+        last = cmd.tau
+    np.testing.assert_allclose(ctl.compute(state, 3 * step).tau, free, atol=1e-9)
+    ctl.reset()
+    np.testing.assert_allclose(ctl.compute(state, 0.0).tau, free, atol=1e-9)
+
+
+def test_a_definition_sets_the_torque_rate_and_refuses_a_bad_one():
+    from raven_wbc.config import read_toml
+    from raven_wbc.controllers.definition import ControllerDefinition
+    from raven_wbc.resources import resolve
+
+    table = read_toml(resolve("controllers", "hqp"))
+    table["limits"]["torque_rate"] = 1500.0
+    assert ControllerDefinition.from_dict(table).limits.torque_rate == 1500.0
+    for bad in (-1.0, "fast", True):
+        table["limits"]["torque_rate"] = bad
+        with pytest.raises(ConfigError, match="torque_rate"):
+            ControllerDefinition.from_dict(table)
 
 
 def test_a_joint_beyond_its_limit_gets_one_braking_acceleration(robot):

@@ -103,3 +103,28 @@ def test_a_definition_sets_release_pulling(robot):
     assert ControllerDefinition.from_dict({**table, "solver": {}}).release_pulling is True
     with pytest.raises(ConfigError, match="release_pulling must be true or false"):
         ControllerDefinition.from_dict({**table, "solver": {"release_pulling": "yes"}})
+
+
+def test_a_toe_resting_on_its_released_stop_is_planned_on_it(robot):
+    """Toe tip down, toe 1e-5 rad off its stop and leaving it at 0.04 rad/s (the step after
+    the simulator released the stop): the HQP plans the stop engaged (one more contact row,
+    its reaction >= 0) unless plan_resting_stops=False; a toe far from its stop stays free."""
+    q = robot.q0.copy()
+    stop = robot.feet[0].stop
+    q[stop.q] = stop.position - 1e-5
+    v = np.zeros(robot.nv)
+    v[stop.v] = -0.04
+    tip = FootContact(frozenset({Element.TIP}), {Element.TIP: np.zeros(3)})
+    state = RobotState(q, v, ContactState((tip,)))
+    refs = {"pitch": constant_reference(q[2]), "posture": constant_reference(q[3:5])}
+    tasks = [PitchTask("pitch", 400.0, 40.0), PostureTask("posture", ["hip", "ankle"], 400.0, 40.0)]
+
+    def rows(plan: bool, at: RobotState) -> int:
+        ctl = HQPController(robot, tasks, lambda t, s: refs, plan_resting_stops=plan)
+        return len(ctl.compute(at, 0.0).forces)
+
+    assert rows(False, state) == 2  # the tip's x and z
+    assert rows(True, state) == 3  # and the stop
+    far = q.copy()
+    far[stop.q] = stop.position - 0.1
+    assert rows(True, RobotState(far, v, state.contact)) == 2

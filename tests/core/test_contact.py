@@ -431,3 +431,43 @@ def test_pinocchio_jacobian_time_variation_of_the_planar_root(planar, random_sta
     )
     np.testing.assert_allclose(acc, (jp - jm) / (2 * h), atol=1e-6)
     assert np.abs(jdot_v - acc).max() > 1e-3
+
+
+# ---------------------------------------------------------------------- resting stops
+
+
+def test_a_toe_resting_on_its_released_stop_is_planned_on_it(robot):
+    """with_resting_stops engages the stop of a touching foot whose toe is within 1 mrad of
+    it and leaves it slower than 0.5 rad/s (each foot on its own), and nothing else: a toe
+    farther off, one leaving faster, a foot in the air, a foot already on its stop."""
+    from raven_wbc.core.contact import (
+        RESTING_STOP_ANGLE,
+        RESTING_STOP_SPEED,
+        ContactState,
+        with_resting_stops,
+    )
+
+    q, v = robot.q0.copy(), np.zeros(robot.nv)
+    tip = FootContact(frozenset({Element.TIP}), {Element.TIP: np.zeros(3)})
+    first = robot.feet[0]
+    stop = first.stop
+    assert stop is not None and stop.side == 1
+
+    def planned(offset, speed, fc=tip):
+        q[stop.q], v[stop.v] = stop.position + offset, speed
+        others = [FootContact() for _ in robot.feet[1:]]
+        state = ContactState((fc, *others))
+        return state, with_resting_stops(robot, q, v, state)
+
+    state, out = planned(-0.5 * RESTING_STOP_ANGLE, -0.5 * RESTING_STOP_SPEED)
+    assert out.feet[0].phase is Phase.PIVOT
+    assert out.feet[0].anchors.keys() == {Element.TIP}  # the tip keeps its anchor
+    assert all(fc is old for fc, old in zip(out.feet[1:], state.feet[1:], strict=True))
+    for offset, speed in ((-2 * RESTING_STOP_ANGLE, 0.0), (0.0, -2 * RESTING_STOP_SPEED)):
+        state, out = planned(offset, speed)
+        assert out is state  # off the stop, or leaving it: the measured contact
+    state, out = planned(0.0, 0.0, FootContact())
+    assert out is state  # a foot in the air keeps its toe free
+    on = tip.with_active(frozenset({Element.TIP, Element.STOP}), {})
+    state, out = planned(0.0, 0.0, on)
+    assert out is state

@@ -40,9 +40,10 @@ BEFORE = json.loads(RECORDED.read_text()) if RECORDED.exists() else {}
 TIMING = {"control_step_us"}  # wall-clock figures differ from run to run
 
 
-CHAOTIC: dict[str, float] = {}
+CHAOTIC: dict[str, float] = {"jumping_takeoff_3d_com_offset": 1e-7}
 """Scenarios whose round-off differences across processes grow past 1e-8: their relative
-tolerance (none at present)."""
+tolerance. The 3D take-off with its CoM 5 mm to the left: its joint speeds came back 1.6e-8
+apart in another process (2026-12-17, after the torque rate and the resting stops)."""
 
 
 def same(a: object, b: object, rel: float = 1e-8) -> bool:

@@ -19,7 +19,9 @@ so that every QP keeps its size across contact phases.
 * unilateral contact ``f_n >= f_min`` (and stop torque >= 0), for a sole on three or more
   points its support polygon ``S f >= f_min`` (the centre of pressure inside the hull of
   its active points); friction pyramid ``F f <= 0``;
-* joint position and speed limits as acceleration bounds on the actuated joints.
+* joint position and speed limits as acceleration bounds on the actuated joints;
+* optionally (``[limits] torque_rate``) the command's slew from the last tick,
+  ``|tau - tau_last| <= r (t - t_last)``.
 
 The equalities are eliminated once per tick: their solution set is affine in the torques,
 ``x = x_p + Z_0 tau`` (the constrained forward dynamics as a function of tau: one solve with
@@ -61,6 +63,7 @@ from raven_wbc.controllers.hqp.limits import (
     Limits,
     SupportPolygon,
     TorqueEnvelope,
+    TorqueRate,
     UnilateralContact,
 )
 from raven_wbc.controllers.hqp.problem import ProblemWorkspace, WholeBodyProblem
@@ -85,6 +88,7 @@ __all__ = [
     "Regularization",
     "SupportPolygon",
     "TorqueEnvelope",
+    "TorqueRate",
     "UnilateralContact",
     "Verification",
     "WholeBodyProblem",

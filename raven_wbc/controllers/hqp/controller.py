@@ -21,7 +21,7 @@ from raven_wbc.controllers.hqp.verification import (
 )
 from raven_wbc.controllers.nullspace import consistency_gap
 from raven_wbc.core.actuators import ActuatorModel
-from raven_wbc.core.contact import ContactState, contact_constraints
+from raven_wbc.core.contact import ContactState, contact_constraints, with_resting_stops
 from raven_wbc.core.dynamics import DynamicsTerms
 from raven_wbc.core.forces import ExternalForceModel, check_force_model
 from raven_wbc.core.model import RobotModel
@@ -105,6 +105,10 @@ class HQPController:
             (it is going to leave: the simulator releases a contact whose force crosses
             zero), until no element pulls. The elements released are reported in the
             diagnostics' ``released_contacts``. False: keep the least-violation plan.
+        plan_resting_stops: plan a touching foot's stop as engaged while its joint rests on
+            it, although the simulator has just released it
+            (:func:`~raven_wbc.core.contact.with_resting_stops`): no stop engaged and released
+            every tick. False: plan with the measured contact alone.
     """
 
     def __init__(
@@ -129,6 +133,7 @@ class HQPController:
         extra_limits: Sequence[HardLimit] = (),
         phase_stacks: Mapping[str, Sequence[str | Sequence[str]]] | None = None,
         release_pulling: bool = True,
+        plan_resting_stops: bool = True,
     ) -> None:
         if backend not in BACKENDS:
             raise UnknownNameError("back-end", backend, BACKENDS)
@@ -165,6 +170,7 @@ class HQPController:
         self.check_tolerance = check_tolerance
         self.verify = verify
         self.release_pulling = release_pulling
+        self.plan_resting_stops = plan_resting_stops
         self.actuator = ActuatorModel(robot, torque_scale=self.limits.torque_scale)
         self.data = robot.model.createData()
         self.space = DecisionSpace.of(robot)
@@ -324,6 +330,8 @@ class HQPController:
         """Drop the persistent QP problems (warm starts) and reset the reference."""
         for stack in (self._default_stack, *self._stacks.values()):
             stack.solver.reset()
+        for limit in self.hard_limits:
+            limit.reset()
         self.reference.reset()
         self._stack = self._default_stack
 
@@ -342,8 +350,15 @@ class HQPController:
         self._stack = self._stacks.get(self.reference.phase or "", self._default_stack)
         refs = check_references(self._tasks, raw)  # the tasks of this phase's order
         planned = self.reference.contact_plan(t, state)
-        state = RobotState(q, v, planned if planned is not None else state.contact)
+        contact = planned if planned is not None else state.contact
+        if self.plan_resting_stops:
+            contact = with_resting_stops(self.robot, q, v, contact)
+        state = RobotState(q, v, contact)
         t_reference = time.perf_counter()
+        for limit in self.hard_limits:
+            if planned is not None:  # the reference decides the contact: no slew from before
+                limit.reset()
+            limit.start_tick(t)
         problem = self._assemble(state, terms, ext.total, refs)
         t_assembly = time.perf_counter()
         y, level_results, info = self.solver.solve(problem)
@@ -363,6 +378,8 @@ class HQPController:
         nv, na = self.nv, self.na
         relaxed = bool(info.get("relaxed", False))
         check_solution(problem, y, self.check_tolerance, relaxed=relaxed)
+        for limit in self.hard_limits:
+            limit.finish_tick(t, x[nv : nv + na])
         diagnostics = StepDiagnostics(levels=level_results, fallbacks=0)
         diagnostics.update(info)
         if self.verify:

@@ -12,12 +12,17 @@ layout (:meth:`HardLimit.rows`); the state-dependent bounds are written in place
 layout, so that every level's QP keeps its size. A new limit is a new class.
 
 ``physical`` tells the relaxation what may give way first: the joint position and speed
-bounds are look-ahead heuristics (``physical = False``) and are relaxed before the torque
-envelope, the contact forces or the friction cone.
+bounds are look-ahead heuristics and the torque rate a design bound (``physical = False``);
+they are relaxed before the torque envelope, the contact forces or the friction cone.
+
+A limit that depends on the controller's past (the torque rate) hears of every tick through
+:meth:`HardLimit.start_tick` and :meth:`HardLimit.finish_tick`, and forgets it in
+:meth:`HardLimit.reset`.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -46,6 +51,10 @@ class Limits:
         horizon: look-ahead (s) turning position limits into acceleration bounds.
         speed_horizon: look-ahead (s) for speed limits (typically the control period).
         torque_scale: fraction of the stall torque the controller may use.
+        torque_rate: the most the commanded torque may change per second (N m/s), the
+            command of one tick within ``torque_rate * (t - t_last)`` of the last one's;
+            None: unbounded. A design bound of the controller, not a motor's property
+            (see :class:`TorqueRate`).
         friction_scale: fraction of the friction coefficient the controller plans with
             (< 1 keeps a margin: the torques are held over the control period while the
             state moves, so a plan exactly on the cone slips in the next integration step).
@@ -62,8 +71,15 @@ class Limits:
     speed_horizon: float = 1e-3
     torque_scale: float = 1.0
     friction_scale: float = 1.0
+    torque_rate: float | None = None
 
     def __post_init__(self) -> None:
+        rate = self.torque_rate
+        if rate is not None and not (math.isfinite(rate) and rate > 0.0):
+            raise ConfigError(
+                f"limits torque_rate must be a finite number > 0 N m/s (leave it out for no "
+                f"bound), got {rate}"
+            )
         for name in ("torque_scale", "friction_scale"):
             value = getattr(self, name)
             if not 0.0 < value <= 1.0:
@@ -158,6 +174,15 @@ class HardLimit:
         them). Not called for a limit with :meth:`affine_bounds`.
         """
 
+    def start_tick(self, t: float) -> None:
+        """A control tick at ``t`` (s) begins: called before its problem is assembled."""
+
+    def finish_tick(self, t: float, tau: np.ndarray) -> None:
+        """The tick at ``t`` (s) commanded ``tau`` (na,), N m."""
+
+    def reset(self) -> None:
+        """Forget the past ticks (a new run)."""
+
 
 def _select(space: DecisionSpace, columns: np.ndarray) -> np.ndarray:
     """Rows picking the entries ``columns`` of x."""
@@ -237,6 +262,68 @@ class EndOfPeriodEnvelope(HardLimit):
         line = np.hstack([np.zeros((na, na)), -np.diag(self._slope)])
         unbounded = np.full(na, np.inf)
         return AffineBounds(line, -stall, -unbounded, line, stall.copy(), unbounded)
+
+
+class TorqueRate(HardLimit):
+    """``|tau - tau_last| <= r (t - t_last)``: the command's slew from the last tick (N m).
+
+    A design bound of the controller (``physical = False``: relaxed before any physical
+    limit), not a property of the motors. Its purpose is the plan's one-tick spikes at
+    contact switches: when the toe reaches its stop the impact leaves the toe tip sliding for
+    one integration step, and the plan of that one tick, with the slide's friction tied to
+    its normal force, asked up to 95 % of the rated envelope for 1 ms, where the ticks
+    around it asked 20-25 % (planar take-off, robustness study). A bound of r N m/s spreads
+    such a change over ticks; the tasks give way meanwhile. No bound on a run's first tick,
+    after :meth:`reset`, or when ``t`` does not advance. The HQP resets its limits on a tick
+    whose contact the reference plans itself (the take-off's release planning flight): that
+    switch is a decision, and its command follows at once (bounded, the nominal take-off's
+    ankle could not follow the end of the release's unloading, -3.2 N m in one tick, and its
+    loaded toe tip slipped).
+    """
+
+    name = "tau_rate"
+    physical = False
+
+    def __init__(self, robot: RobotModel, rate: float) -> None:
+        self.names = tuple(f"tau_rate_{a}" for a in robot.actuated_names)
+        self.rate = float(rate)
+        self._last_t: float | None = None
+        self._last_tau = np.zeros(len(robot.actuated_names))
+        self._step = math.inf
+
+    def row_count(self, space: DecisionSpace) -> int:
+        """Rows of this limit."""
+        return space.na
+
+    def rows(self, space: DecisionSpace, constraints: ContactConstraints) -> LimitRows:
+        """Rows (the torques) with no state-independent bound."""
+        lower, upper = _unbounded(space.na)
+        matrix = _select(space, np.arange(space.nv, space.nv + space.na))
+        return LimitRows(matrix, lower, upper, self.names)
+
+    def start_tick(self, t: float) -> None:
+        """The slew allowed this tick: r (t - t_last) (N m), unbounded if t has not advanced."""
+        last = self._last_t
+        self._step = self.rate * (t - last) if last is not None and t > last else math.inf
+
+    def finish_tick(self, t: float, tau: np.ndarray) -> None:
+        """Remember the tick's command."""
+        self._last_t = float(t)
+        self._last_tau[...] = tau
+
+    def reset(self) -> None:
+        """No last command: the next tick is unbounded."""
+        self._last_t = None
+        self._step = math.inf
+
+    def update_bounds(self, state: RobotState, lower: np.ndarray, upper: np.ndarray) -> None:
+        """tau_last -/+ the tick's slew."""
+        if math.isinf(self._step):
+            lower.fill(-math.inf)
+            upper.fill(math.inf)
+        else:
+            np.subtract(self._last_tau, self._step, out=lower)
+            np.add(self._last_tau, self._step, out=upper)
 
 
 class UnilateralContact(HardLimit):
@@ -416,4 +503,6 @@ def build_limits(robot: RobotModel, limits: Limits, actuator: ActuatorModel) -> 
         out.append(JointPositionLimit(robot, limits.horizon))
     if limits.joint_speed:
         out.append(JointSpeedLimit(robot, limits.speed_horizon))
+    if limits.torque_rate is not None:
+        out.append(TorqueRate(robot, limits.torque_rate))
     return out

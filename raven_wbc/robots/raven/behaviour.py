@@ -52,6 +52,7 @@ TAKEOFF_KEYS = frozenset(
         "stretch_back_deg",
         "release_brake_s",
         "release_unload_s",
+        "push_bounce_s",
     }
 )
 """Keys of the ``[takeoff]`` table."""
@@ -78,7 +79,7 @@ class Takeoff(Behaviour):
             kwargs["push_distance"] = get_number(
                 table, "push_distance_m", 0.15, "takeoff", source, minimum=1e-6
             )
-        for key in ("release_brake_s", "release_unload_s"):
+        for key in ("release_brake_s", "release_unload_s", "push_bounce_s"):
             if key in table:
                 kwargs[key] = get_number(table, key, 0.0, "takeoff", source, minimum=0)
         for key in ("legs", "flight_posture"):

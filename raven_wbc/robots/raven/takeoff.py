@@ -119,6 +119,14 @@ class TakeoffSpec:
             flight, and the ankle springs' remaining 0.2-0.5 J went into the body
             (overshoots to 2.9 m/s, 43 of 100 runs within 5 %); braked, 60 of 100 with the
             push ending as it did. 0: no brake.
+        push_bounce_s: a loss of the ground during the push that lasts less than this (s)
+            is a bounce, not the take-off: the push goes on (its legs still extending bring
+            the feet back down). When the toe reaches its stop the impact can lift the toe
+            tip for one integration step; taken for the take-off, that step switched the
+            legs to the flight posture with the tip back on the ground, and the push was
+            lost (robustness study: take-offs at 2.0-2.1 m/s with good friction and full
+            motors). After the release, and with ``legs = "hold"``, the feet leaving is the
+            take-off at once. 0: every loss of the ground is the take-off.
     """
 
     speed: float = 2.5
@@ -130,6 +138,7 @@ class TakeoffSpec:
     straight_ankle_margin: float = math.radians(1.0)
     release_unload_s: float = 0.005
     release_brake_s: float = 0.003
+    push_bounce_s: float = 0.005
 
     def __post_init__(self) -> None:
         if not (self.speed >= 0 and math.isfinite(self.speed)):
@@ -140,7 +149,7 @@ class TakeoffSpec:
             raise ConfigError(f"push_distance must be > 0, got {self.push_distance}")
         if self.legs not in ("push", "hold"):
             raise ConfigError(f"legs must be 'push' or 'hold', got {self.legs!r}")
-        for name in ("release_unload_s", "release_brake_s"):
+        for name in ("release_unload_s", "release_brake_s", "push_bounce_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and 0.0 <= value <= MAX_RELEASE_TIME_S):
                 raise ConfigError(
@@ -230,6 +239,8 @@ class TakeoffReference(Reference):
         self._brake_hold: TaskReference | None = None
         self._touchdown: _Touchdown | None = None
         self.touchdown_times: list[float] = []  # each landing touchdown (s): bounces land again
+        self._airborne_since: float | None = None  # a push's loss of the ground (s)
+        self._grounded = False  # the push has had a foot on the ground
         names = TAKEOFF_TASKS if tasks is None else tuple(tasks)
         unknown = [name for name in names if name not in TAKEOFF_TASKS]
         if unknown:
@@ -274,6 +285,8 @@ class TakeoffReference(Reference):
         self._touchdown = None
         self._landing_posture = self._posture0
         self.touchdown_times = []
+        self._airborne_since = None
+        self._grounded = False
 
     # ------------------------------------------------------------------ phases
     def _kinematics(self, state: RobotState, model: ModelPass | None) -> pin.Data:
@@ -309,8 +322,10 @@ class TakeoffReference(Reference):
             if not state.contact.in_contact:  # a bounce: fly, and reach again once falling
                 self.phase = "FLIGHT"
         elif not state.contact.in_contact:
-            self._enter("FLIGHT", t)
+            if not self._bouncing(t):
+                self._enter("FLIGHT", t)
         elif self.phase == "PUSH" and spec.legs == "push":
+            self._airborne_since, self._grounded = None, True
             data = self._kinematics(state, model)
             com, vcom = data.com[0].copy(), data.vcom[0].copy()
             travelled = float(spec.direction @ (com - self.com0))
@@ -396,6 +411,23 @@ class TakeoffReference(Reference):
         if rise * MAX_RELEASE_DELAY_S <= height:
             return None  # too slow to be a take-off: the push must go on
         return height / rise
+
+    def _bouncing(self, t: float) -> bool:
+        """True while a push's loss of the ground at ``t`` is a bounce (see push_bounce_s).
+
+        Only a push that has had a foot on the ground bounces: a run that starts in the air
+        flies at once.
+        """
+        if (
+            self.phase != "PUSH"
+            or self.spec.legs != "push"
+            or self.spec.push_bounce_s <= 0
+            or not self._grounded
+        ):
+            return False
+        if self._airborne_since is None:
+            self._airborne_since = t
+        return t - self._airborne_since < self.spec.push_bounce_s - 1e-9
 
     def _enter(self, phase: str, t: float) -> None:
         self.phase = phase

@@ -94,6 +94,8 @@ def test_braked_legs_keep_a_lighter_body_within_five_percent():
         ("release_brake_s", 0.5),
         ("release_unload_s", -0.001),
         ("release_unload_s", 10.0),  # would never plan flight
+        ("push_bounce_s", -0.001),
+        ("push_bounce_s", 1.0),  # a real flight taken for a bounce
     ],
 )
 def test_release_times_come_from_the_scenario_and_are_checked(key, bad):
@@ -135,3 +137,29 @@ def test_unloading_ramps_the_com_acceleration_from_the_push_to_free_flight(start
         expected = spec.direction @ (weight * push + (1.0 - weight) * free)
         assert ref(t, state)["along"].acceleration[0] == pytest.approx(expected, rel=1e-9), t
     assert ref(0.1041, state)["along"].acceleration[0] == 0.0  # unloaded: the CoM flies
+
+
+def test_a_short_loss_of_the_ground_during_the_push_is_a_bounce(start):
+    """Feet off for less than push_bounce_s in PUSH: still PUSH (with its push references),
+    and back on the ground the count starts again; off for longer: FLIGHT from then. After
+    the release, with push_bounce_s = 0, and for a run that starts in the air, the feet
+    leaving is the flight at once."""
+    robot, q0, _, contact0 = start
+    v = np.zeros(robot.nv)
+    ground, air = RobotState(q0, v, contact0), RobotState(q0, v, ContactState((FootContact(),)))
+    ref = TakeoffReference(robot, TakeoffSpec(push_bounce_s=0.005), q0)
+    assert ref.update_phase(0.100, ground) == "PUSH"
+    for t in (0.1005, 0.102, 0.1045):
+        assert ref.update_phase(t, air) == "PUSH"
+    assert ref(0.1045, air)["along"].acceleration[0] > 0  # still pushing
+    assert ref.update_phase(0.105, ground) == "PUSH"  # touched down again: a new count
+    assert ref.update_phase(0.106, air) == "PUSH"
+    assert ref.update_phase(0.1109, air) == "PUSH"
+    assert ref.update_phase(0.111, air) == "FLIGHT"
+    assert ref.phase_times["FLIGHT"] == 0.111
+    ref.reset()  # forgets the ground: a run that starts in the air flies at once
+    assert ref.update_phase(0.0, air) == "FLIGHT"
+    at_once = TakeoffReference(robot, TakeoffSpec(push_bounce_s=0.0), q0)
+    assert at_once.update_phase(0.1005, air) == "FLIGHT"
+    releasing, state = released(start, TakeoffSpec(), v)
+    assert releasing.update_phase(0.1005, air) == "FLIGHT"

@@ -116,6 +116,10 @@ def test_takeoff_instant_ignores_bounces():
         def __len__(self):
             return 1
 
+        @property
+        def events(self):
+            return self._events
+
         def events_of(self, kind):
             return [e for e in self._events if e.kind == kind]
 
@@ -131,6 +135,10 @@ def test_takeoff_instant_ignores_bounces():
     bounced = [E(0.1, "touchdown"), E(0.12, "takeoff"), E(0.2, "touchdown")]
     assert takeoff_instant(FakeLog(bounced, start="FLIGHT"), 0.02) is None
     assert takeoff_instant(FakeLog(bounced, start="FLAT"), 0.02) == 0.12
+    # a toe-stop impact lifts the tip as it crosses the ground again, in one step: the
+    # touchdown's crossing time within the step comes before the lift-off's, yet it follows
+    same_step = [E(0.2015, "takeoff"), E(0.20148, "touchdown"), E(0.2218, "takeoff")]
+    assert takeoff_instant(FakeLog(same_step), 0.02) == 0.2218
 
 
 def test_a_run_that_does_not_take_off_reports_no_takeoff_quantities():
