@@ -195,6 +195,13 @@ def _unbounded(k: int) -> tuple[np.ndarray, np.ndarray]:
     return np.full(k, -np.inf), np.full(k, np.inf)
 
 
+def _torque_rows(space: DecisionSpace, names: tuple[str, ...]) -> LimitRows:
+    """Rows selecting the torques, with no state-independent bound (the tick sets them)."""
+    lower, upper = _unbounded(space.na)
+    matrix = _select(space, np.arange(space.nv, space.nv + space.na))
+    return LimitRows(matrix, lower, upper, names)
+
+
 class TorqueEnvelope(HardLimit):
     """``tau_min(v) <= tau <= tau_max(v)``: the torque-speed envelope at the tick's speed (N m).
 
@@ -216,9 +223,7 @@ class TorqueEnvelope(HardLimit):
 
     def rows(self, space: DecisionSpace, constraints: ContactConstraints) -> LimitRows:
         """Rows and state-independent bounds for the layout of ``constraints``."""
-        lower, upper = _unbounded(space.na)
-        matrix = _select(space, np.arange(space.nv, space.nv + space.na))
-        return LimitRows(matrix, lower, upper, self.names)
+        return _torque_rows(space, self.names)
 
     def affine_bounds(self, space: DecisionSpace) -> AffineBounds:
         """Rows in z = (q_a, v_a): the droop line through the stall torque, capped by it."""
@@ -297,9 +302,7 @@ class TorqueRate(HardLimit):
 
     def rows(self, space: DecisionSpace, constraints: ContactConstraints) -> LimitRows:
         """Rows (the torques) with no state-independent bound."""
-        lower, upper = _unbounded(space.na)
-        matrix = _select(space, np.arange(space.nv, space.nv + space.na))
-        return LimitRows(matrix, lower, upper, self.names)
+        return _torque_rows(space, self.names)
 
     def start_tick(self, t: float) -> None:
         """The slew allowed this tick: r (t - t_last) (N m), unbounded if t has not advanced."""
