@@ -659,13 +659,14 @@ def with_resting_stops(
     has the stop again, and so on: a stop engaged and released every tick (measured on the
     planar take-off with 30 % weaker motors than the controller knows: 8 cycles in 16 ms,
     and take-off speeds 5-6 % over the commanded). Planned as engaged, the stop's reaction
-    is bounded >= 0 like any contact element's, and a plan that would need it to pull
-    releases it (the HQP's ``release_pulling``). A toe that bounces off its stop is not
+    is bounded >= 0 like any contact element's: the plan keeps the toe on its stop (the
+    tasks give way) unless the hard set becomes infeasible, in which case the HQP's
+    ``release_pulling`` plans it released. A toe that bounces off its stop is not
     resting: with 1e-3 rad and 0.5 rad/s the nominal take-off's toe, which touches its
     stop for 0.1 ms and rebounds, was held on it, and left at 2.56 m/s instead of 2.48.
     """
     feet: list[FootContact] | None = None
-    for i, (foot, fc) in enumerate(zip(robot.feet, state.feet, strict=False)):
+    for i, (foot, fc) in enumerate(zip(robot.feet, state.feet[: len(robot.feet)], strict=True)):
         stop = foot.stop
         if stop is None or Element.STOP in fc.active or not fc.touching:
             continue

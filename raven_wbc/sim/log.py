@@ -108,7 +108,12 @@ class SimLog:
         torque_lower, torque_upper: the envelope at each step (N, n_act).
         power_legs: power drawn by the actuated joints (N,), W.
         power_external: power drawn by the external-force model's actuators (N,), W.
-        events: contact events in time order.
+        events: contact events step by step, and within a step in the order the simulator
+            resolved them (e.g. a lift-off before the touchdown found at the step's end). An
+            event carries the time it happened within its step (a touchdown: when its point
+            crossed the ground), so within one step the times need not increase
+            (:func:`~raven_wbc.experiments.summary.takeoff_instant` relies on the order: do
+            not sort the list by time).
         meta: scenario/robot description (JSON-serializable).
     """
 

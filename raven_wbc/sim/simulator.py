@@ -1077,7 +1077,8 @@ class Simulator:
         """The run's :class:`SimLog`.
 
         The rows, the per-step quantities computed at once (power, spring energy), the events
-        in time order and the run's metadata.
+        (step by step, within a step in the order resolved: see :attr:`SimLog.events`) and the
+        run's metadata.
         """
         robot, s = self.robot, self.settings
         arrays = log.arrays()
@@ -1089,7 +1090,7 @@ class Simulator:
         arrays["power_external"] = self.forces.power_series(arrays["t"])
         return SimLog(
             **arrays,
-            events=sorted(events, key=lambda e: e.time_s),
+            events=list(events),  # step by step; within a step in the order resolved
             phase_names=tuple(log.phase_codes),
             point_force_names=tuple(self.forces.point_names),
             meta={

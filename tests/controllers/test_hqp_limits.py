@@ -230,8 +230,8 @@ def test_limits_reject_a_torque_rate_that_is_not_a_positive_number(rate):
 def test_the_torque_rate_bounds_each_command_around_the_last_one(robot):
     """A standing tick, then the push: with the rate limit each push command stays within
     r dt of the last one (its rows active) and walks towards the unbounded push command; the
-    first tick, a tick at the same time (no slew computable) and the first after reset()
-    are unbounded."""
+    first tick, a tick earlier than the last and the first after reset() are unbounded, a
+    tick computed again at the same time keeps its first bound."""
     q = robot.q0.copy()
     state = RobotState(q, np.zeros(robot.nv), initial_contact(robot, q, "FLAT", 0.0))
     push = pushing_refs(robot, q)
@@ -267,9 +267,48 @@ def test_the_torque_rate_bounds_each_command_around_the_last_one(robot):
         assert any(name.startswith("tau_rate_") for name in cmd.info["active"])
         assert np.abs(cmd.tau - free).max() < np.abs(last - free).max()  # on its way
         last = cmd.tau
-    np.testing.assert_allclose(ctl.compute(state, 3 * step).tau, free, atol=1e-9)
+    before = ctl.compute(state, 2 * step).tau  # time went back: unbounded
+    np.testing.assert_allclose(before, free, atol=1e-9)
+    first = ctl.compute(state, 3 * step).tau  # bounded around the command at 2 ms
+    again = ctl.compute(state, 3 * step).tau  # the same tick again: the same bound
+    assert np.all(np.abs(first - before) <= rate * step + 1e-9)
+    np.testing.assert_allclose(again, first, atol=1e-9)
     ctl.reset()
     np.testing.assert_allclose(ctl.compute(state, 0.0).tau, free, atol=1e-9)
+
+
+def test_a_tick_on_the_references_own_contact_plan_is_not_rate_bounded(robot):
+    """The reference plans the contact (here: flight) from the second tick on: that tick's
+    command follows the plan at once, whatever the rate; the next tick on the plan too."""
+
+    from raven_wbc.core.contact import ContactState, FootContact
+    from raven_wbc.references.base import Reference
+
+    class Planned(Reference):
+        def __call__(self, t, state):
+            return refs
+
+        def contact_plan(self, t, state):
+            return None if t < 1e-3 else ContactState((FootContact(),))
+
+    q = robot.q0.copy()
+    state = RobotState(q, np.zeros(robot.nv), initial_contact(robot, q, "FLAT", 0.0))
+    refs = {"posture": constant_reference(q[3:5] + 0.3)}
+    posture = [PostureTask("posture", ["hip", "ankle"], 400.0, 40.0)]
+    forces = robot.external_force_model(aero=False)
+    free = HQPController(robot, posture, Planned(), forces=forces).compute(state, 1e-3).tau
+    ctl = HQPController(robot, posture, Planned(), forces=forces, limits=Limits(torque_rate=1.0))
+    first = ctl.compute(state, 0.0).tau
+    assert np.abs(free - first).max() > 0.1  # 100 x the 1 mN m the rate would allow
+    np.testing.assert_allclose(ctl.compute(state, 1e-3).tau, free, atol=1e-9)
+
+
+def test_a_torque_rate_limit_refuses_a_bad_rate(robot):
+    for bad in (0.0, -1.0, float("nan"), True, "fast"):
+        with pytest.raises(ConfigError, match="torque_rate must be a finite number > 0"):
+            TorqueRate(robot, bad)
+        with pytest.raises(ConfigError, match="torque_rate"):
+            Limits(torque_rate=bad)
 
 
 def test_a_definition_sets_the_torque_rate_and_refuses_a_bad_one():

@@ -128,3 +128,18 @@ def test_a_toe_resting_on_its_released_stop_is_planned_on_it(robot):
     far = q.copy()
     far[stop.q] = stop.position - 0.1
     assert rows(True, RobotState(far, v, state.contact)) == 2
+
+
+def test_a_definition_turns_the_resting_stops_off_and_refuses_a_non_boolean():
+    from raven_wbc.config import read_toml
+    from raven_wbc.controllers.definition import ControllerDefinition
+    from raven_wbc.exceptions import ConfigError
+    from raven_wbc.resources import resolve
+
+    table = read_toml(resolve("controllers", "hqp"))
+    assert ControllerDefinition.from_dict(table).plan_resting_stops  # the default
+    table.setdefault("solver", {})["plan_resting_stops"] = False
+    assert not ControllerDefinition.from_dict(table).plan_resting_stops
+    table["solver"]["plan_resting_stops"] = "no"
+    with pytest.raises(ConfigError, match="plan_resting_stops must be true or false"):
+        ControllerDefinition.from_dict(table)

@@ -437,9 +437,10 @@ def test_pinocchio_jacobian_time_variation_of_the_planar_root(planar, random_sta
 
 
 def test_a_toe_resting_on_its_released_stop_is_planned_on_it(robot):
-    """with_resting_stops engages the stop of a touching foot whose toe is within 1 mrad of
-    it and leaves it slower than 0.5 rad/s (each foot on its own), and nothing else: a toe
-    farther off, one leaving faster, a foot in the air, a foot already on its stop."""
+    """with_resting_stops engages the stop of a touching foot whose toe is within
+    RESTING_STOP_ANGLE of it and leaves it slower than RESTING_STOP_SPEED (each foot on its
+    own), and nothing else: a toe farther off, one leaving faster, a foot in the air, a foot
+    already on its stop."""
     from raven_wbc.core.contact import (
         RESTING_STOP_ANGLE,
         RESTING_STOP_SPEED,
@@ -471,3 +472,12 @@ def test_a_toe_resting_on_its_released_stop_is_planned_on_it(robot):
     on = tip.with_active(frozenset({Element.TIP, Element.STOP}), {})
     state, out = planned(0.0, 0.0, on)
     assert out is state
+    if len(robot.feet) > 1:  # 3D: both feet down, each decided by its own toe
+        second = robot.feet[1].stop
+        q[stop.q], q[second.q] = stop.position, second.position - 2 * RESTING_STOP_ANGLE
+        both = ContactState((tip, tip))
+        out = with_resting_stops(robot, q, np.zeros(robot.nv), both)
+        assert [fc.phase for fc in out.feet] == [Phase.PIVOT, Phase.TIP]
+        q[second.q] = second.position
+        out = with_resting_stops(robot, q, np.zeros(robot.nv), both)
+        assert [fc.phase for fc in out.feet] == [Phase.PIVOT, Phase.PIVOT]

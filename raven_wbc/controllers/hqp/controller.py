@@ -327,7 +327,11 @@ class HQPController:
 
     # ------------------------------------------------------------------ API
     def reset(self) -> None:
-        """Drop the persistent QP problems (warm starts) and reset the reference."""
+        """Start afresh: no warm starts, no past ticks in the limits, the reference reset.
+
+        Drops the persistent QP problems (warm starts), makes the hard limits forget their
+        past ticks (the torque rate's last command) and resets the reference.
+        """
         for stack in (self._default_stack, *self._stacks.values()):
             stack.solver.reset()
         for limit in self.hard_limits:
@@ -356,9 +360,9 @@ class HQPController:
         state = RobotState(q, v, contact)
         t_reference = time.perf_counter()
         for limit in self.hard_limits:
-            if planned is not None:  # the reference decides the contact: no slew from before
-                limit.reset()
             limit.start_tick(t)
+            if planned is not None:  # the reference decides the contact
+                limit.follow_plan()
         problem = self._assemble(state, terms, ext.total, refs)
         t_assembly = time.perf_counter()
         y, level_results, info = self.solver.solve(problem)

@@ -74,12 +74,8 @@ class Limits:
     torque_rate: float | None = None
 
     def __post_init__(self) -> None:
-        rate = self.torque_rate
-        if rate is not None and not (math.isfinite(rate) and rate > 0.0):
-            raise ConfigError(
-                f"limits torque_rate must be a finite number > 0 N m/s (leave it out for no "
-                f"bound), got {rate}"
-            )
+        if self.torque_rate is not None:
+            check_torque_rate(self.torque_rate)
         for name in ("torque_scale", "friction_scale"):
             value = getattr(self, name)
             if not 0.0 < value <= 1.0:
@@ -141,7 +137,8 @@ class HardLimit:
 
     Attributes:
         name: the limit's name (the prefix of its rows' names).
-        physical: False for look-ahead heuristics, relaxed first when the hard set is
+        physical: False for look-ahead heuristics and design bounds (the joint position and
+            speed look-aheads, the torque rate), relaxed first when the hard set is
             infeasible.
         layout_dependent: the rows change with the contact layout (else built once).
     """
@@ -175,10 +172,21 @@ class HardLimit:
         """
 
     def start_tick(self, t: float) -> None:
-        """A control tick at ``t`` (s) begins: called before its problem is assembled."""
+        """A control tick at ``t`` (s) begins: called before its problem is assembled.
+
+        Only :meth:`HQPController.compute` calls the tick hooks; a problem built with
+        ``assemble()`` keeps the bounds the last ``compute()`` left.
+        """
 
     def finish_tick(self, t: float, tau: np.ndarray) -> None:
         """The tick at ``t`` (s) commanded ``tau`` (na,), N m."""
+
+    def follow_plan(self) -> None:
+        """This tick's contact is the reference's own plan, not the measured one.
+
+        The plan is a decision: a bound on the command's change from the last tick lets it
+        go for this tick (default: nothing to do).
+        """
 
     def reset(self) -> None:
         """Forget the past ticks (a new run)."""
@@ -273,27 +281,40 @@ class TorqueRate(HardLimit):
     """``|tau - tau_last| <= r (t - t_last)``: the command's slew from the last tick (N m).
 
     A design bound of the controller (``physical = False``: relaxed before any physical
-    limit), not a property of the motors. Its purpose is the plan's one-tick spikes at
-    contact switches: when the toe reaches its stop the impact leaves the toe tip sliding for
-    one integration step, and the plan of that one tick, with the slide's friction tied to
-    its normal force, asked up to 95 % of the rated envelope for 1 ms, where the ticks
-    around it asked 20-25 % (planar take-off, robustness study). A bound of r N m/s spreads
-    such a change over ticks; the tasks give way meanwhile. No bound on a run's first tick,
-    after :meth:`reset`, or when ``t`` does not advance. The HQP resets its limits on a tick
-    whose contact the reference plans itself (the take-off's release planning flight): that
-    switch is a decision, and its command follows at once (bounded, the nominal take-off's
+    limit, together with the joint look-ahead rows), not a property of the motors. Its
+    purpose is the plan's one-tick spikes at contact switches: when the toe reaches its stop
+    the impact leaves the toe tip sliding for one integration step, and the plan of that one
+    tick, with the slide's friction tied to its normal force, asked up to 95 % of the rated
+    envelope for 1 ms, where the ticks around it asked 20-25 % (planar take-off, robustness
+    study). A bound of r N m/s spreads such a change over ticks; the tasks give way
+    meanwhile.
+
+    No bound on a run's first tick, after :meth:`reset`, after time went back, or on a tick
+    whose contact the reference plans (:meth:`follow_plan`: the take-off's release planning
+    flight is a decision, and its command follows at once; bounded, the nominal take-off's
     ankle could not follow the end of the release's unloading, -3.2 N m in one tick, and its
-    loaded toe tip slipped).
+    loaded toe tip slipped). A tick computed again at the same ``t`` keeps the bound of its
+    first computation (around the command before it).
+
+    Args:
+        robot: the robot (its actuated joints name the rows).
+        rate: r (N m/s), finite and > 0.
+
+    Raises:
+        ConfigError: ``rate`` is not a finite number > 0.
     """
 
     name = "tau_rate"
     physical = False
 
     def __init__(self, robot: RobotModel, rate: float) -> None:
+        check_torque_rate(rate)
         self.names = tuple(f"tau_rate_{a}" for a in robot.actuated_names)
         self.rate = float(rate)
-        self._last_t: float | None = None
+        self._last_t: float | None = None  # the last tick's time (s) and command (N m)
         self._last_tau = np.zeros(len(robot.actuated_names))
+        self._tick_t: float | None = None  # this tick's time and its bound's centre
+        self._base = np.zeros(len(robot.actuated_names))
         self._step = math.inf
 
     def row_count(self, space: DecisionSpace) -> int:
@@ -305,28 +326,54 @@ class TorqueRate(HardLimit):
         return _torque_rows(space, self.names)
 
     def start_tick(self, t: float) -> None:
-        """The slew allowed this tick: r (t - t_last) (N m), unbounded if t has not advanced."""
+        """The bound of the tick at ``t``: tau_last -/+ r (t - t_last) (N m)."""
+        if self._tick_t is not None and t == self._tick_t:
+            return  # the same tick again: the same bound
         last = self._last_t
-        self._step = self.rate * (t - last) if last is not None and t > last else math.inf
+        self._tick_t = t
+        if last is None or not t > last:
+            self._step = math.inf
+            return
+        self._base[...] = self._last_tau
+        self._step = self.rate * (t - last)
 
     def finish_tick(self, t: float, tau: np.ndarray) -> None:
         """Remember the tick's command."""
         self._last_t = float(t)
         self._last_tau[...] = tau
 
+    def follow_plan(self) -> None:
+        """No bound this tick: the reference's contact plan is followed at once."""
+        self._step = math.inf
+
     def reset(self) -> None:
         """No last command: the next tick is unbounded."""
-        self._last_t = None
+        self._last_t = self._tick_t = None
         self._step = math.inf
 
     def update_bounds(self, state: RobotState, lower: np.ndarray, upper: np.ndarray) -> None:
-        """tau_last -/+ the tick's slew."""
+        """The tick's bound around the command before it (unbounded: -inf, inf)."""
         if math.isinf(self._step):
             lower.fill(-math.inf)
             upper.fill(math.inf)
         else:
-            np.subtract(self._last_tau, self._step, out=lower)
-            np.add(self._last_tau, self._step, out=upper)
+            np.subtract(self._base, self._step, out=lower)
+            np.add(self._base, self._step, out=upper)
+
+
+def check_torque_rate(rate: object) -> None:
+    """Raise :class:`ConfigError` unless ``rate`` is a finite number > 0 (N m/s)."""
+    ok = (
+        isinstance(rate, int | float)
+        and not isinstance(rate, bool)
+        and math.isfinite(rate)
+        and rate > 0.0
+    )
+    if not ok:
+        raise ConfigError(
+            f"limits torque_rate must be a finite number > 0 N m/s (leave it out for no "
+            f"bound), got {rate!r}"
+        )
 
 
 class UnilateralContact(HardLimit):

@@ -3,8 +3,9 @@
 Given the scaled hard rows ``lo <= C y <= hi`` with no feasible y, find the smallest slack s
 with ``lo <= C y + s <= hi`` and return the relaxed bounds ``lo - s, hi - s``:
 
-1. slack on the non-physical rows only (joint position and speed look-ahead bounds), the
-   torque envelope, contact forces and friction cone staying hard: ``min |s_j|^2``;
+1. slack on the non-physical rows only (joint position and speed look-ahead bounds, the
+   torque rate: one least-squares over them all), the torque envelope, contact forces and
+   friction cone staying hard: ``min |s_j|^2``;
 2. if that is infeasible, slack on every row, the physical rows' violations weighing 1e4
    times more (a pulling foot or a friction excess as a last resort).
 """

@@ -77,6 +77,9 @@ TAKEOFF_TASKS = (
 PHASES = ("PUSH", "RELEASE", "FLIGHT", "LANDING")
 MAX_RELEASE_TIME_S = 0.1
 """Longest release unloading or brake time constant accepted (s): the push takes 0.14 s."""
+MAX_PUSH_BOUNCE_S = 0.02
+"""Longest push bounce accepted (s): the summaries take a flight of 20 ms for the take-off
+(:func:`raven_wbc.experiments.summary.takeoff_instant`)."""
 MAX_RELEASE_DELAY_S = 0.05
 """Longest wait for the feet to leave after a release (s); a slower one is no take-off."""
 MIN_BRAKE_S = 5e-4
@@ -126,7 +129,9 @@ class TakeoffSpec:
             legs to the flight posture with the tip back on the ground, and the push was
             lost (robustness study: take-offs at 2.0-2.1 m/s with good friction and full
             motors). After the release, and with ``legs = "hold"``, the feet leaving is the
-            take-off at once. 0: every loss of the ground is the take-off.
+            take-off at once. 0: every loss of the ground is the take-off. At most
+            :data:`MAX_PUSH_BOUNCE_S`. A bounce that lasts is the flight from its start
+            (:attr:`TakeoffReference.phase_times`).
     """
 
     speed: float = 2.5
@@ -149,7 +154,14 @@ class TakeoffSpec:
             raise ConfigError(f"push_distance must be > 0, got {self.push_distance}")
         if self.legs not in ("push", "hold"):
             raise ConfigError(f"legs must be 'push' or 'hold', got {self.legs!r}")
-        for name in ("release_unload_s", "release_brake_s", "push_bounce_s"):
+        if not (
+            math.isfinite(self.push_bounce_s) and 0.0 <= self.push_bounce_s <= MAX_PUSH_BOUNCE_S
+        ):
+            raise ConfigError(
+                f"push_bounce_s must be in [0, {MAX_PUSH_BOUNCE_S}] s (0: none; a longer loss "
+                f"of the ground is a take-off), got {self.push_bounce_s}"
+            )
+        for name in ("release_unload_s", "release_brake_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and 0.0 <= value <= MAX_RELEASE_TIME_S):
                 raise ConfigError(
@@ -322,8 +334,9 @@ class TakeoffReference(Reference):
             if not state.contact.in_contact:  # a bounce: fly, and reach again once falling
                 self.phase = "FLIGHT"
         elif not state.contact.in_contact:
-            if not self._bouncing(t):
-                self._enter("FLIGHT", t)
+            if not self._bouncing(t):  # a bounce that lasted: the flight began with it
+                since = self._airborne_since if self.phase == "PUSH" else None
+                self._enter("FLIGHT", t if since is None else since)
         elif self.phase == "PUSH" and spec.legs == "push":
             self._airborne_since, self._grounded = None, True
             data = self._kinematics(state, model)

@@ -95,7 +95,7 @@ def test_braked_legs_keep_a_lighter_body_within_five_percent():
         ("release_unload_s", -0.001),
         ("release_unload_s", 10.0),  # would never plan flight
         ("push_bounce_s", -0.001),
-        ("push_bounce_s", 1.0),  # a real flight taken for a bounce
+        ("push_bounce_s", 0.05),  # a flight the summaries call the take-off, taken for a bounce
     ],
 )
 def test_release_times_come_from_the_scenario_and_are_checked(key, bad):
@@ -156,7 +156,7 @@ def test_a_short_loss_of_the_ground_during_the_push_is_a_bounce(start):
     assert ref.update_phase(0.106, air) == "PUSH"
     assert ref.update_phase(0.1109, air) == "PUSH"
     assert ref.update_phase(0.111, air) == "FLIGHT"
-    assert ref.phase_times["FLIGHT"] == 0.111
+    assert ref.phase_times["FLIGHT"] == 0.106  # the flight began with that loss
     ref.reset()  # forgets the ground: a run that starts in the air flies at once
     assert ref.update_phase(0.0, air) == "FLIGHT"
     at_once = TakeoffReference(robot, TakeoffSpec(push_bounce_s=0.0), q0)

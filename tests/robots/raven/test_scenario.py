@@ -277,7 +277,10 @@ def test_passive_drop_events_are_well_formed(drop):
     events = log.events
     assert events and log.events_of("touchdown")
     times = [e.time_s for e in events]
-    assert times == sorted(times)
+    # step by step: within a step an event found later (a touchdown at the step's end) may
+    # carry an earlier crossing time, never one of an earlier step
+    latest = np.maximum.accumulate(times)
+    assert all(t > late - dt for t, late in zip(times, latest, strict=True))
     assert 0.0 <= times[0] and times[-1] <= log.t[-1] + dt
     for e in events:
         assert e.kind in EVENT_KINDS, e
