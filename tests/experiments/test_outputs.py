@@ -5,7 +5,6 @@ import os
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import pytest
@@ -269,9 +268,12 @@ def test_sigint_during_start_up_exits_130_without_a_traceback():
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(0.5)  # inside the imports or the run
+    # Inside the run: its first progress line is out (a fixed sleep raced a fast machine,
+    # the run finishing before the signal came).
+    assert proc.stderr is not None
+    first = proc.stderr.readline()
     proc.send_signal(2)
-    err = proc.communicate(timeout=60)[1]
+    err = first + proc.communicate(timeout=60)[1]
     assert proc.returncode == 130, err
     assert "Traceback" not in err
     assert err.strip().splitlines()[-1] == "raven-wbc: interrupted"
