@@ -2,6 +2,7 @@
 (a folder always holds one complete run), and the CLI's one-line errors around them."""
 
 import os
+import signal
 import subprocess
 import sys
 import textwrap
@@ -267,6 +268,9 @@ def test_sigint_during_start_up_exits_130_without_a_traceback():
         ],
         stderr=subprocess.PIPE,
         text=True,
+        # A child started from a background job inherits SIGINT ignored, and Python then
+        # installs no KeyboardInterrupt handler: the CLI must see Ctrl-C as a terminal would.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     # Inside the run: its first progress line is out (a fixed sleep raced a fast machine,
     # the run finishing before the signal came).
