@@ -24,6 +24,7 @@ SCRIPTS = (
     "asymmetry",
     "push_recovery",
     "gaits",
+    "stand_push",
     "sim_speed",
     "sweep_speed",
 )

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 from raven_wbc.exceptions import (
     ConfigError,
+    ControlDesignError,
     DynamicsError,
     FrameNotFoundError,
     InfeasibleStackError,
@@ -109,6 +110,7 @@ __all__ = [
     "ContactConstraints",
     "ContactPoint",
     "ContactState",
+    "ControlDesignError",
     "DynamicsError",
     "DynamicsTerms",
     "Element",

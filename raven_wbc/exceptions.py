@@ -68,6 +68,10 @@ class DynamicsError(RavenError):
         super().__init__(message)
 
 
+class ControlDesignError(RavenError):
+    """A controller design failed: no stabilizing LQR, no rest stance, a bad weight."""
+
+
 class QPError(RavenError):
     """A quadratic program is malformed (l > u, NaN, non-symmetric cost) or was not solved."""
 

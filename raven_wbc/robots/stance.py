@@ -90,7 +90,7 @@ def standing_configuration(
         up = np.array([data.oMf[f].translation[2] for f in lifted])
         up_jac = [pin.getFrameJacobian(model, data, f, WORLD)[2] for f in lifted]
         centroid = down.mean(axis=0)
-        centroid_jac = sum(down_jac) / len(down_jac)
+        centroid_jac = np.sum(down_jac, axis=0) / len(down_jac)
         error = np.concatenate(
             [down[:, 2] - ground_height, up - ground_height - lift, com[axes] - centroid[axes]]
         )

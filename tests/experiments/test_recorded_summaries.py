@@ -40,10 +40,13 @@ BEFORE = json.loads(RECORDED.read_text()) if RECORDED.exists() else {}
 TIMING = {"control_step_us"}  # wall-clock figures differ from run to run
 
 
-CHAOTIC: dict[str, float] = {"jumping_takeoff_3d_com_offset": 1e-7}
+CHAOTIC: dict[str, float] = {"jumping_takeoff_3d_com_offset": 1e-7, "jumping_takeoff_3d_gust": 1e-4}
 """Scenarios whose round-off differences across processes grow past 1e-8: their relative
 tolerance. The 3D take-off with its CoM 5 mm to the left: its joint speeds came back 1.6e-8
-apart in another process (2026-12-17, after the torque rate and the resting stops)."""
+apart in another process (2026-12-17, after the torque rate and the resting stops). The 3D
+take-off in a gust: on another machine of the same kind (same Python, numpy and Pinocchio
+builds, 2026-12-24) its figures came back up to 4e-5 apart (the smallest normal force,
+0.293218 N against 0.293229; peak joint speeds 1e-6), every event and outcome the same."""
 
 
 def same(a: object, b: object, rel: float = 1e-8) -> bool:

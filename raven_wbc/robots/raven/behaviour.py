@@ -33,6 +33,13 @@ from raven_wbc.experiments.behaviour import Behaviour
 from raven_wbc.robots.raven.landing import LandingSpec
 from raven_wbc.robots.raven.landing_summary import LandingMetrics, landing_metrics
 from raven_wbc.robots.raven.model import RavenModel
+from raven_wbc.robots.raven.stand import (
+    STAND_TASKS,
+    StanceReference,
+    StandMetrics,
+    StandSpec,
+    stand_metrics,
+)
 from raven_wbc.robots.raven.summary import TakeoffMetrics, takeoff_metrics
 from raven_wbc.robots.raven.takeoff import TAKEOFF_TASKS, TakeoffReference, TakeoffSpec
 from raven_wbc.sim.log import SimLog
@@ -296,3 +303,109 @@ class Hop(Behaviour):
 
 HOP = Hop()
 """The ``hop`` behaviour (registered under the ``raven_wbc.behaviours`` entry points)."""
+
+STAND_KEYS = frozenset(
+    {
+        "support_fraction",
+        "rest_pitch_deg",
+        "state_weights",
+        "input_weight",
+        "rest_speed_mps",
+        "balance",
+    }
+)
+"""Keys of the ``[stand]`` table."""
+
+
+class Stand(Behaviour):
+    """Stand on the passive toes, the stance LQR feeding the HQP's posture task.
+
+    Its options are the scenario's ``[stand]`` table (all optional)::
+
+        support_fraction = 0.8                          # CoM at rest along the foot (0 toe
+                                                        #   joint point, 1 toe tip)
+        rest_pitch_deg = 5.0                            # body pitch at rest (default: the
+                                                        #   start's)
+        state_weights = [100, 100, 100, 1, 1, 1]        # LQR Q diagonal (hip, ankle, toe,
+                                                        #   then their rates)
+        input_weight = 0.01                             # LQR R = r I
+        rest_speed_mps = 0.01                           # CoM speed counted as at rest
+        balance = "lqr"                                 # or "hold": the rest's angles held
+                                                        #   (the baseline)
+
+    See :mod:`raven_wbc.robots.raven.stand` and :mod:`raven_wbc.robots.raven.stance_lqr`.
+    """
+
+    name = "stand"
+    section = "stand"
+
+    def parse(self, table: Mapping[str, Any], source: str | None = None) -> StandSpec:
+        """The ``[stand]`` table as a :class:`StandSpec`."""
+        check_keys(table, STAND_KEYS, "stand", source)
+        kwargs: dict[str, Any] = {}
+        if "support_fraction" in table:
+            kwargs["support_fraction"] = get_number(
+                table, "support_fraction", 0.8, "stand", source, minimum=0, maximum=1
+            )
+        if "rest_pitch_deg" in table:
+            kwargs["rest_pitch"] = math.radians(
+                get_number(table, "rest_pitch_deg", 0.0, "stand", source)
+            )
+        if "state_weights" in table:
+            kwargs["state_weights"] = tuple(
+                get_numbers(table, "state_weights", (), "stand", source, length=6)
+            )
+        if "input_weight" in table:
+            kwargs["input_weight"] = get_number(
+                table, "input_weight", 0.01, "stand", source, minimum=0
+            )
+        if "rest_speed_mps" in table:
+            kwargs["rest_speed"] = get_number(
+                table, "rest_speed_mps", 0.01, "stand", source, minimum=0
+            )
+        if "balance" in table:
+            kwargs["balance"] = str(table["balance"])
+        try:
+            return StandSpec(**kwargs)
+        except ConfigError as exc:
+            raise ConfigError(str(exc), source=source) from None
+
+    def check(self, robot: RobotModel, spec: Any, source: str | None = None) -> None:
+        """Standing on the passive toe is designed on RAVEN's planar model."""
+        if not isinstance(robot, RavenModel) or robot.kind != "planar":
+            raise ConfigError(
+                f"behaviour 'stand' is RAVEN's planar model's (robot raven_planar); got "
+                f"{robot.name!r} ({robot.kind})",
+                source=source,
+            )
+
+    def reference(
+        self,
+        robot: RobotModel,
+        spec: Any,
+        q0: np.ndarray,
+        *,
+        forces: ExternalForceModel,
+        tasks: Collection[str],
+    ) -> StanceReference:
+        """The stance LQR's reference, serving the tasks of :data:`STAND_TASKS` asked."""
+        assert isinstance(robot, RavenModel)  # checked by check()
+        return StanceReference(
+            robot, spec, q0, forces=forces, tasks=sorted(set(tasks) & set(STAND_TASKS))
+        )
+
+    def metrics(
+        self, robot: RobotModel, log: SimLog, spec: Any, recorder: RecordingController
+    ) -> StandMetrics:
+        """The stand's metrics (rest, deviation, flat foot, limits)."""
+        assert isinstance(robot, RavenModel)
+        return stand_metrics(robot, log, spec)
+
+    def key_instants(self, log: SimLog, metrics: Any) -> dict[str, int]:
+        """Initial, the largest deviation from the rest, final."""
+        deviation = np.abs(log.com[:, 0] - metrics.rest_com_x_m)
+        return {"initial": 0, "largest deviation": int(np.argmax(deviation)), "final": len(log) - 1}
+
+
+STAND = Stand()
+"""The ``stand`` behaviour (registered under the ``raven_wbc.behaviours`` entry points)."""

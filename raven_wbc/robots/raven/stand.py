@@ -1,0 +1,239 @@
+"""Standing on the passive toes (``behaviour = "stand"``): the stance LQR feeding the HQP.
+
+:class:`StanceReference` serves the tasks ``posture`` (the hip and ankle) and ``pitch`` (and
+the rest's CoM, ``com_x`` and ``com_z``, which the cascade stands with). With the foot flat
+on the ground the posture's reference is the stance LQR's
+(:mod:`raven_wbc.robots.raven.stance_lqr`): position and velocity the measured ones (so the
+task's PD adds nothing) and, as its feed-forward acceleration, u = -K x. At the top of the
+HQP's stack the posture task then uses both motors, and the HQP turns u into torques through
+the true dynamics within its limits; where a limit binds (a toe point's normal force at
+zero, friction, torque) the task is followed as closely as the limits allow. With the foot
+not flat (a toe point lifted) the posture is held at the rest's angles by the task's own PD
+and the LQR takes over again once the foot is back down.
+
+:class:`StandMetrics` is the summary's section: how far the CoM strayed from the rest, how
+the run ended, whether the foot stayed flat, and the limits.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Collection
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from raven_wbc.controllers.base import RobotState
+from raven_wbc.core.contact import ContactState, Phase
+from raven_wbc.core.forces import ExternalForceModel
+from raven_wbc.exceptions import ConfigError
+from raven_wbc.references.base import Reference
+from raven_wbc.robots.raven.model import RavenModel
+from raven_wbc.robots.raven.stance_lqr import (
+    INPUT_WEIGHT,
+    STATE_WEIGHTS,
+    StanceLqr,
+    rest_stance,
+    stance_lqr,
+)
+from raven_wbc.sim.log import SimLog
+from raven_wbc.tasks.base import TaskReference, constant_reference
+
+STAND_TASKS = ("posture", "pitch", "com_x", "com_z")
+"""Task names :class:`StanceReference` provides references for: ``com_x`` and ``com_z`` hold
+the rest's CoM (the cascade's tasks: it stands its own way, with no LQR)."""
+BALANCE_MODES = ("lqr", "hold")
+"""What :class:`StanceReference` feeds the posture task with (see :class:`StandSpec`)."""
+
+
+@dataclass(frozen=True)
+class StandSpec:
+    """How RAVEN stands.
+
+    Attributes:
+        support_fraction: where the CoM rests along the foot, 0 at the toe joint point, 1 at
+            the toe tip. The paper's crouch has it at 0.89: so near the tip that a forward
+            push of a few hundredths of a m/s tips it over the tip; 0.8 (the default) is the
+            smallest the tail tip clears the ground with at the paper's 10 deg pitch (0.7
+            puts it 3.5 mm under).
+        rest_pitch: the body pitch at rest (rad, nose up); None: the start's. Nose up lowers
+            the tail: at the paper's 10 deg and a support fraction of 0.8 the tail tip clears
+            the ground by 1.1 mm, so the slightest nose-up sway sets it down.
+        state_weights: the LQR's Q diagonal (hip, ankle, toe errors, 1/rad^2, then rates).
+        input_weight: the LQR's R = r I on the actuated accelerations.
+        rest_speed: the CoM speed below which the robot counts as at rest (m/s).
+        balance: ``"lqr"`` (the stance LQR's accelerations on a flat foot) or ``"hold"``
+            (the rest's joint angles held by the posture task's PD throughout: the baseline
+            the LQR is compared with).
+    """
+
+    support_fraction: float = 0.8
+    rest_pitch: float | None = None
+    state_weights: tuple[float, ...] = STATE_WEIGHTS
+    input_weight: float = INPUT_WEIGHT
+    rest_speed: float = 0.01
+    balance: str = "lqr"
+
+    def __post_init__(self) -> None:
+        if self.balance not in BALANCE_MODES:
+            raise ConfigError(
+                f"[stand] balance must be one of {list(BALANCE_MODES)}, got {self.balance!r}"
+            )
+        if not (math.isfinite(self.support_fraction) and 0.05 <= self.support_fraction <= 0.95):
+            raise ConfigError(
+                f"[stand] support_fraction must be in [0.05, 0.95], got {self.support_fraction}"
+            )
+        if self.rest_pitch is not None and not (
+            math.isfinite(self.rest_pitch) and abs(self.rest_pitch) < math.pi / 2
+        ):
+            raise ConfigError(
+                f"[stand] rest_pitch_deg must be within +-90 deg, got "
+                f"{math.degrees(self.rest_pitch)}"
+            )
+        if len(self.state_weights) != 6 or not all(
+            math.isfinite(w) and w >= 0 for w in self.state_weights
+        ):
+            raise ConfigError(
+                f"[stand] state_weights must be 6 numbers >= 0, got {list(self.state_weights)}"
+            )
+        if not (math.isfinite(self.input_weight) and self.input_weight > 0):
+            raise ConfigError(f"[stand] input_weight must be > 0, got {self.input_weight}")
+        if not (math.isfinite(self.rest_speed) and self.rest_speed > 0):
+            raise ConfigError(f"[stand] rest_speed_mps must be > 0, got {self.rest_speed}")
+
+
+class StanceReference(Reference):
+    """The stance LQR's accelerations as the posture task's reference (see the module).
+
+    Args:
+        robot: planar RAVEN.
+        spec: the stand's options.
+        q0: the start (foot flat on the ground): the rest keeps its foot and pitch.
+        forces: the external forces (springs) the LQR is designed with.
+        tasks: the task names asked for (a subset of :data:`STAND_TASKS`).
+
+    Raises:
+        ConfigError: a 3D model, or a task this reference does not serve.
+        ControlDesignError: no rest stance or no stabilizing gain.
+    """
+
+    phase = "STAND"
+    phases = ("STAND",)
+
+    def __init__(
+        self,
+        robot: RavenModel,
+        spec: StandSpec,
+        q0: np.ndarray,
+        *,
+        forces: ExternalForceModel,
+        tasks: Collection[str] = STAND_TASKS,
+    ) -> None:
+        unknown = sorted(set(tasks) - set(STAND_TASKS))
+        if unknown:
+            raise ConfigError(
+                f"the stand reference serves the tasks {list(STAND_TASKS)}; not {unknown}"
+            )
+        self.robot = robot
+        self.spec = spec
+        self.rest = rest_stance(robot, forces, q0, spec.support_fraction, spec.rest_pitch)
+        self.lqr: StanceLqr = stance_lqr(
+            robot, forces, self.rest, spec.state_weights, spec.input_weight
+        )
+        self.tasks = tuple(tasks)
+        self._act_q = robot.actuated_q
+        self._act_v = robot.actuated_v
+        com = pin.centerOfMass(robot.model, robot.model.createData(), self.rest)
+        self._hold = {
+            "posture": constant_reference(self.rest[self._act_q]),
+            "pitch": constant_reference(float(self.rest[2])),
+            "com_x": constant_reference(float(com[0])),
+            "com_z": constant_reference(float(com[2])),
+        }
+
+    def __call__(self, t: float, state: RobotState) -> dict[str, TaskReference]:
+        """The posture's LQR acceleration on a flat foot, the rest's angles otherwise."""
+        out = {name: self._hold[name] for name in self.tasks}
+        flat = state.contact.feet[0].phase in (Phase.FLAT, Phase.FLAT_STOP)
+        if "posture" in out and flat and self.spec.balance == "lqr":
+            q, v = state.q, state.v
+            out["posture"] = TaskReference(
+                q[self._act_q].copy(), v[self._act_v].copy(), self.lqr.acceleration(q, v)
+            )
+        return out
+
+    def contact_plan(self, t: float, state: RobotState) -> ContactState | None:
+        """Plan with the measured contact."""
+        return None
+
+
+@dataclass
+class StandMetrics:
+    """The stand section of a summary (SI units; CoM offsets horizontal, along x).
+
+    Attributes:
+        rest_com_x_m: the rest stance's CoM x (m).
+        closed_loop_poles: the LQR's closed-loop poles, [real, imaginary] (1/s).
+        max_com_deviation_m: largest |CoM x - rest CoM x| over the run.
+        final_com_error_m: |CoM x - rest CoM x| at the end.
+        final_com_speed_mps: CoM speed at the end.
+        at_rest: the run ends with the CoM speed below the rest speed.
+        foot_stayed_flat: both toe points on the ground at every step.
+        ground_left: some step had no foot point on the ground.
+        body_touched: a body point (tail, nose, fin) touched the ground.
+        final_pitch_deg: body pitch at the end (nose up positive).
+        torque_limit_excess_Nm: largest commanded torque beyond the envelope.
+        joint_limit_excess_deg: largest joint angle beyond its limits.
+    """
+
+    rest_com_x_m: float
+    closed_loop_poles: list[list[float]]
+    max_com_deviation_m: float
+    final_com_error_m: float
+    final_com_speed_mps: float
+    at_rest: bool
+    foot_stayed_flat: bool
+    ground_left: bool
+    body_touched: bool
+    final_pitch_deg: float
+    torque_limit_excess_Nm: float
+    joint_limit_excess_deg: float
+
+
+def stand_metrics(robot: RavenModel, log: SimLog, spec: StandSpec) -> StandMetrics:
+    """The :class:`StandMetrics` of a stand's log.
+
+    The rest and the gain are designed again from the log's start (the springs alone: what
+    :class:`StanceReference` designs with), so the section needs nothing but the log.
+    """
+    reference = StanceReference(robot, spec, log.q[0], forces=robot.external_force_model())
+    rest = reference.rest
+    poles = [[float(p.real), float(p.imag)] for p in reference.lqr.design.closed_loop_poles]
+    data = robot.model.createData()
+    rest_x = float(pin.centerOfMass(robot.model, data, rest)[0])
+    deviation = np.abs(log.com[:, 0] - rest_x)
+    phases = log.phases(0)
+    speed = float(np.linalg.norm(log.com_velocity[-1]))
+    body = np.abs(log.body_forces).max(initial=0.0)
+    excess = np.maximum(
+        0.0, np.maximum(log.tau_command - log.torque_upper, log.torque_lower - log.tau_command)
+    )
+    act_q = robot.actuated_q
+    qa = log.q[:, act_q]
+    lo, hi = robot.model.lowerPositionLimit[act_q], robot.model.upperPositionLimit[act_q]
+    beyond = np.degrees(np.maximum(0.0, np.maximum(qa - hi, lo - qa)))
+    return StandMetrics(
+        rest_com_x_m=rest_x,
+        closed_loop_poles=poles,
+        max_com_deviation_m=float(deviation.max()),
+        final_com_error_m=float(deviation[-1]),
+        final_com_speed_mps=speed,
+        at_rest=speed < spec.rest_speed,
+        foot_stayed_flat=all(p in (Phase.FLAT.value, Phase.FLAT_STOP.value) for p in phases),
+        ground_left=any(p.startswith("FLIGHT") for p in phases),
+        body_touched=bool(body > 0.0),
+        final_pitch_deg=float(math.degrees(log.q[-1, 2])),
+        torque_limit_excess_Nm=float(excess.max(initial=0.0)),
+        joint_limit_excess_deg=float(beyond.max(initial=0.0)),
+    )

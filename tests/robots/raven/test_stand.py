@@ -1,0 +1,65 @@
+"""Standing on the passive toes: the stance LQR through the HQP against holding the joints."""
+
+from __future__ import annotations
+
+import pytest
+
+from raven_wbc.config import read_toml
+from raven_wbc.exceptions import ConfigError
+from raven_wbc.experiments.run import run
+from raven_wbc.experiments.scenario import Scenario
+from raven_wbc.resources import resolve
+
+
+def scenario(**stand):
+    table = read_toml(resolve("sim", "stand_push"))
+    table["stand"] = {**table["stand"], **stand}
+    return Scenario.from_dict(table, source="stand_push (test)")
+
+
+@pytest.fixture(scope="module")
+def lqr_run():
+    return run("stand_push")
+
+
+def test_lqr_stance_rejects_both_pushes_with_the_foot_flat(lqr_run):
+    m = lqr_run.summary.metrics
+    assert m.foot_stayed_flat and not m.ground_left and not m.body_touched
+    assert m.max_com_deviation_m > 3e-3  # the pushes moved it
+    assert m.final_com_error_m < 1e-4 and m.at_rest
+    assert m.torque_limit_excess_Nm == 0.0 and m.joint_limit_excess_deg == 0.0
+    assert max(p[0] for p in m.closed_loop_poles) < 0
+    assert not lqr_run.summary.fell
+
+
+def test_holding_the_joints_instead_leaves_the_toe_spring_swinging(lqr_run):
+    # Joints held by the posture task's PD: the passive toe's spring oscillates undamped
+    # (the open-loop poles are on the imaginary axis); the foot rocks and the tail touches.
+    m = run(scenario(balance="hold")).summary.metrics
+    assert not m.foot_stayed_flat
+    assert m.body_touched
+    assert m.final_com_error_m > 1e-3 > lqr_run.summary.metrics.final_com_error_m
+    assert m.final_com_speed_mps > 10 * lqr_run.summary.metrics.final_com_speed_mps
+
+
+@pytest.mark.parametrize(
+    ("stand", "match"),
+    [
+        ({"balance": "wobble"}, "balance must be one of"),
+        ({"support_fraction": 0.99}, "support_fraction"),
+        ({"state_weights": [1.0, 2.0]}, "state_weights"),
+        ({"input_weight": 0.0}, "input_weight"),
+        ({"rest_pitch_deg": 95.0}, "rest_pitch_deg"),
+        ({"kp": 3.0}, "kp"),
+    ],
+)
+def test_bad_stand_options_are_refused_before_the_run(stand, match):
+    with pytest.raises(ConfigError, match=match):
+        scenario(**stand)
+
+
+def test_stand_needs_the_planar_model():
+    table = read_toml(resolve("sim", "stand_push"))
+    table["robot"] = "raven_3d"
+    with pytest.raises(ConfigError, match="planar"):
+        Scenario.from_dict(table, source="stand_push (3d)")
