@@ -16,6 +16,7 @@ import pinocchio as pin
 
 from raven_wbc.experiments.summary import base_tilts, started_on_the_ground
 from raven_wbc.robots.raven.model import RavenModel
+from raven_wbc.robots.raven.summary import limit_excesses
 from raven_wbc.sim.log import SimLog
 
 
@@ -128,13 +129,7 @@ def landing_metrics(
     envelope = np.where(log.tau_command >= 0, log.torque_upper, -log.torque_lower)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(envelope > 0, np.abs(log.tau_command) / envelope, 0.0)
-    excess = np.maximum(
-        0.0, np.maximum(log.tau_command - log.torque_upper, log.torque_lower - log.tau_command)
-    )
-    act_q = robot.actuated_q
-    qa = log.q[:, act_q]
-    lo, hi = robot.model.lowerPositionLimit[act_q], robot.model.upperPositionLimit[act_q]
-    beyond = np.degrees(np.maximum(0.0, np.maximum(qa - hi, lo - qa)))
+    excess, beyond = limit_excesses(robot, log)
     apex = float(log.com[after_off, 2].max() - log.com[0, 2]) if after_off.any() else None
     return LandingMetrics(
         landed=t_td is not None,

@@ -37,6 +37,7 @@ from raven_wbc.robots.raven.stance_lqr import (
     rest_stance,
     stance_lqr,
 )
+from raven_wbc.robots.raven.summary import limit_excesses
 from raven_wbc.sim.log import SimLog
 from raven_wbc.tasks.base import TaskReference, constant_reference
 
@@ -103,13 +104,23 @@ class StandSpec:
             raise ConfigError(f"[stand] rest_speed_mps must be > 0, got {self.rest_speed}")
 
 
+def on_the_ground(robot: RavenModel, q: np.ndarray) -> np.ndarray:
+    """The configuration ``q`` moved vertically so that its toe joint point is at height 0."""
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    out = np.array(q, dtype=float)
+    out[1] -= data.oMf[robot.feet[0].toe_joint_frame].translation[2]
+    return out
+
+
 class StanceReference(Reference):
     """The stance LQR's accelerations as the posture task's reference (see the module).
 
     Args:
         robot: planar RAVEN.
         spec: the stand's options.
-        q0: the start (foot flat on the ground): the rest keeps its foot and pitch.
+        q0: the start: the rest keeps its foot (lowered to the ground if the start is in the
+            air) and, unless the spec gives one, its pitch.
         forces: the external forces (springs) the LQR is designed with.
         tasks: the task names asked for (a subset of :data:`STAND_TASKS`).
 
@@ -137,7 +148,10 @@ class StanceReference(Reference):
             )
         self.robot = robot
         self.spec = spec
-        self.rest = rest_stance(robot, forces, q0, spec.support_fraction, spec.rest_pitch)
+        # The rest keeps the start's foot where it is over the ground (a start in the air,
+        # a drop, lands on the ground below it: the rest's joint angles are the same).
+        start = on_the_ground(robot, q0)
+        self.rest = rest_stance(robot, forces, start, spec.support_fraction, spec.rest_pitch)
         self.lqr: StanceLqr = stance_lqr(
             robot, forces, self.rest, spec.state_weights, spec.input_weight
         )
@@ -175,8 +189,10 @@ class StandMetrics:
     Attributes:
         rest_com_x_m: the rest stance's CoM x (m).
         closed_loop_poles: the LQR's closed-loop poles, [real, imaginary] (1/s).
-        max_com_deviation_m: largest |CoM x - rest CoM x| over the run.
-        final_com_error_m: |CoM x - rest CoM x| at the end.
+        max_com_deviation_m: largest distance of the CoM from its rest place over the foot,
+            |(CoM x - toe tip x) - (the same at rest)|, over the run (a foot that slides or
+            lands elsewhere carries the rest place with it).
+        final_com_error_m: the same at the end.
         final_com_speed_mps: CoM speed at the end.
         at_rest: the run ends with the CoM speed below the rest speed.
         foot_stayed_flat: both toe points on the ground at every step.
@@ -212,17 +228,18 @@ def stand_metrics(robot: RavenModel, log: SimLog, spec: StandSpec) -> StandMetri
     poles = [[float(p.real), float(p.imag)] for p in reference.lqr.design.closed_loop_poles]
     data = robot.model.createData()
     rest_x = float(pin.centerOfMass(robot.model, data, rest)[0])
-    deviation = np.abs(log.com[:, 0] - rest_x)
+    tip_frame = robot.feet[0].toe_tip_frame
+    pin.framesForwardKinematics(robot.model, data, rest)
+    rest_ahead = rest_x - float(data.oMf[tip_frame].translation[0])  # CoM ahead of the tip
+    tips = np.empty(len(log))
+    for i, q in enumerate(log.q):
+        pin.framesForwardKinematics(robot.model, data, q)
+        tips[i] = data.oMf[tip_frame].translation[0]
+    deviation = np.abs(log.com[:, 0] - tips - rest_ahead)
     phases = log.phases(0)
     speed = float(np.linalg.norm(log.com_velocity[-1]))
     body = np.abs(log.body_forces).max(initial=0.0)
-    excess = np.maximum(
-        0.0, np.maximum(log.tau_command - log.torque_upper, log.torque_lower - log.tau_command)
-    )
-    act_q = robot.actuated_q
-    qa = log.q[:, act_q]
-    lo, hi = robot.model.lowerPositionLimit[act_q], robot.model.upperPositionLimit[act_q]
-    beyond = np.degrees(np.maximum(0.0, np.maximum(qa - hi, lo - qa)))
+    excess, beyond = limit_excesses(robot, log)
     return StandMetrics(
         rest_com_x_m=rest_x,
         closed_loop_poles=poles,

@@ -75,6 +75,24 @@ class TakeoffMetrics:
     no_takeoff_reason: str | None = None
 
 
+def limit_excesses(robot: RavenModel, log: SimLog) -> tuple[np.ndarray, np.ndarray]:
+    """Per logged step, how far each actuated joint is beyond its limits.
+
+    Returns:
+        (torque, angle): the commanded torque beyond the envelope (N, n_act), N m, and the
+        joint angle beyond its position limits (N, n_act), deg; zero inside.
+    """
+    torque = np.maximum(
+        0.0, np.maximum(log.tau_command - log.torque_upper, log.torque_lower - log.tau_command)
+    )
+    act_q = robot.actuated_q
+    lo = robot.model.lowerPositionLimit[act_q]
+    hi = robot.model.upperPositionLimit[act_q]
+    qa = log.q[:, act_q]
+    angle = np.degrees(np.maximum(0.0, np.maximum(qa - hi, lo - qa)))
+    return torque, angle
+
+
 def takeoff_metrics(
     robot: RavenModel,
     log: SimLog,
@@ -123,15 +141,8 @@ def takeoff_metrics(
     act_v = robot.actuated_v
     speeds = np.abs(log.v[upto][:, act_v]).max(axis=0) if upto.any() else np.zeros(len(act_v))
     torques = np.abs(log.tau_command[upto]).max(axis=0) / n
-    excess_all = np.maximum(
-        0.0, np.maximum(log.tau_command - log.torque_upper, log.torque_lower - log.tau_command)
-    )
+    excess_all, beyond = limit_excesses(robot, log)
     excess = float(excess_all[upto].max(initial=0.0)) / n
-    act_q = robot.actuated_q
-    lo = robot.model.lowerPositionLimit[act_q]
-    hi = robot.model.upperPositionLimit[act_q]
-    qa = log.q[:, act_q]
-    beyond = np.degrees(np.maximum(0.0, np.maximum(qa - hi, lo - qa)))
     limit_excess = float(beyond[upto].max(initial=0.0))  # up to the take-off, like the torque
     limit_excess_run = float(beyond.max(initial=0.0))  # the whole run (flight included)
     normal, tangential = log.foot_forces()

@@ -63,3 +63,27 @@ def test_stand_needs_the_planar_model():
     table["robot"] = "raven_3d"
     with pytest.raises(ConfigError, match="planar"):
         Scenario.from_dict(table, source="stand_push (3d)")
+
+
+def test_a_2_cm_drop_lands_and_comes_to_rest_over_its_foot():
+    result = run("stand_drop")
+    m = result.summary.metrics
+    touchdowns = result.log.events_of("touchdown")
+    assert touchdowns and touchdowns[0].element == "tip"  # the toe spring at rest: tip first
+    assert m.ground_left and not m.body_touched and not result.summary.fell
+    assert m.at_rest and m.final_com_speed_mps < 1e-3
+    assert m.final_com_error_m < 1e-4  # over the landed foot as at the rest
+    assert m.torque_limit_excess_Nm == 0.0 and m.joint_limit_excess_deg == 0.0
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="the stance LQR's basin under the unilateral contact is small: from a 5 cm drop "
+    "(1 m/s at touchdown) the flat foot rolls onto its tip, the robot bounces and its tail "
+    "touches; the landing needs its own absorbing phase before the hand-over",
+)
+def test_a_5_cm_drop_lands_and_comes_to_rest_over_its_foot():
+    table = read_toml(resolve("sim", "stand_drop"))
+    table["initial"] = {**table["initial"], "height": 0.05}
+    m = run(Scenario.from_dict(table, source="stand_drop (5 cm)")).summary.metrics
+    assert not m.body_touched and m.at_rest and m.final_com_error_m < 1e-3
