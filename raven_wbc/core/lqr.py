@@ -10,9 +10,11 @@ solution of the continuous algebraic Riccati equation
 
 :func:`solve_continuous_riccati` finds P from the stable invariant subspace of the
 Hamiltonian matrix (eigenvector method: the sizes here are a few states), then checks the
-equation's residual and the closed loop's stability: a system that is not stabilizable, or a
-Q that does not see an unstable mode, raises :class:`~raven_wbc.exceptions.ControlDesignError`
-instead of returning a P that does not solve the equation.
+equation's residual and the closed loop's stability margin: a system that is not
+stabilizable, a mode on the imaginary axis that Q does not weigh, or weights so lopsided that
+a closed-loop pole sits at the imaginary axis raise
+:class:`~raven_wbc.exceptions.ControlDesignError` instead of returning a gain that does not
+stabilize.
 """
 
 from __future__ import annotations
@@ -25,6 +27,9 @@ from raven_wbc.exceptions import ControlDesignError
 
 RICCATI_TOLERANCE = 1e-8
 """Largest accepted Riccati residual, relative to the size of its terms."""
+STABILITY_MARGIN = 1e-5
+"""Smallest accepted distance of the closed-loop poles from the imaginary axis, relative to
+the largest pole's modulus (at least 1/s): a pole nearer the axis is a mode left drifting."""
 
 
 class LqrGain(NamedTuple):
@@ -32,7 +37,8 @@ class LqrGain(NamedTuple):
 
     Attributes:
         gain: K (m, n): the feedback u = -K x.
-        riccati: P (n, n), symmetric positive definite: x^T P x is the cost to go.
+        riccati: P (n, n), symmetric positive semidefinite (definite when Q is): x^T P x
+            is the cost to go.
         closed_loop_poles: eigenvalues of A - B K (n,), all with negative real parts.
     """
 
@@ -75,8 +81,9 @@ def solve_continuous_riccati(
 
     Raises:
         ControlDesignError: bad shapes or values, no stabilizing solution (the stable
-            subspace is not a graph over x: (A, B) not stabilizable or (A, Q) not
-            detectable), or a residual above :data:`RICCATI_TOLERANCE`.
+            subspace is not a graph over x: (A, B) not stabilizable, or a mode on the
+            imaginary axis that Q does not weigh), or a residual above
+            :data:`RICCATI_TOLERANCE`.
     """
     a, b, q, r = (np.asarray(x, dtype=float) for x in (a, b, q, r))
     _check_matrices(a, b, q, r)
@@ -89,7 +96,8 @@ def solve_continuous_riccati(
     if int(stable.sum()) != n:
         raise ControlDesignError(
             f"the Hamiltonian has {int(stable.sum())} stable eigenvalues for {n} states: "
-            "eigenvalues on the imaginary axis (a mode B cannot move and Q does not see)"
+            "eigenvalues on the imaginary axis (a mode on the axis that Q does not weigh, "
+            "or that B cannot move)"
         )
     x_part, y_part = vectors[:n, stable], vectors[n:, stable]
     if np.linalg.cond(x_part) > 1e12:
@@ -110,13 +118,19 @@ def lqr(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> LqrGain:
     """The LQR gain of (A, B) for the weights (Q, R): u = -K x.
 
     Raises:
-        ControlDesignError: see :func:`solve_continuous_riccati`; also a closed loop that is
-            not stable (a numerical failure: the Riccati solution guarantees it).
+        ControlDesignError: see :func:`solve_continuous_riccati`; also a closed loop whose
+            slowest pole is not at least :data:`STABILITY_MARGIN` (relative to the largest
+            pole's size) left of the imaginary axis: a gain that leaves a mode drifting.
     """
     p = solve_continuous_riccati(a, b, q, r)
     b = np.asarray(b, dtype=float)
     gain = np.linalg.solve(np.asarray(r, dtype=float), b.T @ p)
     poles = np.linalg.eigvals(np.asarray(a, dtype=float) - b @ gain)
-    if not np.all(poles.real < 0.0):
-        raise ControlDesignError(f"the LQR closed loop is not stable: poles {poles}")
+    margin = STABILITY_MARGIN * max(1.0, float(np.abs(poles).max()))
+    if not np.all(poles.real < -margin):
+        raise ControlDesignError(
+            f"the LQR closed loop is not stable with a margin: its slowest pole has real part "
+            f"{float(poles.real.max()):.3e} (needs < {-margin:.1e}): weigh every state that "
+            "must return (Q) against the inputs (R)"
+        )
     return LqrGain(gain, p, poles)

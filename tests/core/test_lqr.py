@@ -40,6 +40,12 @@ def test_random_stabilizable_system_solves_the_riccati_equation():
     assert design.closed_loop_poles.real.max() < 0
 
 
+def test_a_gain_that_leaves_a_mode_drifting_is_refused():
+    # Position weighed 1e-14 against the input: the closed loop's slow pole is -1e-7 1/s.
+    with pytest.raises(ControlDesignError, match="margin"):
+        lqr([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], np.diag([1e-14, 1.0]), [[1.0]])
+
+
 def test_an_unstable_mode_no_input_moves_is_refused():
     with pytest.raises(ControlDesignError, match="stable eigenvalues|stabilizable"):
         lqr(np.diag([1.0, 2.0]), [[1.0], [0.0]], np.eye(2), [[1.0]])

@@ -310,6 +310,7 @@ STAND_KEYS = frozenset(
         "rest_pitch_deg",
         "state_weights",
         "input_weight",
+        "pitch_weight",
         "rest_speed_mps",
         "balance",
     }
@@ -324,11 +325,11 @@ class Stand(Behaviour):
 
         support_fraction = 0.8                          # CoM at rest along the foot (0 toe
                                                         #   joint point, 1 toe tip)
-        rest_pitch_deg = 5.0                            # body pitch at rest (default: the
-                                                        #   start's)
+        rest_pitch_deg = 5.0                            # body pitch at rest
         state_weights = [100, 100, 100, 1, 1, 1]        # LQR Q diagonal (hip, ankle, toe,
                                                         #   then their rates)
         input_weight = 0.01                             # LQR R = r I
+        pitch_weight = 1000.0                           # the pitch error's weight in Q
         rest_speed_mps = 0.01                           # CoM speed counted as at rest
         balance = "lqr"                                 # or "hold": the rest's angles held
                                                         #   (the baseline)
@@ -358,6 +359,10 @@ class Stand(Behaviour):
         if "input_weight" in table:
             kwargs["input_weight"] = get_number(
                 table, "input_weight", 0.01, "stand", source, minimum=0
+            )
+        if "pitch_weight" in table:
+            kwargs["pitch_weight"] = get_number(
+                table, "pitch_weight", 1000.0, "stand", source, minimum=0
             )
         if "rest_speed_mps" in table:
             kwargs["rest_speed"] = get_number(
@@ -403,8 +408,8 @@ class Stand(Behaviour):
 
     def key_instants(self, log: SimLog, metrics: Any) -> dict[str, int]:
         """Initial, the largest deviation from the rest, final."""
-        deviation = np.abs(log.com[:, 0] - metrics.rest_com_x_m)
-        return {"initial": 0, "largest deviation": int(np.argmax(deviation)), "final": len(log) - 1}
+        largest = min(int(np.searchsorted(log.t, metrics.largest_deviation_time_s)), len(log) - 1)
+        return {"initial": 0, "largest deviation": largest, "final": len(log) - 1}
 
 
 STAND = Stand()

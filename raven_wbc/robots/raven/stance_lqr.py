@@ -46,8 +46,11 @@ from raven_wbc.robots.raven.model import RavenModel
 STATE_WEIGHTS = (100.0, 100.0, 100.0, 1.0, 1.0, 1.0)
 """Default Q diagonal: (hip, ankle, toe) angle errors (1/rad^2), then their rates (s^2/rad^2)."""
 PITCH_WEIGHT = 1000.0
-"""Default weight of the body pitch's error in Q (1/rad^2): the pitch is the joint angles'
-sum with the foot held, so Q gets ``PITCH_WEIGHT c c^T``, c = d pitch / d s."""
+"""Default weight of the body pitch's error in Q (1/rad^2): with the foot held the pitch is a
+constant minus the joint angles' sum, so Q gets ``PITCH_WEIGHT c c^T``, c = d pitch / d s."""
+FLAT_TOLERANCE = 1e-6
+"""m: the toe joint point and the toe tip at the same height within this count as a flat
+foot."""
 INPUT_WEIGHT = 0.01
 """Default R = r I on the actuated joints' accelerations (s^4/rad^2)."""
 REST_TOLERANCE = 1e-11
@@ -77,7 +80,8 @@ class HeldStance:
         """The stance whose foot is held where it is at ``q`` (planar RAVEN only).
 
         Raises:
-            ConfigError: a 3D model (the stance LQR is the planar model's).
+            ConfigError: a 3D model (the stance LQR is the planar model's), or a foot that
+                is not flat at ``q`` (its toe joint point and tip at different heights).
         """
         if robot.kind != "planar":
             raise ConfigError(
@@ -85,7 +89,14 @@ class HeldStance:
             )
         data = robot.model.createData()
         pin.framesForwardKinematics(robot.model, data, q)
-        anchor = data.oMf[robot.feet[0].toe_tip_frame].copy()
+        foot = robot.feet[0]
+        anchor = data.oMf[foot.toe_tip_frame].copy()
+        tilt = anchor.translation[2] - data.oMf[foot.toe_joint_frame].translation[2]
+        if abs(tilt) > FLAT_TOLERANCE:
+            raise ConfigError(
+                f"the stance is held with the foot flat: at this q the toe tip is "
+                f"{tilt * 1e3:+.2f} mm above the toe joint point (see flat_foot_configuration)"
+            )
         return cls(robot, forces, initial_contact(robot, q, "FLAT"), anchor)
 
     @property
@@ -229,20 +240,27 @@ def rest_stance(
         return np.array([qdd[foot.toe_v], qs[2] - pitch, com[0] - target_x])
 
     s = q[stance.joints].astype(float).copy()
-    for _ in range(iterations):
-        r = residual(s)
-        if float(np.abs(r).max()) < REST_TOLERANCE:
-            break
-        jac = np.zeros((3, 3))
-        for k in range(3):
-            step = np.zeros(3)
-            step[k] = 1e-7
-            jac[:, k] = (residual(s + step) - residual(s - step)) / 2e-7
-        s = s - np.linalg.lstsq(jac, r, rcond=None)[0]
-    else:
+    worst = math.inf
+    try:
+        for _ in range(iterations + 1):
+            r = residual(s)
+            worst = float(np.abs(r).max())
+            if worst < REST_TOLERANCE:
+                break
+            jac = np.zeros((3, 3))
+            for k in range(3):
+                step = np.zeros(3)
+                step[k] = 1e-7
+                jac[:, k] = (residual(s + step) - residual(s - step)) / 2e-7
+            s = s - np.linalg.lstsq(jac, r, rcond=None)[0]
+    except (DynamicsError, np.linalg.LinAlgError) as exc:
+        raise ControlDesignError(
+            f"no rest stance with the CoM at {support_fraction} of the foot: {exc}"
+        ) from None
+    if not worst < REST_TOLERANCE:
         raise ControlDesignError(
             f"no rest stance with the CoM at {support_fraction} of the foot: Newton did not "
-            f"converge (residual {float(np.abs(residual(s)).max()):.2e})"
+            f"converge in {iterations} steps (residual {worst:.2e})"
         )
     rest = stance.configuration(data, s)
     _check_rest(robot, data, rest, support_fraction)
@@ -334,6 +352,45 @@ def linearize_stance(
     return StanceLinearization(rest.copy(), stance.joints, a, b)
 
 
+def check_state_weights(weights: tuple[float, ...] | list[float]) -> None:
+    """Check the LQR's six state weights.
+
+    The three angles' must be > 0 (else the rest is not returned to), the rates' >= 0.
+
+    Raises:
+        ConfigError: otherwise, naming the rule.
+    """
+    ok = len(weights) == 6 and all(math.isfinite(w) for w in weights)
+    if not ok or not (all(w > 0 for w in weights[:3]) and all(w >= 0 for w in weights[3:])):
+        raise ConfigError(
+            "state_weights must be 6 finite numbers: the hip, ankle and toe angles' > 0, "
+            f"their rates' >= 0; got {list(weights)}"
+        )
+
+
+def flat_foot_configuration(robot: RavenModel, q: np.ndarray) -> np.ndarray:
+    """The configuration ``q`` with its toe deflected so the foot is flat, on the ground.
+
+    The toe lies flat when the chain of absolute angles closes, pitch + hip + ankle + theta3
+    + toe = 360 deg (the paper's Table 2 reading); the robot is then moved vertically so its
+    toe joint point is at height 0. A drop's start (its toe at any deflection in the air)
+    thus gives the stance it lands into.
+
+    Raises:
+        ConfigError: a 3D model.
+    """
+    if robot.kind != "planar":
+        raise ConfigError(f"the stance LQR uses the planar model; got RAVEN's {robot.kind} model")
+    foot = robot.feet[0]
+    out = np.array(q, dtype=float)
+    closure = 2.0 * math.pi - robot.params.leg.theta3 - out[2] - out[foot.hip_q] - out[foot.ankle_q]
+    out[foot.toe_q] = math.remainder(closure, 2.0 * math.pi)
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, out)
+    out[1] -= data.oMf[foot.toe_joint_frame].translation[2]
+    return out
+
+
 def pitch_gradient(robot: RavenModel, forces: ExternalForceModel, q: np.ndarray) -> np.ndarray:
     """The gradient d pitch / d s (3,), the foot held where it is at ``q`` (central differences)."""
     stance = HeldStance.at(robot, forces, q)
@@ -381,12 +438,20 @@ def stance_lqr(
 ) -> StanceLqr:
     """The LQR of the flat-foot stance about ``rest`` (see the module's docstring).
 
+    Args:
+        robot: planar RAVEN.
+        forces: its external forces (the springs).
+        rest: the rest stance (:func:`rest_stance`).
+        state_weights: Q's diagonal: (hip, ankle, toe) angle errors (1/rad^2), each > 0,
+            then their rates (s^2/rad^2), each >= 0.
+        input_weight: r of R = r I on the actuated accelerations (s^4/rad^2), > 0.
+        pitch_weight: the pitch error's weight added to Q (1/rad^2), >= 0.
+
     Raises:
-        ConfigError: weights of the wrong count or not positive (rates may be 0).
+        ConfigError: weights of the wrong count or sign.
         ControlDesignError: ``rest`` not an equilibrium, or no stabilizing gain.
     """
-    if len(state_weights) != 6 or not all(math.isfinite(w) and w >= 0 for w in state_weights):
-        raise ConfigError(f"state_weights must be 6 numbers >= 0, got {list(state_weights)}")
+    check_state_weights(state_weights)
     if not (math.isfinite(input_weight) and input_weight > 0):
         raise ConfigError(f"input_weight must be > 0, got {input_weight}")
     if not (math.isfinite(pitch_weight) and pitch_weight >= 0):

@@ -32,8 +32,11 @@ from raven_wbc.references.base import Reference
 from raven_wbc.robots.raven.model import RavenModel
 from raven_wbc.robots.raven.stance_lqr import (
     INPUT_WEIGHT,
+    PITCH_WEIGHT,
     STATE_WEIGHTS,
     StanceLqr,
+    check_state_weights,
+    flat_foot_configuration,
     rest_stance,
     stance_lqr,
 )
@@ -60,9 +63,12 @@ class StandSpec:
             puts it 3.5 mm under).
         rest_pitch: the body pitch at rest (rad, nose up); None: the start's. Nose up lowers
             the tail: at the paper's 10 deg and a support fraction of 0.8 the tail tip clears
-            the ground by 1.1 mm, so the slightest nose-up sway sets it down.
-        state_weights: the LQR's Q diagonal (hip, ankle, toe errors, 1/rad^2, then rates).
-        input_weight: the LQR's R = r I on the actuated accelerations.
+            the ground by 1.1 mm, so the slightest nose-up sway sets it down; the default 5
+            deg gives it 2.1 cm.
+        state_weights: the LQR's Q diagonal: the hip, ankle and toe angle errors (1/rad^2,
+            each > 0), then their rates (s^2/rad^2, each >= 0).
+        input_weight: the LQR's R = r I on the actuated accelerations (s^4/rad^2).
+        pitch_weight: the pitch error's weight added to Q (1/rad^2).
         rest_speed: the CoM speed below which the robot counts as at rest (m/s).
         balance: ``"lqr"`` (the stance LQR's accelerations on a flat foot) or ``"hold"``
             (the rest's joint angles held by the posture task's PD throughout: the baseline
@@ -70,9 +76,10 @@ class StandSpec:
     """
 
     support_fraction: float = 0.8
-    rest_pitch: float | None = None
+    rest_pitch: float | None = math.radians(5.0)
     state_weights: tuple[float, ...] = STATE_WEIGHTS
     input_weight: float = INPUT_WEIGHT
+    pitch_weight: float = PITCH_WEIGHT
     rest_speed: float = 0.01
     balance: str = "lqr"
 
@@ -92,25 +99,16 @@ class StandSpec:
                 f"[stand] rest_pitch_deg must be within +-90 deg, got "
                 f"{math.degrees(self.rest_pitch)}"
             )
-        if len(self.state_weights) != 6 or not all(
-            math.isfinite(w) and w >= 0 for w in self.state_weights
-        ):
-            raise ConfigError(
-                f"[stand] state_weights must be 6 numbers >= 0, got {list(self.state_weights)}"
-            )
+        try:
+            check_state_weights(self.state_weights)
+        except ConfigError as exc:
+            raise ConfigError(f"[stand] {exc}") from None
         if not (math.isfinite(self.input_weight) and self.input_weight > 0):
             raise ConfigError(f"[stand] input_weight must be > 0, got {self.input_weight}")
+        if not (math.isfinite(self.pitch_weight) and self.pitch_weight >= 0):
+            raise ConfigError(f"[stand] pitch_weight must be >= 0, got {self.pitch_weight}")
         if not (math.isfinite(self.rest_speed) and self.rest_speed > 0):
             raise ConfigError(f"[stand] rest_speed_mps must be > 0, got {self.rest_speed}")
-
-
-def on_the_ground(robot: RavenModel, q: np.ndarray) -> np.ndarray:
-    """The configuration ``q`` moved vertically so that its toe joint point is at height 0."""
-    data = robot.model.createData()
-    pin.framesForwardKinematics(robot.model, data, q)
-    out = np.array(q, dtype=float)
-    out[1] -= data.oMf[robot.feet[0].toe_joint_frame].translation[2]
-    return out
 
 
 class StanceReference(Reference):
@@ -119,8 +117,9 @@ class StanceReference(Reference):
     Args:
         robot: planar RAVEN.
         spec: the stand's options.
-        q0: the start: the rest keeps its foot (lowered to the ground if the start is in the
-            air) and, unless the spec gives one, its pitch.
+        q0: the start: the rest keeps its foot's place, laid flat on the ground below
+            (:func:`~raven_wbc.robots.raven.stance_lqr.flat_foot_configuration`), and, if
+            the spec gives no rest pitch, its pitch.
         forces: the external forces (springs) the LQR is designed with.
         tasks: the task names asked for (a subset of :data:`STAND_TASKS`).
 
@@ -148,12 +147,12 @@ class StanceReference(Reference):
             )
         self.robot = robot
         self.spec = spec
-        # The rest keeps the start's foot where it is over the ground (a start in the air,
-        # a drop, lands on the ground below it: the rest's joint angles are the same).
-        start = on_the_ground(robot, q0)
+        # The rest keeps the start's foot where it is over the ground, flat (a drop's start
+        # lands into it: the rest's joint angles do not depend on where the foot is).
+        start = flat_foot_configuration(robot, q0)
         self.rest = rest_stance(robot, forces, start, spec.support_fraction, spec.rest_pitch)
         self.lqr: StanceLqr = stance_lqr(
-            robot, forces, self.rest, spec.state_weights, spec.input_weight
+            robot, forces, self.rest, spec.state_weights, spec.input_weight, spec.pitch_weight
         )
         self.tasks = tuple(tasks)
         self._act_q = robot.actuated_q
@@ -169,7 +168,9 @@ class StanceReference(Reference):
     def __call__(self, t: float, state: RobotState) -> dict[str, TaskReference]:
         """The posture's LQR acceleration on a flat foot, the rest's angles otherwise."""
         out = {name: self._hold[name] for name in self.tasks}
-        flat = state.contact.feet[0].phase in (Phase.FLAT, Phase.FLAT_STOP)
+        # FLAT only: on FLAT_STOP the toe rests on its stop, not the free toe of the LQR's
+        # model (the rest's 22 deg is far from the 50 deg stop); the angles are held there.
+        flat = state.contact.feet[0].phase is Phase.FLAT
         if "posture" in out and flat and self.spec.balance == "lqr":
             q, v = state.q, state.v
             out["posture"] = TaskReference(
@@ -189,13 +190,15 @@ class StandMetrics:
     Attributes:
         rest_com_x_m: the rest stance's CoM x (m).
         closed_loop_poles: the LQR's closed-loop poles, [real, imaginary] (1/s).
+        largest_deviation_time_s: when that largest distance was reached (s).
         max_com_deviation_m: largest distance of the CoM from its rest place over the foot,
             |(CoM x - toe tip x) - (the same at rest)|, over the run (a foot that slides or
             lands elsewhere carries the rest place with it).
         final_com_error_m: the same at the end.
         final_com_speed_mps: CoM speed at the end.
         at_rest: the run ends with the CoM speed below the rest speed.
-        foot_stayed_flat: both toe points on the ground at every step.
+        foot_stayed_flat: both toe points on the ground at every step (FLAT, or FLAT_STOP:
+            the toe on its stop).
         ground_left: some step had no foot point on the ground.
         body_touched: a body point (tail, nose, fin) touched the ground.
         final_pitch_deg: body pitch at the end (nose up positive).
@@ -205,6 +208,7 @@ class StandMetrics:
 
     rest_com_x_m: float
     closed_loop_poles: list[list[float]]
+    largest_deviation_time_s: float
     max_com_deviation_m: float
     final_com_error_m: float
     final_com_speed_mps: float
@@ -243,6 +247,7 @@ def stand_metrics(robot: RavenModel, log: SimLog, spec: StandSpec) -> StandMetri
     return StandMetrics(
         rest_com_x_m=rest_x,
         closed_loop_poles=poles,
+        largest_deviation_time_s=float(log.t[int(np.argmax(deviation))]),
         max_com_deviation_m=float(deviation.max()),
         final_com_error_m=float(deviation[-1]),
         final_com_speed_mps=speed,

@@ -14,6 +14,7 @@ from raven_wbc.exceptions import ConfigError, ControlDesignError
 from raven_wbc.robots.raven.model import load_raven
 from raven_wbc.robots.raven.stance_lqr import (
     HeldStance,
+    flat_foot_configuration,
     held_stance_accelerations,
     linearize_stance,
     pitch_gradient,
@@ -110,6 +111,11 @@ def test_linearization_predicts_the_nonlinear_motion_to_second_order(robot, forc
     # Halving the perturbation quarters the error: the linear part is exact.
     assert errors[1] / errors[0] == pytest.approx(0.25, abs=0.05)
     assert errors[2] / errors[1] == pytest.approx(0.25, abs=0.05)
+    # At a fixed state the dynamics are affine in u: B's last row (the toe's response to the
+    # hip's and ankle's accelerations) is exact for any u.
+    for u in (np.array([10.0, -7.0]), np.array([-3.0, 25.0])):
+        qdd, _, _ = held_stance_accelerations(stance, data, rest, np.zeros(robot.nv), u)
+        assert qdd[stance.joints[2]] == pytest.approx(b[5] @ u, rel=1e-6, abs=1e-6)
 
 
 def test_open_loop_stance_oscillates_on_the_toe_spring_and_the_lqr_damps_it(robot, forces, rest):
@@ -126,7 +132,22 @@ def test_pitch_is_minus_the_sum_of_the_held_joint_angles(robot, forces, rest):
     np.testing.assert_allclose(pitch_gradient(robot, forces, rest), [-1.0, -1.0, -1.0], atol=1e-8)
 
 
+def test_flat_foot_configuration_lays_any_toe_flat_on_the_ground(robot):
+    q0 = robot.initial_configuration()
+    dropped = q0.copy()
+    dropped[1] += 0.03  # in the air
+    dropped[robot.feet[0].toe_q] -= 0.2  # the toe deflected otherwise
+    flat = flat_foot_configuration(robot, dropped)
+    np.testing.assert_allclose(flat, q0, atol=1e-12)  # the paper's crouch closes at 360 deg
+    joint, tip = foot_points(robot, flat)
+    assert abs(joint[2]) < 1e-12 and abs(tip[2]) < 1e-12
+
+
 def test_stance_lqr_refuses_bad_input(robot, forces, rest):
+    tilted = robot.initial_configuration()
+    tilted[robot.feet[0].toe_q] -= 0.2
+    with pytest.raises(ConfigError, match="foot flat"):
+        HeldStance.at(robot, forces, tilted)
     with pytest.raises(ConfigError, match="planar"):
         HeldStance.at(load_raven("3d"), forces, load_raven("3d").initial_configuration())
     q0 = robot.initial_configuration()

@@ -22,13 +22,22 @@ def lqr_run():
     return run("stand_push")
 
 
+def unpushed():
+    table = read_toml(resolve("sim", "stand_push"))
+    table["push"] = []
+    return Scenario.from_dict(table, source="stand_push (no push)")
+
+
 def test_lqr_stance_rejects_both_pushes_with_the_foot_flat(lqr_run):
     m = lqr_run.summary.metrics
     assert m.foot_stayed_flat and not m.ground_left and not m.body_touched
-    assert m.max_com_deviation_m > 3e-3  # the pushes moved it
+    # The pushes moved it farther than the start's own move from the crouch to the rest.
+    calm = run(unpushed()).summary.metrics
+    assert m.max_com_deviation_m > calm.max_com_deviation_m + 2e-3
+    assert m.largest_deviation_time_s > 0.5  # after the first push's onset
     assert m.final_com_error_m < 1e-4 and m.at_rest
     assert m.torque_limit_excess_Nm == 0.0 and m.joint_limit_excess_deg == 0.0
-    assert max(p[0] for p in m.closed_loop_poles) < 0
+    assert max(p[0] for p in m.closed_loop_poles) < -1.0  # no slow drift left
     assert not lqr_run.summary.fell
 
 
@@ -48,6 +57,8 @@ def test_holding_the_joints_instead_leaves_the_toe_spring_swinging(lqr_run):
         ({"balance": "wobble"}, "balance must be one of"),
         ({"support_fraction": 0.99}, "support_fraction"),
         ({"state_weights": [1.0, 2.0]}, "state_weights"),
+        ({"state_weights": [0.0, 0.0, 0.0, 1.0, 1.0, 1.0]}, "angles' > 0"),
+        ({"pitch_weight": -1.0}, "pitch_weight"),
         ({"input_weight": 0.0}, "input_weight"),
         ({"rest_pitch_deg": 95.0}, "rest_pitch_deg"),
         ({"kp": 3.0}, "kp"),
