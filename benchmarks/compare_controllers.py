@@ -160,7 +160,11 @@ def analyse(label: str, runs: list[Run | str], diag: Run | str) -> dict[str, Any
                 "task": t["name"],
                 # A phase's own order (phase_stacks) may leave a task out of a tick.
                 "rms": common.rms(
-                    [x.task_errors[t["name"]] for x in infos if t["name"] in x.task_errors]
+                    [
+                        x.task_errors[t["name"]]
+                        for x in infos
+                        if x.task_errors is not None and t["name"] in x.task_errors
+                    ]
                 ),
             }
             for i, t in enumerate(d.tasks)

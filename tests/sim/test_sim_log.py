@@ -64,9 +64,9 @@ def test_csv_has_a_header_and_one_row_per_step(log, tmp_path):
     assert header[:3] == ["t", "q_0", "q_1"] and "contact_forces_6" in header
     energies = ["kinetic_energy", "potential_energy", "spring_energy", "power_external"]
     points = [f"{p}_world_{a}" for p in log.point_force_names for a in "xyz"]
-    assert log.point_force_names == ("thrust", "wing", "tail")  # RAVEN's force model
-    assert header[-13:] == energies + points
-    width = 1 + 3 * 6 + 2 * 2 + 7 + 3 + 3 + 4 + 9
+    assert log.point_force_names == ("thrust", "wing", "tail", "legs")  # RAVEN's force model
+    assert header[-16:] == energies + points
+    width = 1 + 3 * 6 + 2 * 2 + 7 + 3 + 3 + 4 + 12
     assert len(header) == width
     table = np.loadtxt(path, delimiter=",", skiprows=1)
     assert table.shape == (len(log), width)

@@ -1,4 +1,4 @@
-"""Generalized forces other than the motors: springs, propeller thrust, wing and tail aerodynamics.
+"""Generalized forces other than the motors: springs, thrust, wing, tail and leg aerodynamics.
 
 Every function returns a generalized force in R^nv (N or N m per coordinate) that enters the
 equation of motion on the right-hand side,
@@ -37,10 +37,12 @@ class RavenForceParts(NamedTuple):
         total: sum of the generalized forces below (nv,).
         spring: ankle and toe springs (nv,).
         thrust: propeller (nv,).
-        aero: wing plus tail (nv,).
+        aero: wing plus tail plus the legs' drag (nv,).
         thrust_world: propeller force in the world frame (3,), N.
         wing_world: wing lift + drag in the world frame (3,), N.
         tail_world: tail lift + drag in the world frame (3,), N.
+        legs_world: the legs' drag, summed over the segments of every leg, in the world
+            frame (3,), N.
     """
 
     total: np.ndarray
@@ -50,6 +52,7 @@ class RavenForceParts(NamedTuple):
     thrust_world: np.ndarray
     wing_world: np.ndarray
     tail_world: np.ndarray
+    legs_world: np.ndarray
 
 
 def spring_torques(robot: RavenModel, q: np.ndarray) -> np.ndarray:
@@ -252,6 +255,75 @@ def _aero_forces(
     return gen, wing, tail
 
 
+GAUSS_POINTS = (0.5 - 0.5 / math.sqrt(3.0), 0.5 + 0.5 / math.sqrt(3.0))
+"""Two-point Gauss-Legendre abscissae on [0, 1]: the drag along a segment (quadratic in its
+affine velocity profile, times the unsigned magnitude) integrated at these two points, each
+weighed half the length."""
+
+
+def _leg_drag(
+    robot: RavenModel,
+    data: pin.Data,
+    placements: pin.StdVec_SE3,
+    wind_world: np.ndarray | None,
+    segments: tuple[tuple[int, int], ...],
+) -> tuple[np.ndarray, np.ndarray]:
+    """The legs' drag: (generalized force (nv,), world total (3,)).
+
+    Each segment (the frames of its two ends, on one rigid body) is a cylinder of width
+    D = 2 ``limb_radius`` in cross flow: along it, at the point s of the segment, the air's
+    velocity u(s) relative to it (affine in s: a rigid body) has its component across the
+    axis, u_perp, resisted by dF = -1/2 rho C_d D |u_perp| u_perp ds; the axial component is
+    not. The force is not antiparallel to u, but its power u . dF = -1/2 rho C_d D |u_perp|^3
+    ds only takes energy out. The integral is taken at two Gauss points, and the force at a
+    point maps to the generalized force through the end points' Jacobians, interpolated
+    (exact for the linear rows of a rigid body). The planar model's lumped leg counts twice
+    (:attr:`RobotModel.leg_multiplicity`).
+    """
+    a = robot.params.aero
+    coefficient = 0.5 * a.air_density * a.leg_drag_coefficient * 2.0 * robot.params.leg.limb_radius
+    coefficient *= robot.leg_multiplicity
+    model = robot.model
+    gen = np.zeros(robot.nv)
+    total = np.zeros(3)
+    for start, end in segments:
+        p0, p1 = placements[start].translation, placements[end].translation
+        axis = p1 - p0
+        length = float(np.linalg.norm(axis))
+        if length <= 0.0:
+            continue
+        axis = axis / length
+        v0 = pin.getFrameVelocity(model, data, start, WORLD).linear
+        v1 = pin.getFrameVelocity(model, data, end, WORLD).linear
+        if wind_world is not None:
+            v0, v1 = v0 - wind_world, v1 - wind_world
+        at_start, at_end = np.zeros(3), np.zeros(3)
+        for s in GAUSS_POINTS:
+            u = (1.0 - s) * v0 + s * v1
+            across = u - (u @ axis) * axis
+            speed = float(np.linalg.norm(across))  # |u_perp| u_perp: smooth, no cut-off
+            force = -coefficient * 0.5 * length * speed * across
+            at_start += (1.0 - s) * force
+            at_end += s * force
+        if at_start.any() or at_end.any():
+            gen += point_force_to_generalized(model, data, start, at_start)
+            gen += point_force_to_generalized(model, data, end, at_end)
+            total += at_start + at_end
+    return gen, total
+
+
+def leg_drag(
+    robot: RavenModel, data: pin.Data, wind_world: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The legs' drag: (generalized force (nv,), world total (3,), N).
+
+    Needs ``pin.forwardKinematics(model, data, q, v)`` (velocities) in addition to the
+    Jacobians and the frame placements. See :func:`_leg_drag` for the model.
+    """
+    wind = None if wind_world is None else np.asarray(wind_world, dtype=float)
+    return _leg_drag(robot, data, data.oMf, wind, _RavenFrames.of(robot).leg_segments)
+
+
 def force_parts(
     robot: RavenModel,
     data: pin.Data,
@@ -266,21 +338,33 @@ def force_parts(
 
 
 class _RavenFrames(NamedTuple):
-    """The frame ids of RAVEN's point forces and the thrust's direction in its frame (3,)."""
+    """The frames of RAVEN's point forces and its legs' segments.
+
+    Also the thrust's direction in its frame (3,); each leg segment is its two end frames
+    (hip-ankle, ankle-toe joint, toe joint-toe tip).
+    """
 
     thrust: int
     wing: int
     tail: int
     thrust_direction: np.ndarray
+    leg_segments: tuple[tuple[int, int], ...]
 
     @classmethod
     def of(cls, robot: RavenModel) -> _RavenFrames:
         """The frames of ``robot``."""
+        segments = []
+        for foot in robot.feet:
+            prefix = "" if robot.kind == "planar" else f"{foot.name}_"
+            ends = [robot.frame_id(prefix + n) for n in ("hip", "ankle", "toe")]
+            ends.append(foot.toe_tip_frame)
+            segments += [(ends[k], ends[k + 1]) for k in range(3)]
         return cls(
             robot.frame_id("thrust_point"),
             robot.frame_id("wing_force_point"),
             robot.frame_id("tail_force_point"),
             _thrust_direction(robot),
+            tuple(segments),
         )
 
 
@@ -306,10 +390,13 @@ def _force_parts(
         aero_gen, wing_w, tail_w = _aero_forces(
             robot, data, placements, wind_world, frames.wing, frames.tail
         )
+        legs_gen, legs_w = _leg_drag(robot, data, placements, wind_world, frames.leg_segments)
+        aero_gen = aero_gen + legs_gen
     else:
         aero_gen, wing_w, tail_w = np.zeros(robot.nv), np.zeros(3), np.zeros(3)
+        legs_w = np.zeros(3)
     return RavenForceParts(
-        spring + thrust + aero_gen, spring, thrust, aero_gen, thrust_w, wing_w, tail_w
+        spring + thrust + aero_gen, spring, thrust, aero_gen, thrust_w, wing_w, tail_w, legs_w
     )
 
 
@@ -328,18 +415,19 @@ def constant_throttle(value: float, start: float = 0.0) -> ThrottleSchedule:
 
 
 class RavenForces(ExternalForceModel):
-    """RAVEN's external-force model: springs, propeller thrust, wing and tail aerodynamics.
+    """RAVEN's external-force model: springs, propeller thrust, wing, tail and leg aerodynamics.
 
     Args:
         robot: the RAVEN model.
         throttle: the propeller command, a constant in [0, 1] or a schedule t -> [0, 1].
-        aero: include the wing and tail lift and drag.
+        aero: include the wing and tail lift and drag and the legs' drag.
         wind: uniform world wind (m/s), a (3,) vector or a schedule t -> (3,); None: still air.
 
-    Point forces (logged): ``thrust``, ``wing``, ``tail`` (world, N).
+    Point forces (logged): ``thrust``, ``wing``, ``tail``, ``legs`` (the legs' drag summed
+    over their segments) (world, N).
     """
 
-    point_names = ("thrust", "wing", "tail")
+    point_names = ("thrust", "wing", "tail", "legs")
 
     def __init__(
         self,
@@ -386,7 +474,9 @@ class RavenForces(ExternalForceModel):
         """Springs + thrust + aerodynamics at (q, v, t) as one generalized force."""
         p = self.parts(data, q, t)
         return ExternalForces(
-            p.total, p.spring, np.array((p.thrust_world, p.wing_world, p.tail_world))
+            p.total,
+            p.spring,
+            np.array((p.thrust_world, p.wing_world, p.tail_world, p.legs_world)),
         )
 
     def spring_torques(self, q: np.ndarray) -> np.ndarray:

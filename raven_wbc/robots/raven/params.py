@@ -131,7 +131,10 @@ class LegParams:
     l4: float = paper(0.06, TABLE2 + ", l4 toe length", "m")
     theta3: float = paper(deg(45.0), TABLE2 + ", theta3 offset angle of the toe joint", "rad")
     limb_radius: float = assumed(
-        0.005, "limbs as slender rods of 5 mm radius (only sets their tiny axial inertia)", "m"
+        0.005,
+        "limbs and toe as slender rods of 5 mm radius: their tiny axial inertia, and the 1 cm "
+        "width they meet the air with (the legs' drag)",
+        "m",
     )
     claw_length: float = assumed(0.02, "back claw 2 cm behind the limb end (frame only)", "m")
     claw_angle: float = assumed(
@@ -257,6 +260,13 @@ class AeroParams:
     stall_angle: float = assumed(deg(12.0), "thin-airfoil stall at low Reynolds number", "rad")
     stall_blend: float = assumed(
         deg(3.0), "width of the smooth blend from attached flow to flat-plate flow", "rad"
+    )
+    leg_drag_coefficient: float = assumed(
+        1.2,
+        "the legs' segments (upper limb, lower limb with its palm, toe) as circular cylinders "
+        "in cross flow: Cd about 1.2 at Reynolds numbers 1e2-1e4 (1 cm at 0.2-15 m/s); the "
+        "flow along a segment's axis is not resisted",
+        "",
     )
     min_airspeed: float = assumed(
         0.05, "below this airspeed (m/s) aerodynamic forces are zero (angle undefined)", "m/s"

@@ -12,6 +12,7 @@ import raven_wbc as rw
 from raven_wbc.robots.raven.forces import (
     aero_forces,
     force_parts,
+    leg_drag,
     lift_drag_coefficients,
     propeller_power,
     spring_energy,
@@ -242,7 +243,8 @@ def test_external_forces_sum(robot, random_state):
     ext = force_parts(robot, data, q, 0.7)
     np.testing.assert_allclose(ext.spring, spring_torques(robot, q))
     np.testing.assert_allclose(ext.thrust, thrust_force(robot, data, 0.7)[0])
-    np.testing.assert_allclose(ext.aero, aero_forces(robot, data)[0])
+    # The aero part: the wing and the tail, and the legs' drag.
+    np.testing.assert_allclose(ext.aero, aero_forces(robot, data)[0] + leg_drag(robot, data)[0])
     np.testing.assert_allclose(ext.total, ext.spring + ext.thrust + ext.aero, atol=1e-14)
     off = force_parts(robot, data, q, 0.0, aero=False)
     np.testing.assert_array_equal(off.thrust, 0.0)
