@@ -255,10 +255,22 @@ def _aero_forces(
     return gen, wing, tail
 
 
-GAUSS_POINTS = (0.5 - 0.5 / math.sqrt(3.0), 0.5 + 0.5 / math.sqrt(3.0))
-"""Two-point Gauss-Legendre abscissae on [0, 1]: the drag along a segment (quadratic in its
-affine velocity profile, times the unsigned magnitude) integrated at these two points, each
-weighed half the length."""
+QUADRATURE_PIECES = 4
+"""Each leg segment is cut into this many equal pieces, each integrated at its two
+Gauss-Legendre points: exact where the cross-flow velocity keeps its direction and sign
+along a piece (the integrand |u_perp| u_perp is then a quadratic), and second-order accurate
+across the piece where it passes through zero (a limb swinging about a point of itself)."""
+
+
+def _quadrature(pieces: int) -> tuple[np.ndarray, np.ndarray]:
+    """Abscissae s in (0, 1) and weights (summing to 1) of the composite 2-point Gauss rule."""
+    offsets = (0.5 - 0.5 / math.sqrt(3.0), 0.5 + 0.5 / math.sqrt(3.0))
+    points = np.array([(k + o) / pieces for k in range(pieces) for o in offsets])
+    return points, np.full(points.shape, 1.0 / (2 * pieces))
+
+
+QUADRATURE = _quadrature(QUADRATURE_PIECES)
+"""(abscissae, weights) of :data:`QUADRATURE_PIECES` pieces' Gauss points along a segment."""
 
 
 def _leg_drag(
@@ -266,50 +278,62 @@ def _leg_drag(
     data: pin.Data,
     placements: pin.StdVec_SE3,
     wind_world: np.ndarray | None,
-    segments: tuple[tuple[int, int], ...],
+    chains: tuple[tuple[int, ...], ...],
 ) -> tuple[np.ndarray, np.ndarray]:
     """The legs' drag: (generalized force (nv,), world total (3,)).
 
-    Each segment (the frames of its two ends, on one rigid body) is a cylinder of width
-    D = 2 ``limb_radius`` in cross flow: along it, at the point s of the segment, the air's
-    velocity u(s) relative to it (affine in s: a rigid body) has its component across the
-    axis, u_perp, resisted by dF = -1/2 rho C_d D |u_perp| u_perp ds; the axial component is
-    not. The force is not antiparallel to u, but its power u . dF = -1/2 rho C_d D |u_perp|^3
-    ds only takes energy out. The integral is taken at two Gauss points, and the force at a
-    point maps to the generalized force through the end points' Jacobians, interpolated
-    (exact for the linear rows of a rigid body). The planar model's lumped leg counts twice
-    (:attr:`RobotModel.leg_multiplicity`).
+    Each leg is the chain of frames hip, ankle, toe joint, toe tip; each of its three
+    segments (upper limb; lower limb with its palm, as the chord from the ankle to the toe
+    joint; toe) is a cylinder of width D = 2 ``limb_radius`` in cross flow: at the point s of
+    the segment, the air's velocity u(s) relative to it (affine in s between the segment's
+    end points) has its component across the axis, u_perp, resisted by
+    dF = -1/2 rho C_d D |u_perp| u_perp ds; the axial component is not. The force is not
+    antiparallel to u, but its power u . dF = -1/2 rho C_d D |u_perp|^3 ds only takes energy
+    out. The integral is taken with :data:`QUADRATURE`, each point's force split between the
+    segment's end points in proportion to its distance from the other end: the end points
+    are joint origins (and the toe tip), whose linear velocities and Jacobians are the same
+    whether read on the parent or the child body (a revolute joint does not move its
+    origin), so the split is exact for the linear rows of the segment's rigid body. The
+    planar model's lumped leg counts twice (:attr:`RobotModel.leg_multiplicity`).
     """
     a = robot.params.aero
-    coefficient = 0.5 * a.air_density * a.leg_drag_coefficient * 2.0 * robot.params.leg.limb_radius
-    coefficient *= robot.leg_multiplicity
+    width = 2.0 * robot.params.leg.limb_radius
+    coefficient = 0.5 * a.air_density * a.leg_drag_coefficient * width * robot.leg_multiplicity
     model = robot.model
+    frames = [f for chain in chains for f in chain]
+    starts = np.array([i + k for i, chain in _offsets(chains) for k in range(len(chain) - 1)])
+    ends = starts + 1
+    position = np.array([placements[f].translation for f in frames])
+    velocity = np.array([pin.getFrameVelocity(model, data, f, WORLD).linear for f in frames])
+    if wind_world is not None:
+        velocity = velocity - wind_world
+    s, w = QUADRATURE
+    axis = position[ends] - position[starts]  # (segments, 3)
+    length = np.sqrt((axis * axis).sum(axis=1))
+    axis = axis / np.maximum(length, 1e-12)[:, None]
+    # The cross-flow velocity is affine along a segment: u_perp(s) = A + s (B - A), with A and
+    # B its values at the segment's ends; at the quadrature points: (segments, points, 3).
+    at_start = velocity[starts] - (velocity[starts] * axis).sum(axis=1)[:, None] * axis
+    at_end = velocity[ends] - (velocity[ends] * axis).sum(axis=1)[:, None] * axis
+    across = at_start[:, None, :] + s[None, :, None] * (at_end - at_start)[:, None, :]
+    speed = np.sqrt((across * across).sum(axis=2))
+    force = (-coefficient * length[:, None] * w[None, :] * speed)[:, :, None] * across
+    at_frames = np.zeros((len(frames), 3))
+    at_frames[starts] += ((1.0 - s)[None, :, None] * force).sum(axis=1)  # unique indices
+    at_frames[ends] += (s[None, :, None] * force).sum(axis=1)
     gen = np.zeros(robot.nv)
-    total = np.zeros(3)
-    for start, end in segments:
-        p0, p1 = placements[start].translation, placements[end].translation
-        axis = p1 - p0
-        length = float(np.linalg.norm(axis))
-        if length <= 0.0:
-            continue
-        axis = axis / length
-        v0 = pin.getFrameVelocity(model, data, start, WORLD).linear
-        v1 = pin.getFrameVelocity(model, data, end, WORLD).linear
-        if wind_world is not None:
-            v0, v1 = v0 - wind_world, v1 - wind_world
-        at_start, at_end = np.zeros(3), np.zeros(3)
-        for s in GAUSS_POINTS:
-            u = (1.0 - s) * v0 + s * v1
-            across = u - (u @ axis) * axis
-            speed = float(np.linalg.norm(across))  # |u_perp| u_perp: smooth, no cut-off
-            force = -coefficient * 0.5 * length * speed * across
-            at_start += (1.0 - s) * force
-            at_end += s * force
-        if at_start.any() or at_end.any():
-            gen += point_force_to_generalized(model, data, start, at_start)
-            gen += point_force_to_generalized(model, data, end, at_end)
-            total += at_start + at_end
-    return gen, total
+    for f, force_at in zip(frames, at_frames, strict=True):
+        gen += pin.getFrameJacobian(model, data, f, WORLD)[:3].T @ force_at
+    return gen, at_frames.sum(axis=0)
+
+
+def _offsets(chains: tuple[tuple[int, ...], ...]) -> list[tuple[int, tuple[int, ...]]]:
+    """Each chain with the index of its first frame in the chains' concatenation."""
+    out, start = [], 0
+    for chain in chains:
+        out.append((start, chain))
+        start += len(chain)
+    return out
 
 
 def leg_drag(
@@ -321,7 +345,7 @@ def leg_drag(
     Jacobians and the frame placements. See :func:`_leg_drag` for the model.
     """
     wind = None if wind_world is None else np.asarray(wind_world, dtype=float)
-    return _leg_drag(robot, data, data.oMf, wind, _RavenFrames.of(robot).leg_segments)
+    return _leg_drag(robot, data, data.oMf, wind, _RavenFrames.of(robot).leg_chains)
 
 
 def force_parts(
@@ -340,31 +364,30 @@ def force_parts(
 class _RavenFrames(NamedTuple):
     """The frames of RAVEN's point forces and its legs' segments.
 
-    Also the thrust's direction in its frame (3,); each leg segment is its two end frames
-    (hip-ankle, ankle-toe joint, toe joint-toe tip).
+    Also the thrust's direction in its frame (3,); each leg is its chain of frames (hip,
+    ankle, toe joint, toe tip), whose consecutive pairs are its segments.
     """
 
     thrust: int
     wing: int
     tail: int
     thrust_direction: np.ndarray
-    leg_segments: tuple[tuple[int, int], ...]
+    leg_chains: tuple[tuple[int, ...], ...]
 
     @classmethod
     def of(cls, robot: RavenModel) -> _RavenFrames:
         """The frames of ``robot``."""
-        segments = []
+        chains = []
         for foot in robot.feet:
             prefix = "" if robot.kind == "planar" else f"{foot.name}_"
             ends = [robot.frame_id(prefix + n) for n in ("hip", "ankle", "toe")]
-            ends.append(foot.toe_tip_frame)
-            segments += [(ends[k], ends[k + 1]) for k in range(3)]
+            chains.append((*ends, foot.toe_tip_frame))
         return cls(
             robot.frame_id("thrust_point"),
             robot.frame_id("wing_force_point"),
             robot.frame_id("tail_force_point"),
             _thrust_direction(robot),
-            tuple(segments),
+            tuple(chains),
         )
 
 
@@ -390,7 +413,7 @@ def _force_parts(
         aero_gen, wing_w, tail_w = _aero_forces(
             robot, data, placements, wind_world, frames.wing, frames.tail
         )
-        legs_gen, legs_w = _leg_drag(robot, data, placements, wind_world, frames.leg_segments)
+        legs_gen, legs_w = _leg_drag(robot, data, placements, wind_world, frames.leg_chains)
         aero_gen = aero_gen + legs_gen
     else:
         aero_gen, wing_w, tail_w = np.zeros(robot.nv), np.zeros(3), np.zeros(3)

@@ -133,7 +133,8 @@ class LegParams:
     limb_radius: float = assumed(
         0.005,
         "limbs and toe as slender rods of 5 mm radius: their tiny axial inertia, and the 1 cm "
-        "width they meet the air with (the legs' drag)",
+        "width they meet the air with (the legs' drag; the picture draws the palm and toe as "
+        "3 cm wide plates, which broadside would meet several times more)",
         "m",
     )
     claw_length: float = assumed(0.02, "back claw 2 cm behind the limb end (frame only)", "m")

@@ -197,6 +197,12 @@ class StandMetrics:
         final_com_error_m: the same at the end.
         final_com_speed_mps: CoM speed at the end.
         at_rest: the run ends with the CoM speed below the rest speed.
+        disturbed_until_s: the end of the last disturbance (:func:`disturbance_end`): the
+            last push's end or the landing, whichever is later (0: neither; inf: a run that
+            ends in the air).
+        time_to_rest_s: from then until the CoM speed stays below the rest speed to the end
+            (s), for at least :data:`REST_HOLD_S`; None if it never does. Without a push or
+            a landing it counts from the start (the move to the rest itself).
         foot_stayed_flat: both toe points on the ground at every step (FLAT, or FLAT_STOP:
             the toe on its stop).
         ground_left: some step had no foot point on the ground.
@@ -213,12 +219,38 @@ class StandMetrics:
     final_com_error_m: float
     final_com_speed_mps: float
     at_rest: bool
+    disturbed_until_s: float
+    time_to_rest_s: float | None
     foot_stayed_flat: bool
     ground_left: bool
     body_touched: bool
     final_pitch_deg: float
     torque_limit_excess_Nm: float
     joint_limit_excess_deg: float
+
+
+REST_HOLD_S = 0.1
+"""s: a run counts as come to rest only if it stays below the rest speed this long, to its
+end."""
+
+
+def disturbance_end(log: SimLog) -> float:
+    """The end of a stand's last disturbance (s): its last push, or its landing.
+
+    The landing is the first touchdown after the last step with no foot point on the ground
+    (later touchdowns, such as the toe joint point as the foot rolls flat, are part of it);
+    a push ends one integration step after the last step it acts on. 0 for neither.
+    """
+    pushed = np.nonzero(np.abs(log.push_world).max(axis=1) > 0.0)[0]
+    dt = float(log.t[1] - log.t[0]) if len(log) > 1 else 0.0
+    last_push = float(log.t[pushed[-1]]) + dt if pushed.size else 0.0
+    airborne = np.nonzero(np.array([p.startswith("FLIGHT") for p in log.phases(0)]))[0]
+    landing = 0.0
+    if airborne.size:
+        after = float(log.t[airborne[-1]])
+        later = [e.time_s for e in log.events_of("touchdown") if e.time_s >= after]
+        landing = min(later) if later else math.inf
+    return max(last_push, landing)
 
 
 def stand_metrics(robot: RavenModel, log: SimLog, spec: StandSpec) -> StandMetrics:
@@ -241,7 +273,19 @@ def stand_metrics(robot: RavenModel, log: SimLog, spec: StandSpec) -> StandMetri
         tips[i] = data.oMf[tip_frame].translation[0]
     deviation = np.abs(log.com[:, 0] - tips - rest_ahead)
     phases = log.phases(0)
-    speed = float(np.linalg.norm(log.com_velocity[-1]))
+    speeds = np.linalg.norm(log.com_velocity, axis=1)
+    speed = float(speeds[-1])
+    disturbed = disturbance_end(log)
+    moving = np.nonzero((log.t >= disturbed) & (speeds >= spec.rest_speed))[0]
+    settled = float(log.t[moving[-1] + 1]) if moving.size and moving[-1] < len(log) - 1 else None
+    if not moving.size:
+        settled = disturbed
+    # At rest for good: still below the rest speed for REST_HOLD_S to the end of the run.
+    to_rest = (
+        None
+        if settled is None or log.t[-1] - settled < REST_HOLD_S
+        else max(0.0, settled - disturbed)
+    )
     body = np.abs(log.body_forces).max(initial=0.0)
     excess, beyond = limit_excesses(robot, log)
     return StandMetrics(
@@ -252,6 +296,8 @@ def stand_metrics(robot: RavenModel, log: SimLog, spec: StandSpec) -> StandMetri
         final_com_error_m=float(deviation[-1]),
         final_com_speed_mps=speed,
         at_rest=speed < spec.rest_speed,
+        disturbed_until_s=disturbed,
+        time_to_rest_s=to_rest,
         foot_stayed_flat=all(p in (Phase.FLAT.value, Phase.FLAT_STOP.value) for p in phases),
         ground_left=any(p.startswith("FLIGHT") for p in phases),
         body_touched=bool(body > 0.0),

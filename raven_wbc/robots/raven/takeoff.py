@@ -526,7 +526,10 @@ class TakeoffReference(Reference):
     def free_flight_acceleration(
         self, t: float, state: RobotState, model: ModelPass | None = None
     ) -> np.ndarray:
-        """CoM acceleration (3,) with no ground force: g + (thrust + wing + tail) / m (m/s^2).
+        """CoM acceleration (3,) with no ground force: g + (the point forces) / m (m/s^2).
+
+        The point forces: thrust, wing, tail and the legs' drag (the force model's named
+        point forces).
 
         The point forces are read from ``model`` (the controller's model pass at ``state``)
         when it evaluated this reference's force model, else evaluated here.

@@ -41,6 +41,7 @@ def test_a_small_forward_push_is_rejected_on_both_feet():
 
 @pytest.mark.xfail(
     strict=True,
+    raises=AssertionError,
     reason="no lateral footprint: the feet's contact lines leave a passive sideways sway; a "
     "0.1 N (0.01 N s) lateral push lifts a foot and the robot ends on its side",
 )

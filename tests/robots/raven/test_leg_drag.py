@@ -67,9 +67,55 @@ def test_swinging_legs_match_a_fine_quadrature(robot):
     v = np.array([0.5, 0.2, 1.0, 12.0, -20.0, 30.0])  # the legs swing through the air
     _, total = leg_drag(robot, kinematics(robot, q, v))
     expected = reference_drag(robot, q, v)
-    # Two Gauss points are exact for a velocity profile that does not change sign across
-    # the axis; a segment whose cross-flow speed passes zero within it is within 2 %.
-    np.testing.assert_allclose(total, expected, rtol=2e-2, atol=1e-6)
+    # Exact on a piece where the cross-flow speed keeps its sign, second order where it
+    # passes zero (here the ankle's swing does, within the lower limb).
+    np.testing.assert_allclose(total, expected, rtol=2e-3, atol=1e-7)
+
+
+def test_generalized_force_does_the_virtual_work_of_the_point_forces(robot):
+    # Independent of the end-point split: each quadrature point's velocity under a test
+    # velocity w is read from its own body's spatial velocity (v_o + omega x (p - o)).
+    from raven_wbc.robots.raven.forces import QUADRATURE
+
+    bodies = ("upper_limb", "lower_limb", "toe_segment")
+    q = flying(robot)
+    v = np.array([0.5, 0.2, 1.0, 12.0, -20.0, 30.0])
+    data = kinematics(robot, q, v)
+    gen, _ = leg_drag(robot, data)
+    a, leg = robot.params.aero, robot.params.leg
+    c = 0.5 * a.air_density * a.leg_drag_coefficient * 2 * leg.limb_radius
+    s_points, weights = QUADRATURE
+    w = np.random.default_rng(5).normal(size=robot.nv)
+    test = kinematics(robot, q, w)
+    work = 0.0
+    for (start, end), body in zip(SEGMENTS, bodies, strict=True):
+        i, j, b = (robot.frame_id(n) for n in (start, end, body))
+        p0, p1 = data.oMf[i].translation, data.oMf[j].translation
+        length = np.linalg.norm(p1 - p0)
+        axis = (p1 - p0) / length
+        v0 = pin.getFrameVelocity(robot.model, data, i, pin.LOCAL_WORLD_ALIGNED).linear
+        v1 = pin.getFrameVelocity(robot.model, data, j, pin.LOCAL_WORLD_ALIGNED).linear
+        twist = pin.getFrameVelocity(robot.model, test, b, pin.LOCAL_WORLD_ALIGNED)
+        origin = test.oMf[b].translation
+        for s, weight in zip(s_points, weights, strict=True):
+            point = (1 - s) * p0 + s * p1
+            u = (1 - s) * v0 + s * v1
+            across = u - (u @ axis) * axis
+            force = -c * np.linalg.norm(across) * across * length * weight
+            work += force @ (twist.linear + np.cross(twist.angular, point - origin))
+    assert gen @ w == pytest.approx(robot.leg_multiplicity * work, rel=1e-10, abs=1e-14)
+
+
+def test_the_3d_legs_meet_the_planar_drag_for_symmetric_motion(robot):
+    robot3d = load_raven("3d")
+    q = flying(robot)
+    v = np.array([2.0, -0.5, 1.5, 8.0, -12.0, 20.0])
+    q3 = robot3d.configuration(*q)
+    v3 = robot3d.velocity(q3, *v)
+    gen_p, total_p = leg_drag(robot, kinematics(robot, q, v))
+    gen_3, total_3 = leg_drag(robot3d, kinematics(robot3d, q3, v3))
+    np.testing.assert_allclose(total_3, total_p, rtol=1e-9, atol=1e-14)
+    assert v @ gen_p == pytest.approx(v3 @ gen_3, rel=1e-9)  # the same power
 
 
 def test_drag_is_quadratic_in_speed_galilean_and_dissipative(robot):

@@ -36,6 +36,8 @@ def test_lqr_stance_rejects_both_pushes_with_the_foot_flat(lqr_run):
     assert m.max_com_deviation_m > calm.max_com_deviation_m + 2e-3
     assert m.largest_deviation_time_s > 0.5  # after the first push's onset
     assert m.final_com_error_m < 1e-4 and m.at_rest
+    assert m.disturbed_until_s == pytest.approx(2.1, abs=1e-3)  # the second push's end
+    assert m.time_to_rest_s is not None and m.time_to_rest_s < 1.0
     assert m.torque_limit_excess_Nm == 0.0 and m.joint_limit_excess_deg == 0.0
     assert max(p[0] for p in m.closed_loop_poles) < -1.0  # no slow drift left
     assert not lqr_run.summary.fell
@@ -83,6 +85,12 @@ def test_a_2_cm_drop_lands_and_comes_to_rest_over_its_foot():
     assert touchdowns and touchdowns[0].element == "tip"  # the toe spring at rest: tip first
     assert m.ground_left and not m.body_touched and not result.summary.fell
     assert m.at_rest and m.final_com_speed_mps < 1e-3
+    # The tip touches, lifts off in the same step and lands for good 0.3 ms later: the
+    # landing is that last touchdown; the joint point's (the foot rolling flat) is after it.
+    tip_landings = [e.time_s for e in touchdowns if e.element == "tip"]
+    assert m.disturbed_until_s == pytest.approx(tip_landings[-1])
+    assert m.disturbed_until_s < next(e.time_s for e in touchdowns if e.element != "tip")
+    assert m.time_to_rest_s is not None and m.time_to_rest_s < 1.0  # at rest within 1 s
     assert m.final_com_error_m < 1e-4  # over the landed foot as at the rest
     assert m.torque_limit_excess_Nm == 0.0 and m.joint_limit_excess_deg == 0.0
 
@@ -90,8 +98,9 @@ def test_a_2_cm_drop_lands_and_comes_to_rest_over_its_foot():
 @pytest.mark.xfail(
     strict=True,
     reason="the stance LQR's basin under the unilateral contact is small: from a 5 cm drop "
-    "(1 m/s at touchdown) the flat foot rolls onto its tip, the robot bounces and its tail "
-    "touches; the landing needs its own absorbing phase before the hand-over",
+    "(0.9 m/s downward after the tip's touchdown) the flat foot rolls onto its tip, the "
+    "robot bounces and its tail touches; the landing needs its own absorbing phase before "
+    "the hand-over",
 )
 def test_a_5_cm_drop_lands_and_comes_to_rest_over_its_foot():
     table = read_toml(resolve("sim", "stand_drop"))
