@@ -25,6 +25,7 @@ SCRIPTS = (
     "push_recovery",
     "gaits",
     "stand_push",
+    "footprint_push",
     "leg_drag",
     "sim_speed",
     "sweep_speed",

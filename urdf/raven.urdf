@@ -190,6 +190,18 @@
     <parent link="left_toe_segment"/>
     <child link="left_toe_tip"/>
   </joint>
+  <link name="left_inner_toe_tip"/>
+  <joint name="left_inner_toe_tip_fixed" type="fixed">
+    <origin xyz="0.05196152422706632 -0.029999999999999995 0" rpy="0 0 0"/>
+    <parent link="left_toe_segment"/>
+    <child link="left_inner_toe_tip"/>
+  </joint>
+  <link name="left_outer_toe_tip"/>
+  <joint name="left_outer_toe_tip_fixed" type="fixed">
+    <origin xyz="0.05196152422706632 0.029999999999999995 0" rpy="0 0 0"/>
+    <parent link="left_toe_segment"/>
+    <child link="left_outer_toe_tip"/>
+  </joint>
   <link name="right_hip_point"/>
   <joint name="right_hip_point_fixed" type="fixed">
     <origin xyz="0 -0.04 0" rpy="0 0 0"/>
@@ -287,5 +299,17 @@
     <origin xyz="0.06 0 0" rpy="0 0 0"/>
     <parent link="right_toe_segment"/>
     <child link="right_toe_tip"/>
+  </joint>
+  <link name="right_inner_toe_tip"/>
+  <joint name="right_inner_toe_tip_fixed" type="fixed">
+    <origin xyz="0.05196152422706632 0.029999999999999995 0" rpy="0 0 0"/>
+    <parent link="right_toe_segment"/>
+    <child link="right_inner_toe_tip"/>
+  </joint>
+  <link name="right_outer_toe_tip"/>
+  <joint name="right_outer_toe_tip_fixed" type="fixed">
+    <origin xyz="0.05196152422706632 -0.029999999999999995 0" rpy="0 0 0"/>
+    <parent link="right_toe_segment"/>
+    <child link="right_outer_toe_tip"/>
   </joint>
 </robot>

@@ -23,9 +23,12 @@ AT_REST = 0.05  # m/s: a run ending with its CoM slower than this ends at rest (
 
 RAVEN = [n for n in shipped_names("sim") if not n.startswith(("solo12", "talos"))]
 LEGGED = [n for n in shipped_names("sim") if n.startswith(("solo12", "talos"))]
+NO_CASCADE = {"footprint_3d_lateral_push"}
+"""3D balances: the 3D cascade is the take-off's (its tasks follow the take-off direction)."""
 CASES = [(name, None) for name in RAVEN] + [
     (name, cascade)
     for name in RAVEN
+    if name not in NO_CASCADE
     for cascade in (("nullspace_3d",) if "3d" in name else ("nullspace", "nullspace_printed"))
 ]
 

@@ -16,6 +16,7 @@ Both come from the same URDF (:mod:`raven_wbc.robots.raven.urdf`).
 from __future__ import annotations
 
 import functools
+import typing
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +26,7 @@ import numpy as np
 import pinocchio as pin
 
 from raven_wbc.core.actuators import DCMotorPower
-from raven_wbc.core.feet import Element, Foot, JointStop
+from raven_wbc.core.feet import ContactElement, Element, Foot, JointStop, SolePoint
 from raven_wbc.core.forces import ExternalForceModel
 from raven_wbc.core.model import KINDS, RobotModel
 from raven_wbc.exceptions import FrameNotFoundError, ModelError, UnknownNameError
@@ -46,7 +47,20 @@ BODY_FRAMES = (
 )
 BODY_CONTACTS = ("tail_tip", "nose", "nose_top", "fin_tip")
 """RAVEN's body points that can touch the ground (simulator body contacts)."""
-LEG_FRAMES = ("hip_point", "hip", "ankle", "toe", "toe_joint_point", "toe_tip", "back_claw")
+LEG_FRAMES = (
+    "hip_point",
+    "hip",
+    "ankle",
+    "toe",
+    "toe_joint_point",
+    "toe_tip",
+    "inner_toe_tip",
+    "outer_toe_tip",
+    "back_claw",
+)
+FOOTPRINT_POINTS = ("toe_joint_point", "toe_tip", "inner_toe_tip", "outer_toe_tip")
+"""A footprint foot's points, in order (:class:`~raven_wbc.core.feet.SolePoint` 0 .. 3): the
+toe joint point, the middle toe's tip, the inner and the outer side toe's tips."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -69,12 +83,12 @@ class RavenFoot(Foot):
     @property
     def toe_joint_frame(self) -> int:
         """Frame id of the toe joint point (first FLAT contact point)."""
-        return self.frame(Element.JOINT_POINT)
+        return self.points[0][1]
 
     @property
     def toe_tip_frame(self) -> int:
-        """Frame id of the toe tip (second FLAT contact point, PIVOT point)."""
-        return self.frame(Element.TIP)
+        """Frame id of the (middle) toe's tip (second FLAT contact point, PIVOT point)."""
+        return self.points[1][1]
 
 
 class RavenModel(RobotModel):
@@ -96,8 +110,15 @@ class RavenModel(RobotModel):
         params: RavenParams,
         urdf_text: str,
         torque_scale: dict[str, float] | None = None,
+        footprint: bool = False,
     ) -> None:
+        if footprint and kind != "3d":
+            raise ModelError(
+                "the footprint spreads the toes sideways, which only the 3D model has: use "
+                "kind='3d' (the planar model's merged leg keeps its sagittal two-point foot)"
+            )
         self.params = params
+        self.footprint = footprint
         self.urdf_text = urdf_text
         prefixes = [""] if kind == "planar" else [f"{s}_" for s in LEG_SIDES]
         names = ["leg"] if kind == "planar" else list(LEG_SIDES)
@@ -113,13 +134,21 @@ class RavenModel(RobotModel):
             toe_joint = model.getJointId(pre + "toe")
             hip, ankle = model.getJointId(pre + "hip"), model.getJointId(pre + "ankle")
             toe_q, toe_v = model.idx_qs[toe_joint], model.idx_vs[toe_joint]
+            points: tuple[tuple[ContactElement, int], ...] = (
+                tuple(
+                    (SolePoint(k, len(FOOTPRINT_POINTS)), fid(pre + frame))
+                    for k, frame in enumerate(FOOTPRINT_POINTS)
+                )
+                if footprint
+                else (
+                    (Element.JOINT_POINT, fid(pre + "toe_joint_point")),
+                    (Element.TIP, fid(pre + "toe_tip")),
+                )
+            )
             feet.append(
                 RavenFoot(
                     name=name,
-                    points=(
-                        (Element.JOINT_POINT, fid(pre + "toe_joint_point")),
-                        (Element.TIP, fid(pre + "toe_tip")),
-                    ),
+                    points=points,
                     stop=JointStop(toe_q, toe_v, params.leg.toe_stop),
                     toe_q=toe_q,
                     toe_v=toe_v,
@@ -159,7 +188,8 @@ class RavenModel(RobotModel):
                 multiplicity=multiplicity,
             ),
         )
-        self.feet = feet
+        # The base filled in a footprint's sole coordinates (RavenFoot copies).
+        self.feet = typing.cast(list[RavenFoot], list(self.feet))
 
     # ------------------------------------------------------------------ forces and drawing
     def external_force_model(
@@ -337,9 +367,8 @@ def _build_planar(model3d: pin.Model) -> pin.Model:
             name = name[len("left_") :]
         elif name.startswith("right_") or name == "root_joint":
             continue
-        placement = frame.placement.copy()
-        if frame.parentJoint == model3d.getJointId("root_joint"):
-            placement.translation = placement.translation * np.array([1.0, 0.0, 1.0])
+        placement = frame.placement.copy()  # in the sagittal plane (the side toes' tips too)
+        placement.translation = placement.translation * np.array([1.0, 0.0, 1.0])
         if planar.existFrame(name):
             continue
         planar.addFrame(pin.Frame(name, joint_map[frame.parentJoint], placement, frame.type))
@@ -352,6 +381,7 @@ def load_raven(
     *,
     urdf_path: str | Path | None = None,
     torque_scale: dict[str, float] | None = None,
+    footprint: bool = False,
 ) -> RavenModel:
     """Load RAVEN.
 
@@ -364,10 +394,16 @@ def load_raven(
         torque_scale: weakened actuators, {actuated joint name: fraction of the stall torque
             in (0, 1]} (e.g. ``{"left_hip": 0.7, "left_ankle": 0.7}``: one leg 30 % weaker).
             The simulator saturates with it and the controllers plan with it.
+        footprint: 3D only: each foot touches the ground with its toe's whole footprint
+            (:data:`FOOTPRINT_POINTS`: the toe joint point and the three front toes' tips,
+            a flat sole on the toe with the toe's stop) instead of the paper's two-point
+            sagittal line (toe joint point and toe tip). The line lets a foot roll about it,
+            so on both feet the body sways sideways freely; the footprint holds it.
 
     Raises:
         UnknownNameError: ``kind`` is not ``planar`` or ``3d``.
-        ModelError: the URDF is missing, malformed, or not a RAVEN description.
+        ModelError: the URDF is missing, malformed, or not a RAVEN description; the
+            footprint asked of the planar model.
     """
     if kind not in KINDS:
         raise UnknownNameError("model kind", kind, KINDS)
@@ -382,4 +418,4 @@ def load_raven(
     model3d = _build_3d(urdf_text)
     _check_raven_urdf(model3d)
     model = model3d if kind == "3d" else _build_planar(model3d)
-    return RavenModel(kind, model, params, urdf_text, torque_scale)
+    return RavenModel(kind, model, params, urdf_text, torque_scale, footprint)

@@ -176,6 +176,14 @@ class LegParams:
         "rad",
     )
     toe_lower_limit: float = assumed(deg(-30.0), "toe plantar-flexion limit (in flight)", "rad")
+    side_toe_angle: float = assumed(
+        deg(30.0),
+        "the footprint (3D model, [robot] footprint = true): the paper's foot has three front "
+        "toes but gives one toe length and no spread; the two side toes as long as the middle "
+        "one (l4), 30 deg to either side of it in the toe's plane, so their tips sit 3 cm to "
+        "either side (l4 sin 30 deg) and 5.2 cm ahead of the toe joint: a 6 cm wide footprint",
+        "rad",
+    )
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-r"""The friction a take-off push needs at the least: a physical bound on what a controller can do.
+r"""Physical bounds on what a controller can do: a take-off push's friction, a sideways push.
 
 From the crouch the hip can travel along a direction d until the leg is straight: the push's
 *reach* (:func:`push_reach`). Reaching the take-off speed v within that travel needs at least
@@ -14,6 +14,9 @@ moment at which its acceleration is at least a: :func:`push_friction_bound` is t
 bound on the peak friction ratio any push along d to v needs. If it exceeds the ground's mu,
 v along d is out of reach whatever the controller does (the bound ignores the pitch balance,
 which only adds to the need).
+
+A standing bound too: the largest sideways push the 3D model's flat soles carry
+(:func:`lateral_push_bound`, feet on their footprints).
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 from raven_wbc.core.values import GRAVITY
+from raven_wbc.exceptions import ModelError
 from raven_wbc.robots.raven.model import RavenModel
 
 
@@ -99,3 +103,84 @@ def push_friction_bound(
     ground = mass * accel * d + np.array([0.0, mass * GRAVITY]) - _sagittal(thrust_world)
     ratio = abs(ground[0]) / ground[1] if ground[1] > 0.0 else math.inf
     return PushBound(reach, accel, float(ratio))
+
+
+class LateralPushBound(NamedTuple):
+    """The largest steady sideways push (N) at a frame that flat soles carry (at rest).
+
+    Attributes:
+        fixed_loads: each foot's normal load and the forward place of its centre of pressure
+            kept (what the legs' torques fix: see :func:`lateral_push_bound`).
+        hull: the whole load free to move within the hull of every sole's points (a
+            controller that also moves normal load from one foot to the other).
+        height: the push's height above the ground (m).
+    """
+
+    fixed_loads: float
+    hull: float
+    height: float
+
+
+def _upper_edge(points: np.ndarray, x: float) -> float:
+    """The largest y (m) of the convex hull of the 2D ``points`` at abscissa ``x``."""
+    best = -math.inf
+    for a in points:
+        for b in points:
+            if a[0] <= x <= b[0] and b[0] > a[0]:
+                best = max(best, float(a[1] + (b[1] - a[1]) * (x - a[0]) / (b[0] - a[0])))
+    return best
+
+
+def lateral_push_bound(
+    robot: RavenModel, q: np.ndarray, point_forces: np.ndarray, frame: str = "body_com"
+) -> LateralPushBound:
+    r"""The largest steady push along +y (N) at ``frame`` that the feet's soles carry.
+
+    For the 3D model standing on its footprints (``footprint=True``), at rest at ``q`` with
+    the ground's forces on each foot's points ``point_forces`` (n_feet, P, 3; N, world; e.g.
+    a log's :meth:`~raven_wbc.sim.log.SimLog.foot_point_forces` at one step). Both soles flat
+    lock the robot sideways, so a push F at height h moves nothing until the contact forces
+    can no longer balance its roll moment F h. The ground's horizontal forces act at the
+    ground and carry none of it; the normal forces carry it by moving their centres of
+    pressure sideways. Each leg's joints turn about the lateral axis, so its torques fix its
+    foot's sagittal load: the normal force :math:`f_i` and its centre of pressure's forward
+    place :math:`x_i`. With those kept,
+
+    .. math:: F_{fixed} = \frac{1}{h} \sum_i f_i \, (y^{edge}_i(x_i) - y_i),
+
+    :math:`y^{edge}_i(x)` the +y edge of foot i's hull at x and :math:`y_i` its centre of
+    pressure, h the frame's height above the soles. With the load free between the feet (a
+    controller that pushes harder with one leg) the bound is the hull of both soles':
+    :math:`F_{hull} = \frac{1}{h} \sum_i f_i \, (y^{edge}(x) - y)`, x, y the whole load's
+    centre of pressure.
+
+    Raises:
+        ModelError: a foot without a footprint (its line has no lateral extent).
+    """
+    if not all(f.many_points for f in robot.feet):
+        raise ModelError(
+            "lateral_push_bound needs the feet's footprints (load_raven('3d', footprint=True)): "
+            "a two-point foot's line carries no roll moment"
+        )
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    ground_points: list[np.ndarray] = []
+    loads: list[float] = []
+    cops: list[np.ndarray] = []
+    heights: list[float] = []
+    fixed = 0.0
+    for i, foot in enumerate(robot.feet):
+        placed = np.array([data.oMf[fid].translation for _, fid in foot.points])
+        pts = placed[:, :2]
+        heights.extend(float(z) for z in placed[:, 2])
+        fz = np.asarray(point_forces[i, : len(pts), 2], dtype=float)
+        cop = fz @ pts / fz.sum()
+        fixed += float(fz.sum()) * (_upper_edge(pts, float(cop[0])) - float(cop[1]))
+        ground_points.append(pts)
+        loads.append(float(fz.sum()))
+        cops.append(cop)
+    total = sum(loads)
+    cop = np.asarray(loads) @ np.vstack(cops) / total
+    whole = total * (_upper_edge(np.vstack(ground_points), float(cop[0])) - float(cop[1]))
+    height = float(data.oMf[robot.frame_id(frame)].translation[2] - np.mean(heights))
+    return LateralPushBound(fixed / height, whole / height, height)

@@ -33,6 +33,8 @@ The ``[robot]`` table's options (3D asymmetries)::
     name = "raven_3d"
     body_com_offset_m = [0.0, 0.005, 0.0]                  # added to the body CoM (body frame)
     torque_scale = { left_hip = 0.7, left_ankle = 0.7 }    # weakened motors
+    footprint = true        # each foot on its toe's footprint (toe joint point, three toe
+                            # tips), not the paper's sagittal two-point line: lateral support
 """
 
 from __future__ import annotations
@@ -57,7 +59,7 @@ from raven_wbc.sim.scenario import get_bool, numbers
 
 ROBOT_NAMES = {"raven_planar": "planar", "raven_3d": "3d"}
 """RAVEN's scenario robot names and their model kinds."""
-ROBOT_OPTIONS = frozenset({"body_com_offset_m", "torque_scale", "params"})
+ROBOT_OPTIONS = frozenset({"body_com_offset_m", "torque_scale", "params", "footprint"})
 INITIAL_KEYS = frozenset(
     {"pose", "height", "phase", "pitch_deg", "hip_deg", "ankle_deg", "toe_deg"}
 )
@@ -82,6 +84,7 @@ class RavenSetup(RobotSetup):
         torque_scale: weakened actuators {joint: fraction of the stall torque}.
         params: parameters changed by dotted name (``[robot] params = {"body.mass" = 0.6}``),
             as (name, value) pairs; applied after the CoM offset.
+        footprint: 3D: each foot on its toe's footprint (:func:`load_raven`).
     """
 
     name: str = "raven_planar"
@@ -96,6 +99,7 @@ class RavenSetup(RobotSetup):
     body_com_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     torque_scale: tuple[tuple[str, float], ...] = ()
     params: tuple[tuple[str, Any], ...] = ()
+    footprint: bool = False
     default_controller: str = "hqp"
     default_push_frame: str = "body_com"
 
@@ -117,7 +121,9 @@ class RavenSetup(RobotSetup):
             params = params.replace(body=replace(body, com_from_hip=com))
         if self.params:
             params = params.with_values(dict(self.params))
-        return load_raven(self.model, params, torque_scale=dict(self.torque_scale))
+        return load_raven(
+            self.model, params, torque_scale=dict(self.torque_scale), footprint=self.footprint
+        )
 
     def truth(self, params: Mapping[str, Any], source: str | None = None) -> RavenSetup:
         """The simulated robot's setup: ``params`` (``[truth] params``) on top of these.
@@ -241,6 +247,20 @@ class RavenPlugin(RobotPlugin):
                 'the planar model cannot represent; use robot "raven_3d" or set it to 0',
                 source=source,
             )
+        footprint = get_bool(options, "footprint", False, "robot", source)
+        if footprint and model == "planar":
+            raise ConfigError(
+                "[robot] footprint spreads the toes sideways, which the planar model (one "
+                'merged leg in the sagittal plane) cannot represent; use robot "raven_3d"',
+                source=source,
+            )
+        if footprint and isinstance(ground_height, tuple) and len(set(ground_height)) > 1:
+            raise ConfigError(
+                f"[contact] ground_height {list(ground_height)} with [robot] footprint: a step "
+                "under one foot rolls the body, which tilts each footprint off its ground; "
+                "give one ground height",
+                source=source,
+            )
         given = options.get("params", {})
         if not isinstance(given, Mapping):
             raise ConfigError(
@@ -264,6 +284,7 @@ class RavenPlugin(RobotPlugin):
             ground_height=ground_height,
             body_com_offset=(float(offset[0]), float(offset[1]), float(offset[2])),
             torque_scale=tuple(parse_torque_scale(options, source).items()),
+            footprint=footprint,
             default_controller="hqp" if model == "planar" else "hqp_3d",
         )
 

@@ -307,6 +307,14 @@ def _leg(side: str, sign: float, params: RavenParams) -> str:
     out.append("  </link>\n")
     out.append(_fixed_frame(f"{side}_toe_joint_point", toe, (0.0, 0.0, 0.0)))
     out.append(_fixed_frame(f"{side}_toe_tip", toe, (leg.l4, 0.0, 0.0)))
+    # The side toes' tips (the footprint's lateral corners), inner (towards the body's
+    # centre line) and outer; their contact is off unless the model asks for the footprint.
+    cs, ss = math.cos(leg.side_toe_angle), math.sin(leg.side_toe_angle)
+    outward = 1.0 if sign > 0 else -1.0  # +y for the left leg
+    for name, lateral in (("inner", -outward), ("outer", outward)):
+        out.append(
+            _fixed_frame(f"{side}_{name}_toe_tip", toe, (leg.l4 * cs, lateral * leg.l4 * ss, 0.0))
+        )
     return "".join(out)
 
 

@@ -2,8 +2,9 @@
 
 Each foot touches the ground along its sagittal line only (toe joint point and toe tip), so
 on both feet the body keeps a passive sideways sway: the two legs and the ground form a
-parallelogram, and no hip roll motor holds it. A footprint (toe tips spread sideways) would
-give the lateral support the paper's foot has.
+parallelogram, and no hip roll motor holds it. The footprint (``[robot] footprint = true``:
+toe tips spread sideways, ``test_footprint.py``) gives the lateral support the paper's foot
+has; these tests keep the paper's line.
 """
 
 from __future__ import annotations
@@ -42,8 +43,9 @@ def test_a_small_forward_push_is_rejected_on_both_feet():
 @pytest.mark.xfail(
     strict=True,
     raises=AssertionError,
-    reason="no lateral footprint: the feet's contact lines leave a passive sideways sway; a "
-    "0.1 N (0.01 N s) lateral push lifts a foot and the robot ends on its side",
+    reason="the paper's line feet: their contact lines leave a passive sideways sway; a "
+    "0.1 N (0.01 N s) lateral push lifts a foot and the robot ends on its side (the "
+    "footprint carries ten times it: test_footprint.py)",
 )
 def test_a_small_lateral_push_is_rejected_on_both_feet():
     result = run(pushed([0.0, 0.1, 0.0]))

@@ -1,0 +1,143 @@
+"""3D RAVEN on both feet: the largest push each foot model keeps the feet flat under.
+
+Each run is ``sim/footprint_3d_lateral_push.toml`` (the 3D model on both feet in the paper's
+crouch, ``balance`` with ``hqp_legged``, no thrust, no aerodynamics) with its push replaced
+by one 0.1 s push at the body's CoM of F = 0.05 ... 5 N, sideways (+y), forward (+x) or
+backward (-x), on two foot models: the paper's sagittal two-point line (toe joint point and
+toe tip, ``footprint = false``) and the footprint (toe joint point and the three front toes'
+tips). Kept flat: both feet flat at every step (every point down), no fall, and the CoM at
+rest at the end (below 1 cm/s; where it ends is in the JSON: ``hqp_legged``'s CoM task
+brings it back slowly after a sagittal push). For each foot model and direction the table gives
+the largest push kept flat among those tried (bisection between the largest success and the
+smallest failure, 6 steps), beside, for the footprint's sideways push, the physical bounds
+of :func:`raven_wbc.robots.raven.push_bound.lateral_push_bound` (each foot's load kept, as
+the legs' torques keep it; the load free within the hull of both soles). Outcomes, not
+timings (deterministic runs).
+
+    python benchmarks/footprint_push.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+from typing import Any
+
+try:
+    from benchmarks import common
+except ImportError:  # run as a script: benchmarks/ is on sys.path
+    import common  # type: ignore[no-redef]
+
+import numpy as np
+
+from raven_wbc.config import read_toml
+from raven_wbc.experiments.run import run as run_scenario
+from raven_wbc.experiments.scenario import Scenario
+from raven_wbc.resources import resolve
+from raven_wbc.robots.raven.push_bound import lateral_push_bound
+from raven_wbc.sim.simulator import ExternalPush
+
+FEET = {"line": False, "footprint": True}
+DIRECTIONS = {"sideways": (0.0, 1.0, 0.0), "forward": (1.0, 0.0, 0.0), "backward": (-1.0, 0.0, 0.0)}
+START_S = 0.2
+DURATION_S = 0.1
+RUN_S = 1.0
+AT_REST_MPS = 0.01
+BRACKET = (0.05, 5.0)
+STEPS = 6
+
+
+def scenario(footprint: bool) -> Scenario:
+    """``footprint_3d_lateral_push`` on the chosen feet, no push."""
+    table = read_toml(resolve("sim", "footprint_3d_lateral_push"))
+    table["robot"] = {**table["robot"], "footprint": footprint}
+    table["push"] = []
+    table["sim"] = {**table["sim"], "duration_s": RUN_S}
+    return Scenario.from_dict(table, source="footprint_push (benchmark)")
+
+
+def run_case(base: Scenario, direction: tuple[float, float, float], size: float) -> dict:
+    """One push of ``size`` N along ``direction`` and its outcome."""
+    push = ExternalPush("body_com", tuple(size * c for c in direction), START_S, DURATION_S)
+    run = run_scenario(replace(base, pushes=(push,)))
+    log = run.log
+    flat = all(set(log.phases(k)) == {"FLAT"} for k in range(len(run.robot.feet)))
+    speed = float(np.linalg.norm(log.com_velocity[-1]))
+    return {
+        "force_N": size,
+        "feet_stayed_flat": flat,
+        "fell": run.summary.fell,
+        "com_moved_m": float(np.linalg.norm(log.com[-1] - log.com[0])),
+        "final_com_speed_mps": speed,
+        "slip_events": len(log.events_of("slip")),
+        "kept_flat": flat and not run.summary.fell and speed < AT_REST_MPS,
+    }
+
+
+def largest_kept(base: Scenario, direction: tuple[float, float, float], steps: int) -> dict:
+    """Bisection on the push size: the largest kept flat, the smallest not, every case."""
+    lo, hi = BRACKET
+    cases = [run_case(base, direction, lo), run_case(base, direction, hi)]
+    if not cases[0]["kept_flat"]:
+        return {"largest_kept_N": None, "smallest_lost_N": lo, "cases": cases}
+    if cases[1]["kept_flat"]:
+        return {"largest_kept_N": hi, "smallest_lost_N": None, "cases": cases}
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        case = run_case(base, direction, mid)
+        cases.append(case)
+        lo, hi = (mid, hi) if case["kept_flat"] else (lo, mid)
+    return {"largest_kept_N": lo, "smallest_lost_N": hi, "cases": cases}
+
+
+def sideways_bounds() -> dict[str, float]:
+    """The footprint's sideways bounds (N) at the unpushed run's step before the push."""
+    run = run_scenario(scenario(True))
+    log = run.log
+    k = int(np.searchsorted(log.t, START_S)) - 2
+    bound = lateral_push_bound(run.robot, log.q[k], log.foot_point_forces()[k])
+    return {"fixed_loads_N": bound.fixed_loads, "hull_N": bound.hull, "height_m": bound.height}
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true", help="3 bisection steps")
+    args = parser.parse_args(argv)
+    steps = 3 if args.quick else STEPS
+    bounds = sideways_bounds()
+    progress = common.Progress(len(FEET) * len(DIRECTIONS), "footprint_push")
+    results: dict[str, Any] = {}
+    for feet, footprint in FEET.items():
+        base = scenario(footprint)
+        for name, direction in DIRECTIONS.items():
+            results[f"{feet}/{name}"] = largest_kept(base, direction, steps)
+            progress.update(1, f"{feet} {name}")
+    progress.close()
+    rows = []
+    for key, r in results.items():
+        feet, name = key.split("/")
+        sideways = feet == "footprint" and name == "sideways"
+        rows.append(
+            [
+                feet,
+                name,
+                r["largest_kept_N"],
+                r["smallest_lost_N"],
+                bounds["fixed_loads_N"] if sideways else None,
+                bounds["hull_N"] if sideways else None,
+            ]
+        )
+    print(
+        common.format_table(
+            ["feet", "push", "kept flat N", "lost N", "bound, loads kept N", "bound, hull N"],
+            rows,
+            title="footprint_push: largest 0.1 s push at the body CoM with both feet kept flat",
+        )
+    )
+    payload = {"scenario": "footprint_3d_lateral_push", "bounds": bounds, "results": results}
+    print(f"wrote {common.write_result('footprint_push', payload)}")
+    return payload
+
+
+if __name__ == "__main__":
+    main()
