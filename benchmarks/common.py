@@ -15,7 +15,7 @@ import os
 import platform
 import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -286,3 +286,28 @@ def time_pass(
                 continue
             rows.append(((time.perf_counter() - tic) * 1e6, command.info))
     return rows
+
+
+def bisect_largest(
+    case: Callable[[float], dict[str, Any]],
+    bracket: tuple[float, float],
+    steps: int,
+    key: str = "kept_flat",
+) -> dict[str, Any]:
+    """Bisection on a push's size: the largest that ``case(size)[key]`` holds for, and after.
+
+    Tries both ends of ``bracket`` (N), then ``steps`` midpoints between the largest success
+    and the smallest failure. Returns ``largest_kept_N`` (None: even the lower end fails),
+    ``smallest_lost_N`` (None: even the upper end holds) and every case run.
+    """
+    lo, hi = bracket
+    cases = [case(lo), case(hi)]
+    if not cases[0][key]:
+        return {"largest_kept_N": None, "smallest_lost_N": lo, "cases": cases}
+    if cases[1][key]:
+        return {"largest_kept_N": hi, "smallest_lost_N": None, "cases": cases}
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        cases.append(case(mid))
+        lo, hi = (mid, hi) if cases[-1][key] else (lo, mid)
+    return {"largest_kept_N": lo, "smallest_lost_N": hi, "cases": cases}

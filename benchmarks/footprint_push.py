@@ -74,22 +74,6 @@ def run_case(base: Scenario, direction: tuple[float, float, float], size: float)
     }
 
 
-def largest_kept(base: Scenario, direction: tuple[float, float, float], steps: int) -> dict:
-    """Bisection on the push size: the largest kept flat, the smallest not, every case."""
-    lo, hi = BRACKET
-    cases = [run_case(base, direction, lo), run_case(base, direction, hi)]
-    if not cases[0]["kept_flat"]:
-        return {"largest_kept_N": None, "smallest_lost_N": lo, "cases": cases}
-    if cases[1]["kept_flat"]:
-        return {"largest_kept_N": hi, "smallest_lost_N": None, "cases": cases}
-    for _ in range(steps):
-        mid = 0.5 * (lo + hi)
-        case = run_case(base, direction, mid)
-        cases.append(case)
-        lo, hi = (mid, hi) if case["kept_flat"] else (lo, mid)
-    return {"largest_kept_N": lo, "smallest_lost_N": hi, "cases": cases}
-
-
 def sideways_bounds() -> dict[str, float]:
     """The footprint's sideways bounds (N) at the unpushed run's step before the push."""
     run = run_scenario(scenario(True))
@@ -110,7 +94,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for feet, footprint in FEET.items():
         base = scenario(footprint)
         for name, direction in DIRECTIONS.items():
-            results[f"{feet}/{name}"] = largest_kept(base, direction, steps)
+            results[f"{feet}/{name}"] = common.bisect_largest(
+                lambda f, b=base, d=direction: run_case(b, d, f), BRACKET, steps
+            )
             progress.update(1, f"{feet} {name}")
     progress.close()
     rows = []

@@ -104,22 +104,6 @@ def capture_bounds() -> dict[str, float]:
     }
 
 
-def largest_kept(base: Scenario, controller: str | None, sign: float, steps: int) -> dict:
-    """Bisection on the push size: the largest kept flat, the smallest not, every case."""
-    lo, hi = BRACKET
-    cases = [run_case(base, controller, sign * lo), run_case(base, controller, sign * hi)]
-    if not cases[0]["kept_flat"]:
-        return {"largest_kept_N": None, "smallest_lost_N": lo, "cases": cases}
-    if cases[1]["kept_flat"]:
-        return {"largest_kept_N": hi, "smallest_lost_N": None, "cases": cases}
-    for _ in range(steps):
-        mid = 0.5 * (lo + hi)
-        case = run_case(base, controller, sign * mid)
-        cases.append(case)
-        lo, hi = (mid, hi) if case["kept_flat"] else (lo, mid)
-    return {"largest_kept_N": lo, "smallest_lost_N": hi, "cases": cases}
-
-
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="3 bisection steps")
@@ -133,7 +117,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         base = scenario(balance)
         unpushed[label] = run_case(base, controller, 0.0)
         for direction, sign in (("forward", 1.0), ("backward", -1.0)):
-            results[f"{label}/{direction}"] = largest_kept(base, controller, sign, steps)
+            results[f"{label}/{direction}"] = common.bisect_largest(
+                lambda f, b=base, c=controller, s=sign: run_case(b, c, s * f), BRACKET, steps
+            )
             progress.update(1, f"{label} {direction}")
     progress.close()
     rows = []
