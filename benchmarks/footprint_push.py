@@ -75,8 +75,9 @@ def run_case(base: Scenario, direction: tuple[float, float, float], size: float)
 
 
 def sideways_bounds() -> dict[str, float]:
-    """The footprint's sideways bounds (N) at the unpushed run's step before the push."""
-    run = run_scenario(scenario(True))
+    """The footprint's sideways bounds (N) at rest, where the pushes start (a run to then)."""
+    base = scenario(True)
+    run = run_scenario(replace(base, settings=replace(base.settings, duration=START_S)))
     log = run.log
     k = int(np.searchsorted(log.t, START_S)) - 2
     bound = lateral_push_bound(run.robot, log.q[k], log.foot_point_forces()[k])

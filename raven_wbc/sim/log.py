@@ -199,6 +199,25 @@ class SimLog:
         points = self.points_per_foot
         return self.contact_forces.reshape(len(self), self.n_feet, 3 * points + 1)[:, :, -1]
 
+    def time_to_rest(self, since: float, rest_speed: float, hold: float = 0.0) -> float | None:
+        """Time (s) from ``since`` until the CoM's speed stays below ``rest_speed`` (m/s).
+
+        Counted to the first logged instant after which every step to the end of the run is
+        below it (0 if all are, from ``since`` on). None if the last step still moves, or
+        if the rest lasts less than ``hold`` (s) before the run ends.
+        """
+        speeds = np.linalg.norm(self.com_velocity, axis=1)
+        moving = np.nonzero((self.t >= since) & (speeds >= rest_speed))[0]
+        if not moving.size:
+            settled = since
+        elif moving[-1] < len(self.t) - 1:
+            settled = float(self.t[moving[-1] + 1])
+        else:
+            return None
+        if float(self.t[-1]) - settled < hold:
+            return None
+        return max(0.0, settled - since)
+
     def foot_forces(self) -> tuple[np.ndarray, np.ndarray]:
         """Per step and foot: total normal force and tangential magnitude (N), (N, n_feet) each.
 

@@ -301,7 +301,10 @@ def _leg_drag(
     coefficient = 0.5 * a.air_density * a.leg_drag_coefficient * width * robot.leg_multiplicity
     model = robot.model
     frames = [f for chain in chains for f in chain]
-    starts = np.array([i + k for i, chain in _offsets(chains) for k in range(len(chain) - 1)])
+    firsts = np.cumsum([0, *(len(chain) for chain in chains[:-1])])
+    starts = np.array(
+        [i + k for i, chain in zip(firsts, chains, strict=True) for k in range(len(chain) - 1)]
+    )
     ends = starts + 1
     position = np.array([placements[f].translation for f in frames])
     velocity = np.array([pin.getFrameVelocity(model, data, f, WORLD).linear for f in frames])
@@ -325,15 +328,6 @@ def _leg_drag(
     for f, force_at in zip(frames, at_frames, strict=True):
         gen += pin.getFrameJacobian(model, data, f, WORLD)[:3].T @ force_at
     return gen, at_frames.sum(axis=0)
-
-
-def _offsets(chains: tuple[tuple[int, ...], ...]) -> list[tuple[int, tuple[int, ...]]]:
-    """Each chain with the index of its first frame in the chains' concatenation."""
-    out, start = [], 0
-    for chain in chains:
-        out.append((start, chain))
-        start += len(chain)
-    return out
 
 
 def leg_drag(

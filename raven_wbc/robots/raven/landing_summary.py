@@ -113,14 +113,8 @@ def landing_metrics(
     ]
     t_td = min(touchdowns) if touchdowns else None
     after_td = t >= (t_td if t_td is not None else math.inf)
-    speed = np.linalg.norm(log.com_velocity, axis=1)
-    time_to_rest = None
-    if t_td is not None:
-        moving = np.nonzero(after_td & (speed >= rest_speed))[0]
-        if not moving.size:
-            time_to_rest = 0.0
-        elif moving[-1] < len(t) - 1:
-            time_to_rest = float(t[moving[-1] + 1] - t_td)
+    time_to_rest = None if t_td is None else log.time_to_rest(t_td, rest_speed)
+    final_speed = float(np.linalg.norm(log.com_velocity[-1]))
     middles = np.mean([np.mean(x) for x in end_x.values()])
     pitch = base_tilts(robot, log.q)[:, 1]
     body_rows = np.linalg.norm(log.body_forces.reshape(len(t), -1, 3), axis=2).max(
@@ -140,8 +134,8 @@ def landing_metrics(
         feet_displacement_m=displacement,
         feet_final_x_m=end_x,
         time_to_rest_s=time_to_rest,
-        at_rest=bool(speed[-1] < rest_speed),
-        final_com_speed_mps=float(speed[-1]),
+        at_rest=bool(final_speed < rest_speed),
+        final_com_speed_mps=final_speed,
         rest_com_offset_m=float(log.com[-1, 0] - middles),
         final_pitch_deg=float(math.degrees(pitch[-1])),
         max_pitch_change_deg=None

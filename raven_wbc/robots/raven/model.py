@@ -58,6 +58,8 @@ LEG_FRAMES = (
     "outer_toe_tip",
     "back_claw",
 )
+FOOTPRINT_FRAMES = ("inner_toe_tip", "outer_toe_tip")
+"""The leg frames only the footprint uses: a URDF without them loads with the line feet."""
 FOOTPRINT_POINTS = ("toe_joint_point", "toe_tip", "inner_toe_tip", "outer_toe_tip")
 """A footprint foot's points, in order (:class:`~raven_wbc.core.feet.SolePoint` 0 .. 3): the
 toe joint point, the middle toe's tip, the inner and the outer side toe's tips."""
@@ -89,6 +91,11 @@ class RavenFoot(Foot):
     def toe_tip_frame(self) -> int:
         """Frame id of the (middle) toe's tip (second FLAT contact point, PIVOT point)."""
         return self.points[1][1]
+
+    @property
+    def toe_joint_element(self) -> ContactElement:
+        """The toe joint point's contact element: ``JOINT_POINT``, or a footprint's point 0."""
+        return self.points[0][0]
 
 
 class RavenModel(RobotModel):
@@ -305,15 +312,14 @@ def _build_3d(urdf_text: str) -> pin.Model:
         raise ModelError(f"cannot build a Pinocchio model from the URDF: {exc}") from exc
 
 
-def _check_raven_urdf(model: pin.Model) -> None:
+def _check_raven_urdf(model: pin.Model, footprint: bool = False) -> None:
     """Check that a loaded URDF has the joints and frames RAVEN's code relies on."""
     missing = [
         f"{s}_{j}" for s in LEG_SIDES for j in LEG_JOINTS if not model.existJointName(f"{s}_{j}")
     ]
     missing += [f for f in BODY_FRAMES if not model.existFrame(f)]
-    missing += [
-        f"{s}_{f}" for s in LEG_SIDES for f in LEG_FRAMES if not model.existFrame(f"{s}_{f}")
-    ]
+    needed = [f for f in LEG_FRAMES if footprint or f not in FOOTPRINT_FRAMES]
+    missing += [f"{s}_{f}" for s in LEG_SIDES for f in needed if not model.existFrame(f"{s}_{f}")]
     if missing:
         raise ModelError(f"the URDF is not a RAVEN description: missing {', '.join(missing)}")
 
@@ -416,6 +422,6 @@ def load_raven(
     else:
         urdf_text = raven_urdf(params)
     model3d = _build_3d(urdf_text)
-    _check_raven_urdf(model3d)
+    _check_raven_urdf(model3d, footprint)
     model = model3d if kind == "3d" else _build_planar(model3d)
     return RavenModel(kind, model, params, urdf_text, torque_scale, footprint)

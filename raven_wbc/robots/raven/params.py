@@ -449,7 +449,8 @@ def check_parameters(params: RavenParams) -> None:
     """Every parameter finite, physical quantities in their range, limits ordered.
 
     Masses, lengths, areas, densities, speeds, powers, ratios > 0; efficiencies in (0, 1];
-    stiffnesses, friction and thrust >= 0; every ``*_limits`` pair with lower < upper.
+    stiffnesses, friction and thrust >= 0; every ``*_limits`` pair with lower < upper; the
+    side toes' angle in (0, pi/2).
 
     Raises:
         ConfigError: naming the parameter (``group.name``), its value and the valid range.
@@ -476,6 +477,12 @@ def check_parameters(params: RavenParams) -> None:
                 raise ConfigError(
                     f"parameter {name} must be (lower, upper) with lower < upper, got {value!r}"
                 )
+    side = params.leg.side_toe_angle
+    if not 0.0 < side < math.pi / 2:
+        raise ConfigError(
+            f"parameter leg.side_toe_angle must be in (0, pi/2) rad (each side toe ahead of the "
+            f"toe joint, on its own side of the middle toe), got {side!r}"
+        )
 
 
 class ParameterRow(NamedTuple):

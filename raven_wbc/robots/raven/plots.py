@@ -102,10 +102,11 @@ def plot_takeoff(run: Run, path: str | Path, metrics: TakeoffMetrics | None = No
     ax.set(xlabel="t (s)", ylabel="N m per motor", title="Torques (dotted applied; band: envelope)")
     ax.legend(fontsize=8)
     ax = axes[3, 0]
-    forces = log.contact_forces.reshape(len(t), len(robot.feet), 7)
-    ax.plot(t, forces[:, :, 2].sum(axis=1), label="f_z toe joint")
-    ax.plot(t, forces[:, :, 5].sum(axis=1), label="f_z toe tip")
-    ax.plot(t, (forces[:, :, 0] + forces[:, :, 3]).sum(axis=1), label="f_x (total)")
+    forces = log.foot_point_forces()  # (steps, feet, points, 3): any foot layout
+    ax.plot(t, forces[:, :, 0, 2].sum(axis=1), label="f_z toe joint")
+    tips = "f_z toe tips" if forces.shape[2] > 2 else "f_z toe tip"
+    ax.plot(t, forces[:, :, 1:, 2].sum(axis=(1, 2)), label=tips)
+    ax.plot(t, forces[:, :, :, 0].sum(axis=(1, 2)), label="f_x (total)")
     ax.set(xlabel="t (s)", ylabel="N", title="Contact forces (both feet)")
     ax.legend(fontsize=8)
     ax = axes[3, 1]

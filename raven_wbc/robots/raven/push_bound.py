@@ -28,7 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 from raven_wbc.core.values import GRAVITY
-from raven_wbc.exceptions import ModelError
+from raven_wbc.exceptions import ModelError, StateError
 from raven_wbc.robots.raven.model import RavenModel
 
 
@@ -132,19 +132,24 @@ def _upper_edge(points: np.ndarray, x: float) -> float:
 
 
 def lateral_push_bound(
-    robot: RavenModel, q: np.ndarray, point_forces: np.ndarray, frame: str = "body_com"
+    robot: RavenModel,
+    q: np.ndarray,
+    point_forces: np.ndarray,
+    frame: str = "body_com",
+    side: int = 1,
 ) -> LateralPushBound:
-    r"""The largest steady push along +y (N) at ``frame`` that the feet's soles carry.
+    r"""The largest steady sideways push (N) at ``frame`` that the feet's soles carry.
 
     For the 3D model standing on its footprints (``footprint=True``), at rest at ``q`` with
     the ground's forces on each foot's points ``point_forces`` (n_feet, P, 3; N, world; e.g.
-    a log's :meth:`~raven_wbc.sim.log.SimLog.foot_point_forces` at one step). Both soles flat
-    lock the robot sideways, so a push F at height h moves nothing until the contact forces
-    can no longer balance its roll moment F h. The ground's horizontal forces act at the
-    ground and carry none of it; the normal forces carry it by moving their centres of
-    pressure sideways. Each leg's joints turn about the lateral axis, so its torques fix its
-    foot's sagittal load: the normal force :math:`f_i` and its centre of pressure's forward
-    place :math:`x_i`. With those kept,
+    a log's :meth:`~raven_wbc.sim.log.SimLog.foot_point_forces` at one step), for a push
+    along +y (``side = 1``) or -y (``side = -1``). Both soles flat lock the robot sideways,
+    so a push F at height h moves nothing until the contact forces can no longer balance
+    its roll moment F h. The ground's horizontal forces act at the ground and carry none of
+    it; the normal forces carry it by moving their centres of pressure sideways. Each leg's
+    joints turn about the lateral axis, so its torques fix its foot's sagittal load: the
+    normal force :math:`f_i` and its centre of pressure's forward place :math:`x_i`. With
+    those kept (for +y),
 
     .. math:: F_{fixed} = \frac{1}{h} \sum_i f_i \, (y^{edge}_i(x_i) - y_i),
 
@@ -156,14 +161,30 @@ def lateral_push_bound(
 
     Raises:
         ModelError: a foot without a footprint (its line has no lateral extent).
+        StateError: ``q`` malformed; ``point_forces`` not (n_feet, >= 4, 3) finite forces;
+            a point pulling, a foot not loaded, a sole point off the ground (the soles must
+            be flat on it), or ``frame`` not above the soles; ``side`` not +-1.
     """
     if not all(f.many_points for f in robot.feet):
         raise ModelError(
             "lateral_push_bound needs the feet's footprints (load_raven('3d', footprint=True)): "
             "a two-point foot's line carries no roll moment"
         )
+    if side not in (1, -1):
+        raise StateError("side", f"must be +1 (push along +y) or -1 (along -y), got {side!r}")
+    q = robot.check_configuration(q)
+    n_points = max(len(f.points) for f in robot.feet)
+    forces = np.asarray(point_forces, dtype=float)
+    if forces.ndim != 3 or forces.shape[0] != len(robot.feet) or forces.shape[1] < n_points:
+        raise StateError(
+            "point_forces",
+            f"must be (n_feet = {len(robot.feet)}, >= {n_points}, 3) N, got {forces.shape}",
+        )
+    if forces.shape[2] != 3 or not np.isfinite(forces).all():
+        raise StateError("point_forces", "must be finite world forces (x, y, z) per point")
     data = robot.model.createData()
     pin.framesForwardKinematics(robot.model, data, q)
+    mirror = np.array([1.0, float(side)])  # a -y push is a +y push of the mirrored soles
     ground_points: list[np.ndarray] = []
     loads: list[float] = []
     cops: list[np.ndarray] = []
@@ -171,9 +192,21 @@ def lateral_push_bound(
     fixed = 0.0
     for i, foot in enumerate(robot.feet):
         placed = np.array([data.oMf[fid].translation for _, fid in foot.points])
-        pts = placed[:, :2]
+        pts = placed[:, :2] * mirror
+        fz = forces[i, : len(pts), 2]
+        if fz.min() < -1e-9 or fz.sum() <= 0.0:
+            raise StateError(
+                "point_forces",
+                f"foot {foot.name!r}: its normal forces {fz.tolist()} N must push and carry "
+                "a load (the robot standing on both soles)",
+            )
+        if np.ptp(placed[:, 2]) > 1e-4:
+            raise StateError(
+                "q",
+                f"foot {foot.name!r}: its sole is not flat on the ground (heights "
+                f"{placed[:, 2].round(5).tolist()} m)",
+            )
         heights.extend(float(z) for z in placed[:, 2])
-        fz = np.asarray(point_forces[i, : len(pts), 2], dtype=float)
         cop = fz @ pts / fz.sum()
         fixed += float(fz.sum()) * (_upper_edge(pts, float(cop[0])) - float(cop[1]))
         ground_points.append(pts)
@@ -183,4 +216,6 @@ def lateral_push_bound(
     cop = np.asarray(loads) @ np.vstack(cops) / total
     whole = total * (_upper_edge(np.vstack(ground_points), float(cop[0])) - float(cop[1]))
     height = float(data.oMf[robot.frame_id(frame)].translation[2] - np.mean(heights))
+    if height <= 0.0:
+        raise StateError("frame", f"{frame!r} is {height:.4g} m above the soles: it must be above")
     return LateralPushBound(fixed / height, whole / height, height)

@@ -48,7 +48,8 @@ import numpy as np
 import pinocchio as pin
 
 from raven_wbc.config import check_keys, get_number
-from raven_wbc.core.contact import ContactState, Phase, initial_contact
+from raven_wbc.core.contact import ContactState, Phase, initial_contact, phase_elements
+from raven_wbc.core.feet import Foot, JointStop, SolePoint
 from raven_wbc.exceptions import ConfigError, UnknownNameError
 from raven_wbc.robots.erd import parse_torque_scale
 from raven_wbc.robots.raven.forces import RavenForces, ThrottleSchedule, constant_throttle
@@ -64,6 +65,12 @@ INITIAL_KEYS = frozenset(
     {"pose", "height", "phase", "pitch_deg", "hip_deg", "ankle_deg", "toe_deg"}
 )
 THRUST_KEYS = frozenset({"throttle", "start_s"})
+_FOOTPRINT_FOOT = Foot(
+    name="footprint",
+    points=tuple((SolePoint(k, 4), k) for k in range(4)),
+    stop=JointStop(0, 0, 0.0),
+)
+"""A footprint foot's shape (four sole points, a stop): what its phase names are checked on."""
 
 
 @dataclass(frozen=True)
@@ -215,10 +222,14 @@ class RavenPlugin(RobotPlugin):
             if k in initial
         )
         phase = str(initial.get("phase", "FLAT"))
+        footprint = get_bool(robot_options(scenario), "footprint", False, "robot", source)
         try:
-            Phase.from_name(phase)
+            if footprint:  # a four-point sole with the toe's stop: FLAT, POINTS_1_STOP...
+                phase_elements(_FOOTPRINT_FOOT, phase)
+            else:
+                Phase.from_name(phase)
         except UnknownNameError as exc:
-            raise ConfigError(str(exc), source=source) from None
+            raise ConfigError(f"[initial] phase: {exc}", source=source) from None
         thrust = scenario.get("thrust", {})
         check_keys(thrust, THRUST_KEYS, "thrust", source)
         throttle = get_number(thrust, "throttle", 0.0, "thrust", source, minimum=0.0)
@@ -247,7 +258,6 @@ class RavenPlugin(RobotPlugin):
                 'the planar model cannot represent; use robot "raven_3d" or set it to 0',
                 source=source,
             )
-        footprint = get_bool(options, "footprint", False, "robot", source)
         if footprint and model == "planar":
             raise ConfigError(
                 "[robot] footprint spreads the toes sideways, which the planar model (one "

@@ -239,11 +239,12 @@ def disturbance_end(log: SimLog) -> float:
 
     The landing is the first touchdown after the last step with no foot point on the ground
     (later touchdowns, such as the toe joint point as the foot rolls flat, are part of it);
-    a push ends one integration step after the last step it acts on. 0 for neither.
+    a push ends at the logged instant after the last one it acts on. 0 for neither.
     """
     pushed = np.nonzero(np.abs(log.push_world).max(axis=1) > 0.0)[0]
-    dt = float(log.t[1] - log.t[0]) if len(log) > 1 else 0.0
-    last_push = float(log.t[pushed[-1]]) + dt if pushed.size else 0.0
+    last_push = 0.0
+    if pushed.size:  # the next logged instant (a thinned log's rows are further apart)
+        last_push = float(log.t[min(pushed[-1] + 1, len(log) - 1)])
     airborne = np.nonzero(np.array([p.startswith("FLIGHT") for p in log.phases(0)]))[0]
     landing = 0.0
     if airborne.size:
@@ -273,19 +274,10 @@ def stand_metrics(robot: RavenModel, log: SimLog, spec: StandSpec) -> StandMetri
         tips[i] = data.oMf[tip_frame].translation[0]
     deviation = np.abs(log.com[:, 0] - tips - rest_ahead)
     phases = log.phases(0)
-    speeds = np.linalg.norm(log.com_velocity, axis=1)
-    speed = float(speeds[-1])
+    speed = float(np.linalg.norm(log.com_velocity[-1]))
     disturbed = disturbance_end(log)
-    moving = np.nonzero((log.t >= disturbed) & (speeds >= spec.rest_speed))[0]
-    settled = float(log.t[moving[-1] + 1]) if moving.size and moving[-1] < len(log) - 1 else None
-    if not moving.size:
-        settled = disturbed
     # At rest for good: still below the rest speed for REST_HOLD_S to the end of the run.
-    to_rest = (
-        None
-        if settled is None or log.t[-1] - settled < REST_HOLD_S
-        else max(0.0, settled - disturbed)
-    )
+    to_rest = log.time_to_rest(disturbed, spec.rest_speed, REST_HOLD_S)
     body = np.abs(log.body_forces).max(initial=0.0)
     excess, beyond = limit_excesses(robot, log)
     return StandMetrics(

@@ -453,8 +453,8 @@ class TakeoffReference(Reference):
         legs keep reaching until the foot is down.
         """
         return any(
-            Element.JOINT_POINT in fc.active or Element.STOP in fc.active
-            for fc in state.contact.feet
+            foot.toe_joint_element in fc.active or Element.STOP in fc.active
+            for foot, fc in zip(self.robot.feet, state.contact.feet, strict=True)
         )
 
     def _land(self, t: float, state: RobotState, model: ModelPass | None) -> None:

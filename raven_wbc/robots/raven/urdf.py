@@ -310,8 +310,7 @@ def _leg(side: str, sign: float, params: RavenParams) -> str:
     # The side toes' tips (the footprint's lateral corners), inner (towards the body's
     # centre line) and outer; their contact is off unless the model asks for the footprint.
     cs, ss = math.cos(leg.side_toe_angle), math.sin(leg.side_toe_angle)
-    outward = 1.0 if sign > 0 else -1.0  # +y for the left leg
-    for name, lateral in (("inner", -outward), ("outer", outward)):
+    for name, lateral in (("inner", -sign), ("outer", sign)):  # sign: +1 left (+y), -1 right
         out.append(
             _fixed_frame(f"{side}_{name}_toe_tip", toe, (leg.l4 * cs, lateral * leg.l4 * ss, 0.0))
         )
