@@ -5,14 +5,16 @@ crouch, ``balance`` with ``hqp_legged``, no thrust, no aerodynamics) with its pu
 by one 0.1 s push at the body's CoM of F = 0.05 ... 5 N, sideways (+y), forward (+x) or
 backward (-x), on two foot models: the paper's sagittal two-point line (toe joint point and
 toe tip, ``footprint = false``) and the footprint (toe joint point and the three front toes'
-tips). Kept flat: both feet flat at every step (every point down), no fall, and the CoM at
-rest at the end (below 1 cm/s; where it ends is in the JSON: ``hqp_legged``'s CoM task
-brings it back slowly after a sagittal push). For each foot model and direction the table gives
-the largest push kept flat among those tried (bisection between the largest success and the
-smallest failure, 6 steps), beside, for the footprint's sideways push, the physical bounds
-of :func:`raven_wbc.robots.raven.push_bound.lateral_push_bound` (each foot's load kept, as
-the legs' torques keep it; the load free within the hull of both soles). Outcomes, not
-timings (deterministic runs).
+tips); and ``sim/stand_push_3d.toml`` (the footprint, the stance LQR through ``hqp_stance``,
+its rest 80 % along the foot at 5 deg of pitch) with the push at 0.5 s. Kept flat: both feet
+flat at every step (every point down), no fall, and the CoM at rest at the end (below 1
+cm/s; where it ends is in the JSON: ``hqp_legged``'s CoM task brings it back slowly after a
+sagittal push). For each variant and direction the table gives the largest push kept flat
+among those tried (bisection between the largest success and the smallest failure, 6
+steps), beside, for a footprint's sideways push, the physical bounds of
+:func:`raven_wbc.robots.raven.push_bound.lateral_push_bound` at its rest (each foot's load
+kept, as the legs' torques keep it; the load free within the hull of both soles). Outcomes,
+not timings (deterministic runs).
 
     python benchmarks/footprint_push.py [--quick]
 """
@@ -31,35 +33,46 @@ except ImportError:  # run as a script: benchmarks/ is on sys.path
 import numpy as np
 
 from raven_wbc.config import read_toml
+from raven_wbc.exceptions import RavenError
 from raven_wbc.experiments.run import run as run_scenario
 from raven_wbc.experiments.scenario import Scenario
 from raven_wbc.resources import resolve
 from raven_wbc.robots.raven.push_bound import lateral_push_bound
 from raven_wbc.sim.simulator import ExternalPush
 
-FEET = {"line": False, "footprint": True}
+VARIANTS = {
+    "line": ("footprint_3d_lateral_push", False, 0.2, 1.0),
+    "footprint": ("footprint_3d_lateral_push", True, 0.2, 1.0),
+    "footprint, stance LQR": ("stand_push_3d", True, 0.5, 2.5),
+}
+"""Label: (scenario, footprint, push start (s), run length (s)). The stance LQR's run first
+moves from the paper's crouch to its rest (0.5 s), as ``stand_push.py``'s planar runs do."""
 DIRECTIONS = {"sideways": (0.0, 1.0, 0.0), "forward": (1.0, 0.0, 0.0), "backward": (-1.0, 0.0, 0.0)}
 START_S = 0.2
 DURATION_S = 0.1
-RUN_S = 1.0
 AT_REST_MPS = 0.01
 BRACKET = (0.05, 5.0)
 STEPS = 6
 
 
-def scenario(footprint: bool) -> Scenario:
-    """``footprint_3d_lateral_push`` on the chosen feet, no push."""
-    table = read_toml(resolve("sim", "footprint_3d_lateral_push"))
+def scenario(name: str, footprint: bool, run_s: float) -> Scenario:
+    """The shipped scenario ``name`` on the chosen feet, ``run_s`` long, no push."""
+    table = read_toml(resolve("sim", name))
     table["robot"] = {**table["robot"], "footprint": footprint}
     table["push"] = []
-    table["sim"] = {**table["sim"], "duration_s": RUN_S}
+    table["sim"] = {**table["sim"], "duration_s": run_s}
     return Scenario.from_dict(table, source="footprint_push (benchmark)")
 
 
-def run_case(base: Scenario, direction: tuple[float, float, float], size: float) -> dict:
-    """One push of ``size`` N along ``direction`` and its outcome."""
-    push = ExternalPush("body_com", tuple(size * c for c in direction), START_S, DURATION_S)
-    run = run_scenario(replace(base, pushes=(push,)))
+def run_case(
+    base: Scenario, direction: tuple[float, float, float], size: float, start_s: float
+) -> dict:
+    """One push of ``size`` N along ``direction`` from ``start_s`` and its outcome."""
+    push = ExternalPush("body_com", tuple(size * c for c in direction), start_s, DURATION_S)
+    try:
+        run = run_scenario(replace(base, pushes=(push,)))
+    except RavenError as exc:  # a run the simulator cannot finish is a lost push, reported
+        return {"force_N": size, "error": f"{type(exc).__name__}: {exc}", "kept_flat": False}
     log = run.log
     flat = all(set(log.phases(k)) == {"FLAT"} for k in range(len(run.robot.feet)))
     speed = float(np.linalg.norm(log.com_velocity[-1]))
@@ -74,12 +87,11 @@ def run_case(base: Scenario, direction: tuple[float, float, float], size: float)
     }
 
 
-def sideways_bounds() -> dict[str, float]:
+def sideways_bounds(name: str, start_s: float) -> dict[str, float]:
     """The footprint's sideways bounds (N) at rest, where the pushes start (a run to then)."""
-    base = scenario(True)
-    run = run_scenario(replace(base, settings=replace(base.settings, duration=START_S)))
+    run = run_scenario(scenario(name, True, start_s))
     log = run.log
-    k = int(np.searchsorted(log.t, START_S)) - 2
+    k = int(np.searchsorted(log.t, start_s)) - 2
     bound = lateral_push_bound(run.robot, log.q[k], log.foot_point_forces()[k])
     return {"fixed_loads_N": bound.fixed_loads, "hull_N": bound.hull, "height_m": bound.height}
 
@@ -89,29 +101,33 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--quick", action="store_true", help="3 bisection steps")
     args = parser.parse_args(argv)
     steps = 3 if args.quick else STEPS
-    bounds = sideways_bounds()
-    progress = common.Progress(len(FEET) * len(DIRECTIONS), "footprint_push")
+    bounds = {
+        feet: sideways_bounds(name, start_s)
+        for feet, (name, footprint, start_s, _) in VARIANTS.items()
+        if footprint
+    }
+    progress = common.Progress(len(VARIANTS) * len(DIRECTIONS), "footprint_push")
     results: dict[str, Any] = {}
-    for feet, footprint in FEET.items():
-        base = scenario(footprint)
-        for name, direction in DIRECTIONS.items():
-            results[f"{feet}/{name}"] = common.bisect_largest(
-                lambda f, b=base, d=direction: run_case(b, d, f), BRACKET, steps
+    for feet, (name, footprint, start_s, run_s) in VARIANTS.items():
+        base = scenario(name, footprint, run_s)
+        for way, direction in DIRECTIONS.items():
+            results[f"{feet}/{way}"] = common.bisect_largest(
+                lambda f, b=base, d=direction, s=start_s: run_case(b, d, f, s), BRACKET, steps
             )
-            progress.update(1, f"{feet} {name}")
+            progress.update(1, f"{feet} {way}")
     progress.close()
     rows = []
     for key, r in results.items():
         feet, name = key.split("/")
-        sideways = feet == "footprint" and name == "sideways"
+        sideways = feet.startswith("footprint") and name == "sideways"
         rows.append(
             [
                 feet,
                 name,
                 r["largest_kept_N"],
                 r["smallest_lost_N"],
-                bounds["fixed_loads_N"] if sideways else None,
-                bounds["hull_N"] if sideways else None,
+                bounds[feet]["fixed_loads_N"] if sideways else None,
+                bounds[feet]["hull_N"] if sideways else None,
             ]
         )
     print(
@@ -121,7 +137,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             title="footprint_push: largest 0.1 s push at the body CoM with both feet kept flat",
         )
     )
-    payload = {"scenario": "footprint_3d_lateral_push", "bounds": bounds, "results": results}
+    payload = {"variants": VARIANTS, "bounds": bounds, "results": results}
     print(f"wrote {common.write_result('footprint_push', payload)}")
     return payload
 

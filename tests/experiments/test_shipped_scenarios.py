@@ -23,8 +23,8 @@ AT_REST = 0.05  # m/s: a run ending with its CoM slower than this ends at rest (
 
 RAVEN = [n for n in shipped_names("sim") if not n.startswith(("solo12", "talos"))]
 LEGGED = [n for n in shipped_names("sim") if n.startswith(("solo12", "talos"))]
-NO_CASCADE = {"footprint_3d_lateral_push"}
-"""3D balances: the 3D cascade is the take-off's (its tasks follow the take-off direction)."""
+NO_CASCADE = {"footprint_3d_lateral_push", "stand_push_3d"}
+"""3D stances: the 3D cascade is the take-off's (its tasks follow the take-off direction)."""
 CASES = [(name, None) for name in RAVEN] + [
     (name, cascade)
     for name in RAVEN

@@ -38,6 +38,7 @@ from raven_wbc.robots.raven.stand import (
     StanceReference,
     StandMetrics,
     StandSpec,
+    design_robot,
     stand_metrics,
 )
 from raven_wbc.robots.raven.summary import TakeoffMetrics, takeoff_metrics
@@ -376,13 +377,17 @@ class Stand(Behaviour):
             raise ConfigError(str(exc), source=source) from None
 
     def check(self, robot: RobotModel, spec: Any, source: str | None = None) -> None:
-        """Standing on the passive toe is designed on RAVEN's planar model."""
-        if not isinstance(robot, RavenModel) or robot.kind != "planar":
+        """RAVEN standing on its passive toes: planar, or 3D on its feet's footprints."""
+        if not isinstance(robot, RavenModel):
             raise ConfigError(
-                f"behaviour 'stand' is RAVEN's planar model's (robot raven_planar); got "
-                f"{robot.name!r} ({robot.kind})",
+                f"behaviour 'stand' is RAVEN's (robot raven_planar, or raven_3d with [robot] "
+                f"footprint = true); got {robot.name!r}",
                 source=source,
             )
+        try:
+            design_robot(robot)
+        except ConfigError as exc:
+            raise ConfigError(f"behaviour 'stand': {exc}", source=source) from None
 
     def reference(
         self,

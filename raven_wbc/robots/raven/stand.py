@@ -29,7 +29,8 @@ from raven_wbc.core.contact import ContactState, Phase
 from raven_wbc.core.forces import ExternalForceModel
 from raven_wbc.exceptions import ConfigError
 from raven_wbc.references.base import Reference
-from raven_wbc.robots.raven.model import RavenModel
+from raven_wbc.robots.raven.forces import RavenForces
+from raven_wbc.robots.raven.model import RavenModel, load_raven
 from raven_wbc.robots.raven.stance_lqr import (
     INPUT_WEIGHT,
     PITCH_WEIGHT,
@@ -123,8 +124,14 @@ class StanceReference(Reference):
         forces: the external forces (springs) the LQR is designed with.
         tasks: the task names asked for (a subset of :data:`STAND_TASKS`).
 
+    The 3D model stands the same way on its footprints (``footprint=True``): the stance
+    is designed on the planar model of the same parameters (both legs alike: the planar
+    model's merged leg), and each leg follows the LQR with its own hip, ankle and toe state;
+    both soles flat lock the sideways motion. On the paper's line feet the 3D model sways
+    sideways with nothing to hold it: refused.
+
     Raises:
-        ConfigError: a 3D model, or a task this reference does not serve.
+        ConfigError: a 3D model on line feet, or a task this reference does not serve.
         ControlDesignError: no rest stance or no stabilizing gain.
     """
 
@@ -147,19 +154,30 @@ class StanceReference(Reference):
             )
         self.robot = robot
         self.spec = spec
+        self.design_robot = design_robot(robot)
+        if self.design_robot is not robot:
+            # The same forces on the planar model (springs, and the 3D run's thrust and air).
+            forces = _planar_forces(self.design_robot, forces)
+            q0 = sagittal_configuration(robot, q0)
         # The rest keeps the start's foot where it is over the ground, flat (a drop's start
         # lands into it: the rest's joint angles do not depend on where the foot is).
-        start = flat_foot_configuration(robot, q0)
-        self.rest = rest_stance(robot, forces, start, spec.support_fraction, spec.rest_pitch)
+        planar = self.design_robot
+        start = flat_foot_configuration(planar, q0)
+        self.rest = rest_stance(planar, forces, start, spec.support_fraction, spec.rest_pitch)
         self.lqr: StanceLqr = stance_lqr(
-            robot, forces, self.rest, spec.state_weights, spec.input_weight, spec.pitch_weight
+            planar, forces, self.rest, spec.state_weights, spec.input_weight, spec.pitch_weight
         )
         self.tasks = tuple(tasks)
         self._act_q = robot.actuated_q
         self._act_v = robot.actuated_v
-        com = pin.centerOfMass(robot.model, robot.model.createData(), self.rest)
+        # Each leg's (hip, ankle, toe) in q and v: the LQR's joints, leg by leg.
+        self._legs = [
+            (np.array([f.hip_q, f.ankle_q, f.toe_q]), np.array([f.hip_v, f.ankle_v, f.toe_v]))
+            for f in robot.feet
+        ]
+        com = pin.centerOfMass(planar.model, planar.model.createData(), self.rest)
         self._hold = {
-            "posture": constant_reference(self.rest[self._act_q]),
+            "posture": constant_reference(np.tile(self.rest[3:5], len(robot.feet))),
             "pitch": constant_reference(float(self.rest[2])),
             "com_x": constant_reference(float(com[0])),
             "com_z": constant_reference(float(com[2])),
@@ -170,17 +188,64 @@ class StanceReference(Reference):
         out = {name: self._hold[name] for name in self.tasks}
         # FLAT only: on FLAT_STOP the toe rests on its stop, not the free toe of the LQR's
         # model (the rest's 22 deg is far from the 50 deg stop); the angles are held there.
-        flat = state.contact.feet[0].phase is Phase.FLAT
+        flat = all(fc.phase_name == Phase.FLAT.value for fc in state.contact.feet)
         if "posture" in out and flat and self.spec.balance == "lqr":
             q, v = state.q, state.v
             out["posture"] = TaskReference(
-                q[self._act_q].copy(), v[self._act_v].copy(), self.lqr.acceleration(q, v)
+                q[self._act_q].copy(), v[self._act_v].copy(), self.acceleration(q, v)
             )
         return out
+
+    def acceleration(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """The LQR's hip and ankle accelerations (rad/s^2), each leg on its own state."""
+        if self.design_robot is self.robot:
+            return self.lqr.acceleration(q, v)
+        q_leg, v_leg = self.rest.copy(), np.zeros(self.design_robot.nv)
+        out = []
+        for iq, iv in self._legs:
+            q_leg[3:6], v_leg[3:6] = q[iq], v[iv]
+            out.append(self.lqr.acceleration(q_leg, v_leg))
+        return np.concatenate(out)
 
     def contact_plan(self, t: float, state: RobotState) -> ContactState | None:
         """Plan with the measured contact."""
         return None
+
+
+def design_robot(robot: RavenModel) -> RavenModel:
+    """The model a stance is designed on: the planar one (of the 3D model's parameters).
+
+    Raises:
+        ConfigError: the 3D model on the paper's line feet (a sideways sway nothing holds).
+    """
+    if robot.kind == "planar":
+        return robot
+    if not robot.footprint:
+        raise ConfigError(
+            "the 3D model stands on its feet's footprints only ([robot] footprint = true): "
+            "on the paper's line feet it sways sideways with nothing to hold it"
+        )
+    return load_raven("planar", robot.params)
+
+
+def _planar_forces(planar: RavenModel, forces: ExternalForceModel) -> ExternalForceModel:
+    """``forces`` (a 3D model's) on the planar model: its throttle, aerodynamics and wind."""
+    if isinstance(forces, RavenForces):
+        return RavenForces(planar, throttle=forces.throttle, aero=forces.aero, wind=forces.wind)
+    return planar.external_force_model()  # another model: the springs alone
+
+
+def sagittal_configuration(robot: RavenModel, q: np.ndarray) -> np.ndarray:
+    """The planar configuration (x, z, pitch, hip, ankle, toe) of a 3D one.
+
+    The base's sagittal pose and the first leg's angles (a planar one is returned as it is).
+    """
+    if robot.kind == "planar":
+        return np.asarray(q, dtype=float).copy()
+    rotation = pin.Quaternion(np.asarray(q[3:7], dtype=float)).toRotationMatrix()
+    pitch = math.atan2(rotation[2, 0], rotation[0, 0])
+    foot = robot.feet[0]
+    return np.array([q[0], q[2], pitch, q[foot.hip_q], q[foot.ankle_q], q[foot.toe_q]])
 
 
 @dataclass
@@ -203,7 +268,7 @@ class StandMetrics:
         time_to_rest_s: from then until the CoM speed stays below the rest speed to the end
             (s), for at least :data:`REST_HOLD_S`; None if it never does. Without a push or
             a landing it counts from the start (the move to the rest itself).
-        foot_stayed_flat: both toe points on the ground at every step (FLAT, or FLAT_STOP:
+        foot_stayed_flat: every foot's points on the ground at every step (FLAT, or FLAT_STOP:
             the toe on its stop).
         ground_left: some step had no foot point on the ground.
         body_touched: a body point (tail, nose, fin) touched the ground.
@@ -234,18 +299,25 @@ REST_HOLD_S = 0.1
 end."""
 
 
+def airborne_steps(log: SimLog) -> np.ndarray:
+    """Per logged step, True where no foot point touches the ground (every foot FLIGHT)."""
+    flying = [np.array([p.startswith("FLIGHT") for p in log.phases(k)]) for k in range(log.n_feet)]
+    return np.logical_and.reduce(flying)
+
+
 def disturbance_end(log: SimLog) -> float:
     """The end of a stand's last disturbance (s): its last push, or its landing.
 
     The landing is the first touchdown after the last step with no foot point on the ground
-    (later touchdowns, such as the toe joint point as the foot rolls flat, are part of it);
+    (:func:`airborne_steps`; later touchdowns, such as the toe joint point as the foot rolls
+    flat, are part of it);
     a push ends at the logged instant after the last one it acts on. 0 for neither.
     """
     pushed = np.nonzero(np.abs(log.push_world).max(axis=1) > 0.0)[0]
     last_push = 0.0
     if pushed.size:  # the next logged instant (a thinned log's rows are further apart)
         last_push = float(log.t[min(pushed[-1] + 1, len(log) - 1)])
-    airborne = np.nonzero(np.array([p.startswith("FLIGHT") for p in log.phases(0)]))[0]
+    airborne = np.nonzero(airborne_steps(log))[0]
     landing = 0.0
     if airborne.size:
         after = float(log.t[airborne[-1]])
@@ -261,19 +333,21 @@ def stand_metrics(robot: RavenModel, log: SimLog, spec: StandSpec) -> StandMetri
     :class:`StanceReference` designs with), so the section needs nothing but the log.
     """
     reference = StanceReference(robot, spec, log.q[0], forces=robot.external_force_model())
-    rest = reference.rest
+    rest, planar = reference.rest, reference.design_robot
     poles = [[float(p.real), float(p.imag)] for p in reference.lqr.design.closed_loop_poles]
+    design = planar.model.createData()  # the rest is the planar model's (3D: both legs so)
+    rest_x = float(pin.centerOfMass(planar.model, design, rest)[0])
+    pin.framesForwardKinematics(planar.model, design, rest)
+    rest_tip = float(design.oMf[planar.feet[0].toe_tip_frame].translation[0])
+    rest_ahead = rest_x - rest_tip  # CoM ahead of the tip
     data = robot.model.createData()
-    rest_x = float(pin.centerOfMass(robot.model, data, rest)[0])
     tip_frame = robot.feet[0].toe_tip_frame
-    pin.framesForwardKinematics(robot.model, data, rest)
-    rest_ahead = rest_x - float(data.oMf[tip_frame].translation[0])  # CoM ahead of the tip
     tips = np.empty(len(log))
     for i, q in enumerate(log.q):
         pin.framesForwardKinematics(robot.model, data, q)
         tips[i] = data.oMf[tip_frame].translation[0]
     deviation = np.abs(log.com[:, 0] - tips - rest_ahead)
-    phases = log.phases(0)
+    feet = range(len(robot.feet))
     speed = float(np.linalg.norm(log.com_velocity[-1]))
     disturbed = disturbance_end(log)
     # At rest for good: still below the rest speed for REST_HOLD_S to the end of the run.
@@ -290,10 +364,12 @@ def stand_metrics(robot: RavenModel, log: SimLog, spec: StandSpec) -> StandMetri
         at_rest=speed < spec.rest_speed,
         disturbed_until_s=disturbed,
         time_to_rest_s=to_rest,
-        foot_stayed_flat=all(p in (Phase.FLAT.value, Phase.FLAT_STOP.value) for p in phases),
-        ground_left=any(p.startswith("FLIGHT") for p in phases),
+        foot_stayed_flat=all(
+            p in (Phase.FLAT.value, Phase.FLAT_STOP.value) for k in feet for p in log.phases(k)
+        ),
+        ground_left=bool(airborne_steps(log).any()),
         body_touched=bool(body > 0.0),
-        final_pitch_deg=float(math.degrees(log.q[-1, 2])),
+        final_pitch_deg=float(math.degrees(sagittal_configuration(robot, log.q[-1])[2])),
         torque_limit_excess_Nm=float(excess.max(initial=0.0)),
         joint_limit_excess_deg=float(beyond.max(initial=0.0)),
     )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from raven_wbc.config import read_toml
@@ -71,10 +72,10 @@ def test_bad_stand_options_are_refused_before_the_run(stand, match):
         scenario(**stand)
 
 
-def test_stand_needs_the_planar_model():
+def test_stand_needs_the_planar_model_or_the_3d_footprints():
     table = read_toml(resolve("sim", "stand_push"))
-    table["robot"] = "raven_3d"
-    with pytest.raises(ConfigError, match="planar"):
+    table["robot"] = "raven_3d"  # the paper's line feet
+    with pytest.raises(ConfigError, match="footprint"):
         Scenario.from_dict(table, source="stand_push (3d)")
 
 
@@ -107,3 +108,19 @@ def test_a_5_cm_drop_lands_and_comes_to_rest_over_its_foot():
     table["initial"] = {**table["initial"], "height": 0.05}
     m = run(Scenario.from_dict(table, source="stand_drop (5 cm)")).summary.metrics
     assert not m.body_touched and m.at_rest and m.final_com_error_m < 1e-3
+
+
+def test_the_3d_model_stands_on_its_footprints_as_the_planar_one(lqr_run):
+    # stand_push_3d: stand_push's two pushes, then 1 N sideways at 3 s. Each leg follows
+    # the planar LQR with its own state; both soles flat lock the sideways motion.
+    run3d = run("stand_push_3d")
+    m, planar = run3d.summary.metrics, lqr_run.summary.metrics
+    assert m.foot_stayed_flat and not m.body_touched and not run3d.summary.fell
+    assert m.max_com_deviation_m == pytest.approx(planar.max_com_deviation_m, rel=1e-3)
+    assert m.largest_deviation_time_s == pytest.approx(planar.largest_deviation_time_s, abs=1e-3)
+    assert run3d.log.time_to_rest(2.1, 0.01, 0.1) == pytest.approx(planar.time_to_rest_s, abs=2e-3)
+    assert m.final_pitch_deg == pytest.approx(planar.final_pitch_deg, abs=0.05)
+    sideways = run3d.log.t >= 3.0
+    assert np.abs(run3d.log.com[sideways, 1]).max() < 1e-9  # the sideways push moves nothing
+    assert m.disturbed_until_s == pytest.approx(3.1, abs=1e-3) and m.time_to_rest_s == 0.0
+    assert m.torque_limit_excess_Nm == 0.0 and m.joint_limit_excess_deg == 0.0
