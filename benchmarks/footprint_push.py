@@ -33,7 +33,7 @@ except ImportError:  # run as a script: benchmarks/ is on sys.path
 import numpy as np
 
 from raven_wbc.config import read_toml
-from raven_wbc.exceptions import RavenError
+from raven_wbc.exceptions import DynamicsError, QPError, SimulationError
 from raven_wbc.experiments.run import run as run_scenario
 from raven_wbc.experiments.scenario import Scenario
 from raven_wbc.resources import resolve
@@ -48,8 +48,9 @@ VARIANTS = {
 """Label: (scenario, footprint, push start (s), run length (s)). The stance LQR's run first
 moves from the paper's crouch to its rest (0.5 s), as ``stand_push.py``'s planar runs do."""
 DIRECTIONS = {"sideways": (0.0, 1.0, 0.0), "forward": (1.0, 0.0, 0.0), "backward": (-1.0, 0.0, 0.0)}
-START_S = 0.2
 DURATION_S = 0.1
+FLAT = {"FLAT", "FLAT_STOP"}
+"""A foot kept flat: every point down (its toe on its stop or not)."""
 AT_REST_MPS = 0.01
 BRACKET = (0.05, 5.0)
 STEPS = 6
@@ -71,10 +72,10 @@ def run_case(
     push = ExternalPush("body_com", tuple(size * c for c in direction), start_s, DURATION_S)
     try:
         run = run_scenario(replace(base, pushes=(push,)))
-    except RavenError as exc:  # a run the simulator cannot finish is a lost push, reported
+    except (SimulationError, DynamicsError, QPError) as exc:  # a run that cannot finish: lost
         return {"force_N": size, "error": f"{type(exc).__name__}: {exc}", "kept_flat": False}
     log = run.log
-    flat = all(set(log.phases(k)) == {"FLAT"} for k in range(len(run.robot.feet)))
+    flat = all(set(log.phases(k)) <= FLAT for k in range(len(run.robot.feet)))
     speed = float(np.linalg.norm(log.com_velocity[-1]))
     return {
         "force_N": size,

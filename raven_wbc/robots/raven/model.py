@@ -381,6 +381,17 @@ def _build_planar(model3d: pin.Model) -> pin.Model:
     return planar
 
 
+def planar_twin(robot: RavenModel) -> RavenModel:
+    """The planar model of a 3D one: the same parameters and URDF, both legs merged.
+
+    Raises:
+        ModelError: ``robot`` is not the 3D model.
+    """
+    if robot.kind != "3d":
+        raise ModelError(f"planar_twin takes the 3D model, got the {robot.kind} one")
+    return RavenModel("planar", _build_planar(robot.model), robot.params, robot.urdf_text)
+
+
 def load_raven(
     kind: str = "planar",
     params: RavenParams | None = None,

@@ -27,10 +27,9 @@ import pinocchio as pin
 from raven_wbc.controllers.base import RobotState
 from raven_wbc.core.contact import ContactState, Phase
 from raven_wbc.core.forces import ExternalForceModel
-from raven_wbc.exceptions import ConfigError
+from raven_wbc.exceptions import ConfigError, ModelError
 from raven_wbc.references.base import Reference
-from raven_wbc.robots.raven.forces import RavenForces
-from raven_wbc.robots.raven.model import RavenModel, load_raven
+from raven_wbc.robots.raven.model import RavenModel, planar_twin
 from raven_wbc.robots.raven.stance_lqr import (
     INPUT_WEIGHT,
     PITCH_WEIGHT,
@@ -116,7 +115,7 @@ class StanceReference(Reference):
     """The stance LQR's accelerations as the posture task's reference (see the module).
 
     Args:
-        robot: planar RAVEN.
+        robot: planar RAVEN, or 3D RAVEN on its footprints.
         spec: the stand's options.
         q0: the start: the rest keeps its foot's place, laid flat on the ground below
             (:func:`~raven_wbc.robots.raven.stance_lqr.flat_foot_configuration`), and, if
@@ -131,7 +130,9 @@ class StanceReference(Reference):
     sideways with nothing to hold it: refused.
 
     Raises:
-        ConfigError: a 3D model on line feet, or a task this reference does not serve.
+        ConfigError: a 3D model on line feet or with its CoM off the centre line, or a task
+            this reference does not serve.
+        StateError: ``q0`` malformed.
         ControlDesignError: no rest stance or no stabilizing gain.
     """
 
@@ -155,9 +156,10 @@ class StanceReference(Reference):
         self.robot = robot
         self.spec = spec
         self.design_robot = design_robot(robot)
+        q0 = robot.check_configuration(q0, name="q0")
         if self.design_robot is not robot:
-            # The same forces on the planar model (springs, and the 3D run's thrust and air).
-            forces = _planar_forces(self.design_robot, forces)
+            # The design reads the springs alone: the planar model's, of the same parameters.
+            forces = self.design_robot.external_force_model()
             q0 = sagittal_configuration(robot, q0)
         # The rest keeps the start's foot where it is over the ground, flat (a drop's start
         # lands into it: the rest's joint angles do not depend on where the foot is).
@@ -170,11 +172,18 @@ class StanceReference(Reference):
         self.tasks = tuple(tasks)
         self._act_q = robot.actuated_q
         self._act_v = robot.actuated_v
-        # Each leg's (hip, ankle, toe) in q and v: the LQR's joints, leg by leg.
+        # Each leg's (hip, ankle, toe) in q and v: the LQR's joints, leg by leg; its
+        # accelerations go to the posture task's joints in the feet's order.
         self._legs = [
             (np.array([f.hip_q, f.ankle_q, f.toe_q]), np.array([f.hip_v, f.ankle_v, f.toe_v]))
             for f in robot.feet
         ]
+        legs_v = [i for f in robot.feet for i in (f.hip_v, f.ankle_v)]
+        if list(self._act_v) != legs_v:
+            raise ModelError(
+                f"the actuated joints' rates {list(self._act_v)} are not the feet's hip and "
+                f"ankle in order {legs_v}: the LQR's accelerations would go to other joints"
+            )
         com = pin.centerOfMass(planar.model, planar.model.createData(), self.rest)
         self._hold = {
             "posture": constant_reference(np.tile(self.rest[3:5], len(robot.feet))),
@@ -216,7 +225,8 @@ def design_robot(robot: RavenModel) -> RavenModel:
     """The model a stance is designed on: the planar one (of the 3D model's parameters).
 
     Raises:
-        ConfigError: the 3D model on the paper's line feet (a sideways sway nothing holds).
+        ConfigError: the 3D model on the paper's line feet (a sideways sway nothing holds),
+            or with its body's CoM off the centre line (the legs' loads no longer alike).
     """
     if robot.kind == "planar":
         return robot
@@ -225,14 +235,14 @@ def design_robot(robot: RavenModel) -> RavenModel:
             "the 3D model stands on its feet's footprints only ([robot] footprint = true): "
             "on the paper's line feet it sways sideways with nothing to hold it"
         )
-    return load_raven("planar", robot.params)
-
-
-def _planar_forces(planar: RavenModel, forces: ExternalForceModel) -> ExternalForceModel:
-    """``forces`` (a 3D model's) on the planar model: its throttle, aerodynamics and wind."""
-    if isinstance(forces, RavenForces):
-        return RavenForces(planar, throttle=forces.throttle, aero=forces.aero, wind=forces.wind)
-    return planar.external_force_model()  # another model: the springs alone
+    lateral = robot.params.body.com_from_hip[1]
+    if lateral != 0.0:
+        raise ConfigError(
+            f"the 3D stance is designed on the planar model, both legs alike: the body's CoM "
+            f"must be on the centre line, got {lateral} m sideways (measured: 1 mm already "
+            "lifts the outer toes, the legs' loads no longer alike)"
+        )
+    return planar_twin(robot)
 
 
 def sagittal_configuration(robot: RavenModel, q: np.ndarray) -> np.ndarray:
@@ -243,7 +253,7 @@ def sagittal_configuration(robot: RavenModel, q: np.ndarray) -> np.ndarray:
     if robot.kind == "planar":
         return np.asarray(q, dtype=float).copy()
     rotation = pin.Quaternion(np.asarray(q[3:7], dtype=float)).toRotationMatrix()
-    pitch = math.atan2(rotation[2, 0], rotation[0, 0])
+    pitch = math.atan2(rotation[2, 0], math.hypot(rotation[0, 0], rotation[1, 0]))  # any yaw
     foot = robot.feet[0]
     return np.array([q[0], q[2], pitch, q[foot.hip_q], q[foot.ankle_q], q[foot.toe_q]])
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from raven_wbc.config import read_toml
@@ -10,6 +11,8 @@ from raven_wbc.exceptions import ConfigError
 from raven_wbc.experiments.run import run
 from raven_wbc.experiments.scenario import Scenario
 from raven_wbc.resources import resolve
+from raven_wbc.robots.raven.model import load_raven
+from raven_wbc.robots.raven.stand import StanceReference, StandSpec, sagittal_configuration
 
 
 def scenario(**stand):
@@ -121,6 +124,48 @@ def test_the_3d_model_stands_on_its_footprints_as_the_planar_one(lqr_run):
     assert run3d.log.time_to_rest(2.1, 0.01, 0.1) == pytest.approx(planar.time_to_rest_s, abs=2e-3)
     assert m.final_pitch_deg == pytest.approx(planar.final_pitch_deg, abs=0.05)
     sideways = run3d.log.t >= 3.0
-    assert np.abs(run3d.log.com[sideways, 1]).max() < 1e-9  # the sideways push moves nothing
+    assert run3d.log.push_world[sideways, 1].max() == pytest.approx(1.0)  # it was pushed
+    assert np.abs(run3d.log.com[sideways, 1]).max() < 1e-9  # and the push moves nothing
+    pushed = np.nonzero(run3d.log.push_world[:, 1] > 0)[0]
+    ground_y = run3d.log.foot_point_forces()[pushed][:, :, :, 1].sum(axis=(1, 2))
+    np.testing.assert_allclose(ground_y, -1.0, atol=1e-6)  # the soles' friction carries it
     assert m.disturbed_until_s == pytest.approx(3.1, abs=1e-3) and m.time_to_rest_s == 0.0
     assert m.torque_limit_excess_Nm == 0.0 and m.joint_limit_excess_deg == 0.0
+
+
+@pytest.fixture(scope="module")
+def robot3d():
+    return load_raven("3d", footprint=True)
+
+
+def test_a_3d_configuration_reads_as_the_planar_one(robot3d):
+    q = robot3d.configuration(0.01, 0.05, 0.3, 2.3, 2.5, 0.4)
+    np.testing.assert_allclose(sagittal_configuration(robot3d, q), [0.01, 0.05, 0.3, 2.3, 2.5, 0.4])
+    yawed = q.copy()  # a yawed base keeps its pitch
+    rotation = pin.Quaternion(q[3:7]).toRotationMatrix()
+    yawed[3:7] = pin.Quaternion(pin.utils.rpyToMatrix(0.0, 0.0, 0.3) @ rotation).coeffs()
+    assert sagittal_configuration(robot3d, yawed)[2] == pytest.approx(0.3, abs=1e-12)
+
+
+def test_each_3d_leg_follows_the_lqr_on_its_own_state(robot3d):
+    reference = StanceReference(
+        robot3d, StandSpec(), robot3d.q0, forces=robot3d.external_force_model()
+    )
+    planar = reference.design_robot
+    q, v = robot3d.q0.copy(), np.zeros(robot3d.nv)
+    q_p = sagittal_configuration(robot3d, q)
+    both = reference.acceleration(q, v)
+    np.testing.assert_allclose(
+        both, np.tile(reference.lqr.acceleration(q_p, np.zeros(planar.nv)), 2)
+    )
+    right = robot3d.feet[1]
+    v[right.toe_v] = 1.0  # only the right leg moves
+    moved = reference.acceleration(q, v) - both
+    assert np.abs(moved[:2]).max() == 0.0 and np.abs(moved[2:]).max() > 0.0
+
+
+def test_the_3d_stance_needs_the_body_com_on_the_centre_line():
+    table = read_toml(resolve("sim", "stand_push_3d"))
+    table["robot"] = {**table["robot"], "body_com_offset_m": [0.0, 0.001, 0.0]}
+    with pytest.raises(ConfigError, match="centre line"):
+        Scenario.from_dict(table, source="offset (test)")
