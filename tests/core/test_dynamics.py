@@ -498,6 +498,29 @@ def test_solve_kkt_rejects_zero_rows(planar):
         solve_kkt(np.eye(planar.nv), np.zeros(6), np.zeros((2, 6)), np.zeros(2))
 
 
+def test_nearly_dependent_rows_with_regular_looking_pivots_get_the_minimum_norm_forces():
+    """A Delassus matrix the simulator met (the 3D stance on two footprint soles after a
+    0.82 N push): its Cholesky pivots are 2e-6 apart, its eigenvalues 1.5e-11. Solved as
+    regular it gave forces of 6e6 N and a KKT residual of 5e-8; it is treated as dependent,
+    with forces of the robot's weight's order."""
+    from pathlib import Path
+
+    from raven_wbc.core.dynamics import DEPENDENCE_TOLERANCE, regular_cholesky, solve_delassus
+
+    table = np.loadtxt(Path(__file__).parent / "data" / "near_dependent_delassus.txt")
+    delassus, rhs = table[:, :8], table[:, 8]
+    eigenvalues = np.linalg.eigvalsh(delassus)
+    assert eigenvalues[0] < DEPENDENCE_TOLERANCE * eigenvalues[-1]
+    pivots = np.linalg.cholesky(delassus).diagonal() ** 2
+    assert pivots.min() > 1e-6 * pivots.max()  # what the pivots alone would have accepted
+    assert regular_cholesky(delassus) is None
+    solution = solve_delassus(delassus, rhs, symmetric=True)
+    assert solution.dependent
+    assert np.abs(solution.forces).max() < 50.0  # N; the robot weighs 5.9 N
+    # The forces solve the system on its range; only the cut direction's part is left out.
+    assert np.linalg.norm(delassus @ solution.forces - (rhs - solution.inconsistent)) < 1e-9
+
+
 # ---------------------------------------------------------------------- impact map
 
 
