@@ -6,14 +6,15 @@ the CoM's path to rest after the touchdown) and the paper's cascade on the same 
 (``nullspace``, ``nullspace_printed``). Reported per run, beside the paper's figures (hop:
 26.6 cm over an 11.5 cm gap; jump: 37 cm onto a 26 cm box): the take-off speed and
 direction (achieved against commanded), the CoM's apex gain above its start, the hop
-distance (the feet's), where the feet end (surface) and the gaps cleared, whether it landed
-and came to rest, the final pitch, the largest torque beyond the envelope and joint-limit
-excess over the landing, the electrical energy drawn over the run and the cost of transport
-E_in / (m g d) over the hop distance d. A run that ends in a ``TerrainCollisionError`` (a toe
-meeting a box's face or a gap's wall) is reported with its error. Outcomes, not timings:
-each run is deterministic, one repeat is enough. The figure (``benchmarks/results/
-gaits.png``) has the paper's Fig. 3 d-f panels: CoM trajectories over the terrain, the
-horizontal CoM speed, the energy drawn.
+distance (the feet's), where the feet end (surface) and the gaps cleared, whether it landed,
+how far ahead of the CoM its feet touched down beside the capture point's distance
+(v_x sqrt(h / g)), whether it came to rest, the final pitch, the largest torque beyond the
+envelope and joint-limit excess over the landing, the electrical energy drawn over the run
+and the cost of transport E_in / (m g d) over the hop distance d. A run that ends in a
+``TerrainCollisionError`` (a toe meeting a box's face or a gap's wall) is reported with its
+error. Outcomes, not timings: each run is deterministic, one repeat is enough. The figure
+(``benchmarks/results/gaits.png``) has the paper's Fig. 3 d-f panels: CoM trajectories over
+the terrain, the horizontal CoM speed, the energy drawn.
 
     python benchmarks/gaits.py [--quick]
 """
@@ -59,6 +60,8 @@ def figures(run: Run) -> dict[str, Any]:
         "feet_final_surface": s.feet_final_surface,
         "gaps_cleared": s.gaps_cleared,
         "landed": landing.landed,
+        "touchdown_feet_ahead_m": landing.touchdown_feet_ahead_m,
+        "capture_point_ahead_m": landing.capture_point_ahead_m,
         "at_rest": landing.at_rest,
         "fell": s.fell,
         "final_pitch_deg": landing.final_pitch_deg,
@@ -105,6 +108,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             r.get("hop_distance_m"),
             ",".join(f"{k}:{v}" for k, v in (r.get("feet_final_surface") or {}).items()),
             r.get("landed"),
+            r.get("touchdown_feet_ahead_m"),
+            r.get("capture_point_ahead_m"),
             r.get("at_rest"),
             r.get("final_pitch_deg"),
             r.get("landing_torque_excess_Nm"),
@@ -124,6 +129,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 "hop (m)",
                 "feet end on",
                 "landed",
+                "feet ahead (m)",
+                "capture (m)",
                 "at rest",
                 "final pitch",
                 "tau excess",

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from raven_wbc.core.values import GRAVITY
 from raven_wbc.experiments.summary import base_tilts, started_on_the_ground
 from raven_wbc.robots.raven.model import RavenModel
 from raven_wbc.robots.raven.summary import limit_excesses
@@ -29,6 +30,13 @@ class LandingMetrics:
             the air, at all).
         touchdown_time_s: the first touchdown of a foot after the take-off (s).
         flight_time_s: from the take-off (or the start of a drop) to that touchdown (s).
+        touchdown_feet_ahead_m: how far the feet's middles are ahead of the CoM at that
+            touchdown (m; the last logged state before it, the flight's end).
+        capture_point_ahead_m: where they would have had to be: the capture point's
+            distance ahead of the CoM at that instant, v_x sqrt(h / g), with v_x the CoM's
+            forward speed and h its height above the feet's middles (m). The CoM of an
+            inverted pendulum of height h on a foot this far ahead comes to rest above it;
+            on a foot nearer the CoM passes over it. None without a touchdown.
         apex_height_m: the CoM's highest point after the take-off, above its start (m).
         hop_distance_m: how far the feet moved forward, middle to middle, from the start
             to the end (m); per foot in ``feet_displacement_m``.
@@ -55,6 +63,8 @@ class LandingMetrics:
     landed: bool
     touchdown_time_s: float | None
     flight_time_s: float | None
+    touchdown_feet_ahead_m: float | None
+    capture_point_ahead_m: float | None
     apex_height_m: float | None
     hop_distance_m: float
     feet_displacement_m: dict[str, float]
@@ -72,17 +82,26 @@ class LandingMetrics:
     slip_events: int
 
 
-def foot_points_x(robot: RavenModel, q: np.ndarray) -> dict[str, list[float]]:
-    """Each foot's toe joint point and toe tip x at ``q`` (m)."""
+def foot_points(robot: RavenModel, q: np.ndarray) -> dict[str, np.ndarray]:
+    """Each foot's toe joint point and toe tip in the world at ``q`` ((2, 3) per foot, m)."""
     data = robot.model.createData()
     pin.framesForwardKinematics(robot.model, data, q)
     return {
-        f.name: [
-            float(data.oMf[f.points[0][1]].translation[0]),
-            float(data.oMf[f.toe_tip_frame].translation[0]),
-        ]
+        f.name: np.array(
+            [data.oMf[f.points[0][1]].translation, data.oMf[f.toe_tip_frame].translation]
+        )
         for f in robot.feet
     }
+
+
+def foot_points_x(robot: RavenModel, q: np.ndarray) -> dict[str, list[float]]:
+    """Each foot's toe joint point and toe tip x at ``q`` (m)."""
+    return {name: [float(x) for x in p[:, 0]] for name, p in foot_points(robot, q).items()}
+
+
+def feet_middle(robot: RavenModel, q: np.ndarray) -> np.ndarray:
+    """The mean of the feet's middles (toe joint point and toe tip) at ``q`` (3,) (m)."""
+    return np.mean([p.mean(axis=0) for p in foot_points(robot, q).values()], axis=0)
 
 
 def landing_metrics(
@@ -125,10 +144,19 @@ def landing_metrics(
         ratio = np.where(envelope > 0, np.abs(log.tau_command) / envelope, 0.0)
     excess, beyond = limit_excesses(robot, log)
     apex = float(log.com[after_off, 2].max() - log.com[0, 2]) if after_off.any() else None
+    feet_ahead = capture_ahead = None
+    if t_td is not None:
+        k = max(int(np.searchsorted(t, t_td)) - 1, 0)  # the last state before the touchdown
+        feet, com = feet_middle(robot, log.q[k]), log.com[k]
+        height = float(com[2] - feet[2])
+        feet_ahead = float(feet[0] - com[0])
+        capture_ahead = float(log.com_velocity[k, 0]) * math.sqrt(max(height, 0.0) / GRAVITY)
     return LandingMetrics(
         landed=t_td is not None,
         touchdown_time_s=t_td,
         flight_time_s=None if t_td is None or airborne_from is None else t_td - airborne_from,
+        touchdown_feet_ahead_m=feet_ahead,
+        capture_point_ahead_m=capture_ahead,
         apex_height_m=apex,
         hop_distance_m=float(np.mean(list(displacement.values()))),
         feet_displacement_m=displacement,

@@ -244,3 +244,37 @@ def test_height_jump_takes_off_flies_and_lands_within_its_limits(height_jump):
 def test_height_jump_comes_to_rest_on_its_feet(height_jump):
     landing = height_jump.summary.metrics.landing
     assert landing.at_rest and not height_jump.summary.fell and not landing.body_touched
+
+
+def test_the_touchdown_figures_are_the_flights_last_state(height_jump):
+    """The feet's distance ahead of the CoM and the capture point's, recomputed from the
+    logged configuration and velocity just before the first touchdown."""
+    landing = height_jump.summary.metrics.landing
+    robot, log = height_jump.robot, height_jump.log
+    k = int(np.searchsorted(log.t, landing.touchdown_time_s)) - 1
+    assert log.t[k] < landing.touchdown_time_s <= log.t[k + 1]
+    data = robot.model.createData()
+    pin.centerOfMass(robot.model, data, log.q[k], log.v[k])
+    pin.updateFramePlacements(robot.model, data)
+    middles = [
+        0.5 * (data.oMf[f.points[0][1]].translation + data.oMf[f.toe_tip_frame].translation)
+        for f in robot.feet
+    ]
+    feet = np.mean(middles, axis=0)
+    com, vcom = data.com[0], data.vcom[0]
+    assert landing.touchdown_feet_ahead_m == pytest.approx(feet[0] - com[0], abs=1e-12)
+    expected = vcom[0] * np.sqrt((com[2] - feet[2]) / GRAVITY)
+    assert landing.capture_point_ahead_m == pytest.approx(expected, rel=1e-9)
+    assert landing.touchdown_feet_ahead_m > 0.0  # the legs reached forward
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="the flat foot's reach falls short of the capture point at the hop's forward "
+    "speed: 1.3 m/s from 0.22 m needs the feet 0.2 m ahead; the placement posture reaches "
+    "about 0.16 m at 10 deg of pitch, and the legs, swung forward in flight, pitch the body "
+    "nose down",
+)
+def test_height_jump_lands_its_feet_at_the_capture_point(height_jump):
+    landing = height_jump.summary.metrics.landing
+    assert landing.touchdown_feet_ahead_m >= 0.9 * landing.capture_point_ahead_m
