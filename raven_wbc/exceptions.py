@@ -22,14 +22,39 @@ class ConfigError(RavenError, ValueError):
         super().__init__(f"{source}: {message}" if source else message)
 
 
+def plural(kind: str) -> str:
+    """The plural of a kind of name, for an error's list of valid ones.
+
+    Its noun's plural (``policy`` -> ``policies``, ``foot`` -> ``feet``, ``axis`` ->
+    ``axes``), the noun ending before a parenthesis or an ``of``: ``phase of foot 'f' (4
+    points)`` -> ``phases of foot 'f' (4 points)``.
+    """
+    head, paren, tail = kind.partition(" (")
+    noun, of, rest = head.partition(" of ")
+    if noun.endswith("foot"):
+        noun = noun[:-4] + "feet"
+    elif noun.endswith("is"):
+        noun = noun[:-2] + "es"
+    elif noun.endswith("y") and noun[-2:-1] not in ("a", "e", "i", "o", "u", ""):
+        noun = noun[:-1] + "ies"
+    elif noun.endswith(("s", "x", "sh", "ch")):
+        noun += "es"
+    else:
+        noun += "s"
+    return noun + of + rest + paren + tail
+
+
 class UnknownNameError(RavenError, KeyError):
     """A name (frame, task, phase, back-end, scenario...) is not one of the valid choices."""
 
-    def __init__(self, kind: str, name: str, valid: Iterable[str]) -> None:
+    def __init__(
+        self, kind: str, name: str, valid: Iterable[str], *, message: str | None = None
+    ) -> None:
         self.kind = kind
         self.name = name
         self.valid = sorted(valid)
-        super().__init__(f"unknown {kind} {name!r}; valid {kind}s: {', '.join(self.valid)}")
+        listed = f"valid {plural(kind)}: {', '.join(self.valid)}"
+        super().__init__(f"unknown {kind} {name!r}; {listed}" if message is None else message)
 
     def __str__(self) -> str:  # KeyError would quote the whole message otherwise
         return str(self.args[0])

@@ -58,7 +58,14 @@ def resolve(kind: str, name_or_path: str | Path) -> Path:
     if path.suffix and path.is_file():
         return path
     if path.suffix and (path.parent != Path(".") or path.exists()):
+        what = kind.rstrip("s") if kind != "sim" else "scenario"
+        names = sorted(shipped_names(kind))
+        reason = "is not a file" if path.exists() else "does not exist"
         raise UnknownNameError(
-            kind.rstrip("s") if kind != "sim" else "scenario", str(path), shipped_names(kind)
+            what,
+            str(path),
+            names,
+            message=f"{what} file {str(path)!r} {reason}; give an existing file or the name "
+            f"of a shipped {what}: {', '.join(names)}",
         )
     return shipped_file(kind, str(name_or_path))

@@ -29,6 +29,8 @@ def test_help_exits_zero(capsys):
         (["takeoff", "--slow-motion", "0"], "--slow-motion must be a positive factor"),
         (["run", "passive_drop", "--slow-motion", "-1"], "--slow-motion must be a positive"),
         (["poses", "--slow-motion", "nan"], "--slow-motion must be a positive factor"),
+        (["run", "/no/such/file.toml"], "scenario file '/no/such/file.toml' does not exist"),
+        (["run", "passive_drop", "--controller", "/no/c.toml"], "controller file '/no/c.toml'"),
     ],
 )
 def test_bad_input_exits_nonzero_with_one_line(argv, message, capsys, tmp_path):

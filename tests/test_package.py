@@ -52,6 +52,21 @@ def test_exception_messages_carry_context():
     assert raven_wbc.DynamicsError("x", residual=1e-3).residual == 1e-3
 
 
+@pytest.mark.parametrize(
+    "kind, listed",
+    [
+        ("infeasibility policy", "valid infeasibility policies"),
+        ("foot", "valid feet"),
+        ("reference phase (phase_stacks)", "valid reference phases (phase_stacks)"),
+        ("phase of foot 'footprint' (4 points)", "valid phases of foot 'footprint' (4 points)"),
+        ("axis", "valid axes"),
+        ("scenario", "valid scenarios"),
+    ],
+)
+def test_unknown_names_list_the_valid_ones_in_the_plural(kind, listed):
+    assert f"{listed}: a, b" in str(raven_wbc.UnknownNameError(kind, "x", ["b", "a"]))
+
+
 def test_every_parameter_is_declared_paper_or_assumption():
     rows = parameter_table()
     assert rows

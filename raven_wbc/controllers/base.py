@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, NamedTuple, Protocol
@@ -10,9 +11,10 @@ import numpy as np
 
 from raven_wbc.controllers.diagnostics import StepDiagnostics
 from raven_wbc.core.contact import ContactState
+from raven_wbc.exceptions import StateError
 
 if TYPE_CHECKING:
-    pass
+    from raven_wbc.core.model import RobotModel
 
 
 class RobotState(NamedTuple):
@@ -27,6 +29,44 @@ class RobotState(NamedTuple):
     q: np.ndarray
     v: np.ndarray
     contact: ContactState
+
+
+def checked_state(
+    robot: RobotModel, state: RobotState, t: float, *, arrays: bool = True
+) -> RobotState:
+    """``state`` checked at a controller's boundary, its q and v as float arrays.
+
+    Args:
+        robot: the controlled robot.
+        state: what the controller was given.
+        t: the time it was given (s).
+        arrays: also check q and v (shape, finite, the base quaternion); False when the
+            caller's model pass checks them.
+
+    Raises:
+        StateError: t not a finite number, q or v malformed, or a contact state that is not
+            a :class:`~raven_wbc.core.contact.ContactState` with one entry per foot (or per
+            foot and body contact, as the simulator gives it).
+    """
+    if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
+        raise StateError("t", f"must be a finite time in s, got {t!r}")
+    contact = state.contact
+    groups = (len(robot.feet), len(robot.contact_groups))
+    if not isinstance(contact, ContactState) or len(contact.feet) not in groups:
+        got = (
+            f"{len(contact.feet)} entries"
+            if isinstance(contact, ContactState)
+            else type(contact).__name__
+        )
+        raise StateError(
+            "contact",
+            f"must be a ContactState with one entry per foot ({groups[0]}) or per contact "
+            f"group ({groups[1]}), got {got}",
+        )
+    if not arrays:
+        return state
+    q = robot.check_configuration(state.q, limits=False)
+    return RobotState(q, robot.check_velocity(state.v), contact)
 
 
 class ControlCommand(NamedTuple):

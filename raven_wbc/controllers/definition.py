@@ -144,6 +144,10 @@ def _check_task_types(task: Mapping[str, Any], where: str, source: str | None) -
                 )
 
 
+_HQP_ONLY = frozenset({"solver", "limits", "regularization", "phase_stacks"})
+"""The sections only the strict-priority QP reads."""
+
+
 @dataclass(frozen=True)
 class ControllerDefinition:
     """A validated controller definition.
@@ -213,8 +217,27 @@ class ControllerDefinition:
             required=("name", "kind"),
         )
         kind = table["kind"]
-        if kind not in KINDS:
+        if not isinstance(kind, str) or kind not in KINDS:
             raise UnknownNameError("controller kind", str(kind), KINDS)
+        ignored = sorted(_HQP_ONLY & table.keys() if kind != "hqp" else set())
+        ignored += ["nullspace"] if kind != "nullspace" and "nullspace" in table else []
+        ignored += ["hold"] if kind != "hold" and "hold" in table else []
+        if ignored:
+            owner = "hqp" if ignored[0] in _HQP_ONLY else ignored[0]
+            raise ConfigError(
+                f"[{ignored[0]}] does not apply to a {kind!r} controller (it would be ignored; "
+                f"it is for kind = {owner!r}"
+                + (", the cascade keeping the paper's order" if kind == "nullspace" else "")
+                + f"): remove it; a {kind!r} controller reads "
+                + (
+                    "[hold]"
+                    if kind == "hold"
+                    else "[[tasks]] and [nullspace]"
+                    if kind == "nullspace"
+                    else "[[tasks]], [solver], [limits], [regularization], [phase_stacks]"
+                ),
+                source=source,
+            )
         if kind == "hold":
             if "tasks" in table:
                 raise ConfigError(
@@ -310,12 +333,7 @@ class ControllerDefinition:
             **{k: get_number(reg, k, 0.0, "regularization", source, minimum=0.0) for k in reg}
         )
         stacks = table.get("phase_stacks", {})
-        if stacks:
-            if kind != "hqp":
-                raise ConfigError(
-                    "[phase_stacks] is for kind = 'hqp' (the cascade keeps the paper's order)",
-                    source=source,
-                )
+        if stacks:  # an HQP's (checked above)
             kwargs["phase_stacks"] = _phase_stacks(stacks, names, source)
         ns = table.get("nullspace", {})
         check_keys(ns, TABLE_KEYS["nullspace"], "nullspace", source)

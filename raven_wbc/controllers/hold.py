@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from raven_wbc.controllers.base import ControlCommand, RobotState
+from raven_wbc.controllers.base import ControlCommand, RobotState, checked_state
 from raven_wbc.controllers.diagnostics import StepDiagnostics
 from raven_wbc.core.model import RobotModel
 
@@ -48,6 +48,7 @@ class JointHold:
 
     def compute(self, state: RobotState, t: float) -> ControlCommand:
         """PD torques at ``state``."""
+        state = checked_state(self.robot, state, t)
         q_act = state.q[self._q_index]
         if self.target is None:
             self.target = q_act.copy()

@@ -37,7 +37,7 @@ from collections.abc import Callable, Sequence
 import eigenpy
 import numpy as np
 
-from raven_wbc.controllers.base import ControlCommand, RobotState
+from raven_wbc.controllers.base import ControlCommand, RobotState, checked_state
 from raven_wbc.controllers.diagnostics import StepDiagnostics, contact_force_figures
 from raven_wbc.core.actuators import ActuatorModel
 from raven_wbc.core.contact import contact_constraints
@@ -216,8 +216,10 @@ class NullSpaceController:
         """Torques for ``state`` at ``t``; ``info`` reports consistency gap and violations."""
         tic = time.perf_counter()
         robot, data = self.robot, self.data
+        state = checked_state(robot, state, t, arrays=False)  # q, v: by the model pass
         model = compute_model_pass(robot, data, self.forces, state.q, state.v, t)
         q, v, terms, ext = model.q, model.v, model.terms, model.external
+        state = RobotState(q, v, state.contact)
         raw_refs = self.reference.references(t, state, model)
         refs = check_references(self.tasks, raw_refs)
         planned = self.reference.contact_plan(t, state)

@@ -149,11 +149,13 @@ class DelassusSolution(NamedTuple):
 def regular_cholesky(delassus: np.ndarray) -> eigenpy.LLT | None:
     """The Cholesky factor of a clearly regular symmetric Delassus matrix, else None.
 
-    Regular means positive definite with pivots above 1e-6 of the largest and the smallest
-    eigenvalue above :data:`DEPENDENCE_TOLERANCE` of the largest (the rank cut of
-    :func:`minimum_norm_solve`). The pivots alone do not tell: a footprint's nearly
-    dependent rows (the 3D stance on two soles, after a 0.82 N push) gave pivots 2e-6 apart
-    but eigenvalues 1.5e-11 apart, and forces of 6e6 N whose round-off failed the KKT check.
+    Regular means positive definite, its smallest Cholesky pivot above 1e-6 of its largest
+    and its smallest singular value above :data:`DEPENDENCE_TOLERANCE` of its largest (the
+    rank cut of :func:`minimum_norm_solve`, on the same singular values). The pivots alone
+    do not tell: a footprint's nearly dependent rows (the 3D stance on two soles, after a
+    0.82 N push) gave a smallest-to-largest pivot ratio of 2e-6 but a singular value ratio
+    of 1.5e-11, and, solved as regular, forces of 6e6 N whose round-off failed the KKT
+    check.
     """
     chol = eigenpy.LLT(delassus)
     if chol.info() != eigenpy.ComputationInfo.Success:
@@ -161,8 +163,8 @@ def regular_cholesky(delassus: np.ndarray) -> eigenpy.LLT | None:
     pivots = np.asarray(chol.matrixL()).diagonal() ** 2
     if pivots.min() <= 1e-6 * pivots.max():
         return None
-    eigenvalues = np.linalg.eigvalsh(delassus)  # ascending; symmetric: the singular values
-    return chol if eigenvalues[0] > DEPENDENCE_TOLERANCE * eigenvalues[-1] else None
+    singular = np.linalg.svd(delassus, compute_uv=False)  # descending
+    return chol if singular[-1] > DEPENDENCE_TOLERANCE * singular[0] else None
 
 
 def solve_delassus(delassus: np.ndarray, rhs: np.ndarray, *, symmetric: bool) -> DelassusSolution:

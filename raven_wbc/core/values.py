@@ -7,6 +7,7 @@ one-line rationale); the assumptions document is generated from those declaratio
 
 from __future__ import annotations
 
+import math
 from dataclasses import field
 from typing import Any
 
@@ -22,3 +23,8 @@ def given(value: Any, source: str, unit: str = "") -> Any:
 def assumed(value: Any, rationale: str, unit: str = "") -> Any:
     """Declare a field no source gives; ``rationale`` says why this value."""
     return field(default=value, metadata={"origin": "assumption", "note": rationale, "unit": unit})
+
+
+def finite_number(value: Any) -> bool:
+    """True if ``value`` is a real, finite number (an int or a float; not a bool, not NaN)."""
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)

@@ -278,6 +278,7 @@ def run(
         recorder=recorder,
         metrics=act.metrics(sim_robot, log, sc.spec, recorder),
         terrain=sc.terrain,
+        ground_height=min((fc.ground_height for fc in contact0.feet), default=0.0),
     )
     return Run(sc, sim_robot, definition.name, log, summary, recorder.ticks)
 

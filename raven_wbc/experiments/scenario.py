@@ -40,6 +40,9 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+import pinocchio as pin
+
 from raven_wbc.config import check_keys, get_number, read_toml
 from raven_wbc.controllers.definition import BASE
 from raven_wbc.core.model import RobotModel
@@ -171,11 +174,24 @@ def resolve_push_frames(
 
     Raises:
         FrameNotFoundError: a push on a frame the robot does not have.
+        ConfigError: a push along a world axis its frame cannot move along (the planar
+            models' y): its generalized force would be zero, the push silently lost.
     """
     out = []
+    data = robot.model.createData() if pushes else None
     for push in pushes:
         frame = robot.base_frame if push.frame == BASE else push.frame
-        robot.frame_id(frame)
+        fid = robot.frame_id(frame)
+        jacobian = pin.computeFrameJacobian(
+            robot.model, data, robot.q0, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )[:3]
+        for axis, name in enumerate("xyz"):
+            if push.force_world[axis] != 0.0 and not np.abs(jacobian[axis]).any():
+                raise ConfigError(
+                    f"push on {frame!r}: its force has {push.force_world[axis]:g} N along {name}, "
+                    f"an axis the robot {robot.name!r} ({robot.kind}) cannot move along (a planar "
+                    "model moves in x-z): it would do nothing; give 0 there or use a 3D model"
+                )
         out.append(replace(push, frame=frame))
     return tuple(out)
 

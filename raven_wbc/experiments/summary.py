@@ -14,7 +14,6 @@ pose for a run that starts in the air).
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -47,12 +46,14 @@ class Summary:
         scenario, robot, controller, behaviour: what ran.
         duration_s: simulated time (s).
         fell: the robot fell (:func:`fall_verdict`); fall_reason says why (None: it did not).
-        min_base_height_m: lowest height of the base frame above z = 0.
+        min_base_height_m: lowest height of the base frame above the ground the run started
+            on (the lowest ground under its contacts at t = 0).
         max_base_tilt_deg: largest roll or pitch of the base (planar: |pitch|).
         max_friction_ratio: largest |f_t| / f_n of a foot on the ground (a sliding foot sits
             on the cone: exactly mu).
         friction_coefficient: mu of the run.
-        min_normal_force_N: smallest normal force of one (modelled) foot on the ground.
+        min_normal_force_N: smallest normal force of one (modelled) foot on the ground; None
+            if no foot ever touched it.
         torque_limit_excess_Nm: largest commanded torque beyond the envelope, per motor (a
             joint lumping ``leg_multiplicity`` legs' motors counts its share).
         slip_events: feet starting to slide.
@@ -82,7 +83,7 @@ class Summary:
     max_base_tilt_deg: float
     max_friction_ratio: float
     friction_coefficient: float
-    min_normal_force_N: float
+    min_normal_force_N: float | None
     torque_limit_excess_Nm: float
     slip_events: int
     joint_stop_events: int
@@ -175,12 +176,15 @@ def summarize(
     recorder: RecordingController,
     metrics: Any,
     terrain: Terrain | None = None,
+    ground_height: float = 0.0,
 ) -> Summary:
     """The summary of a run (generic metrics) with the behaviour's ``metrics``.
 
-    ``terrain``: the ground the run had (default the plane z = 0).
+    ``terrain``: the ground the run had (default the plane z = 0). ``ground_height``: the
+    ground the run started on (m; the lowest under its contacts at t = 0): base heights, and
+    the fall verdict, are measured from it.
     """
-    heights = base_heights(robot, log.q)
+    heights = base_heights(robot, log.q) - ground_height
     tilts = base_tilts(robot, log.q)
     reason = fall_verdict(robot, log, heights, tilts)
     normal, tangential = log.foot_forces()
@@ -206,7 +210,7 @@ def summarize(
         max_base_tilt_deg=float(np.degrees(np.abs(tilts).max())),
         max_friction_ratio=float(ratio[on_ground].max(initial=0.0)),
         friction_coefficient=float(log.meta.get("friction", robot.friction_coefficient)),
-        min_normal_force_N=float(normal[on_ground].min(initial=math.inf)),
+        min_normal_force_N=float(normal[on_ground].min()) if on_ground.any() else None,
         torque_limit_excess_Nm=float(excess.max(initial=0.0)) / robot.leg_multiplicity,
         slip_events=len(log.events_of("slip")),
         joint_stop_events=len(log.events_of("limit_engaged")),
@@ -284,8 +288,13 @@ def step_time_stats(samples: list[float] | np.ndarray) -> dict[str, float]:
 
 def started_on_the_ground(log: SimLog) -> bool:
     """True if a foot touched the ground at the first logged instant."""
-    flight = [log.phase_names.index(p) for p in ("FLIGHT", "FLIGHT_STOP")]
-    return bool(len(log) and not np.isin(log.phase_codes[0], flight).all())
+    return bool(len(log) and feet_on_ground(log)[0])
+
+
+def feet_on_ground(log: SimLog) -> np.ndarray:
+    """At each logged instant, True if any foot touches the ground (len(log),) bool."""
+    flight = [log.phase_names.index(p) for p in FLIGHT_PHASES]
+    return np.asarray(~np.isin(log.phase_codes, flight).all(axis=1))
 
 
 def takeoff_instant(log: SimLog, min_flight: float = 0.02) -> float | None:

@@ -58,6 +58,7 @@ import itertools
 import json
 import math
 import os
+import re
 import sys
 import time
 import traceback
@@ -77,6 +78,9 @@ from raven_wbc.io import OutputLock, write_json_atomic
 from raven_wbc.resources import resolve
 
 DESIGNS = ("grid", "random", "lhs")
+MAX_RUNS = 1_000_000
+"""The most runs a sweep may have (and a grid parameter steps): a bound that keeps a typo
+(steps = 1000000000) from allocating gigabytes before anything runs."""
 OPS = ("set", "scale", "add")
 NAMESPACES = ("robot", "truth", "scenario", "controller")
 TRUTH_SCALARS = ("friction", "torque_scale", "sensor_noise_q", "sensor_noise_v", "noise_seed")
@@ -207,10 +211,20 @@ class SweepDefinition:
                 raise ConfigError(
                     f"[design] {key} must be an integer >= 0, got {value!r}", source=source
                 )
+        if runs > MAX_RUNS:
+            raise ConfigError(f"[design] runs must be <= {MAX_RUNS}, got {runs}", source=source)
         raw = table.get("parameter", [])
         if not isinstance(raw, list) or not raw:
             raise ConfigError("a sweep varies at least one [[parameter]]", source=source)
         parameters = tuple(_parameter(p, i, kind, source) for i, p in enumerate(raw))
+        if kind == "grid":
+            size = math.prod(len(p.values) or (p.steps or 1) for p in parameters)
+            if size > MAX_RUNS:
+                raise ConfigError(
+                    f"the grid has {size} runs (the product of its parameters' values), more "
+                    f"than {MAX_RUNS}: give fewer values or steps",
+                    source=source,
+                )
         plot = table.get("plot", {})
         check_keys(plot, PLOT_KEYS, "plot", source)
         ys = plot.get("y", [])
@@ -219,7 +233,7 @@ class SweepDefinition:
             raise ConfigError(f"[plot] y must be metric names, got {ys!r}", source=source)
         swept = {p.path for p in parameters}
         for key in ("x", "color"):
-            if key in plot and plot[key] not in swept:
+            if key in plot and (not isinstance(plot[key], str) or plot[key] not in swept):
                 raise ConfigError(
                     f"[plot] {key} must be a swept parameter's path ({', '.join(sorted(swept))}), "
                     f"got {plot[key]!r}",
@@ -262,18 +276,50 @@ class SweepDefinition:
                         str(UnknownNameError("parameter path", path, sorted(valid))),
                         source=source,
                     )
-        for case in itertools.islice(definition.cases(), 1):  # the first case loads
-            first, first_controller = apply_case(definition, case)
-            try:
-                from raven_wbc.controllers.definition import ControllerDefinition
-
-                Scenario.from_dict(first, source=str(scenario_path))
-                ControllerDefinition.from_dict(first_controller or {}, source=source)
-            except ConfigError as exc:
-                raise ConfigError(
-                    f"the first run's inputs are invalid: {exc}", source=source
-                ) from None
+        definition.check_values()
         return definition
+
+    def check_values(self) -> None:
+        """Every value a parameter takes loads, before any run: each in the first run.
+
+        A grid's values, a list's, and a range's two ends, each put into the first run's
+        case in turn (its scenario and controller parsed and checked as a run would), so
+        that a bad value is found before the sweep starts, not as a failed row; a ``seed``
+        parameter's draws are integers and are not tried.
+
+        Raises:
+            ConfigError: naming the parameter, the value and what is wrong with it.
+        """
+        from raven_wbc.controllers.definition import ControllerDefinition
+        from raven_wbc.experiments.scenario import Scenario
+
+        first = next(self.cases(), None)
+        if first is None:
+            return
+        robots = RobotCache()
+        tried = [(None, None)] + [
+            (p, value)
+            for p in self.parameters
+            if p.kind != "seed"
+            for value in (
+                _grid(p)
+                if self.design == "grid"
+                else [*p.values, *(() if p.low is None else (p.low, p.high))]
+            )
+        ]
+        for p, value in tried:
+            case = first if p is None else {**first, p.path: value}
+            try:
+                scenario, controller = apply_case(self, case, robots)
+                Scenario.from_dict(scenario, source=self.scenario_source, robot_builder=robots)
+                ControllerDefinition.from_dict(controller or {}, source=self.source)
+            except RavenError as exc:
+                what = (
+                    "the first run's inputs are invalid"
+                    if p is None
+                    else f"parameter {p.path} = {value!r} makes a run's inputs invalid"
+                )
+                raise ConfigError(f"{what}: {exc}", source=self.source) from None
 
     def cases(self) -> Iterator[dict[str, Any]]:
         """The design's runs, each {path: value} (values before ``op``), in order."""
@@ -344,8 +390,12 @@ def _parameter(raw: Any, index: int, design: str, source: str | None) -> SweepPa
             f"[{where}] a seed parameter is drawn by a random or lhs design (no values, low, high)",
             source=source,
         )
-    if steps is not None and (isinstance(steps, bool) or not isinstance(steps, int) or steps < 1):
-        raise ConfigError(f"[{where}] steps must be an integer >= 1", source=source)
+    if steps is not None and (
+        isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= MAX_RUNS
+    ):
+        raise ConfigError(
+            f"[{where}] steps must be an integer in [1, {MAX_RUNS}], got {steps!r}", source=source
+        )
     also = raw.get("also", [])
     if isinstance(also, str):
         also = [also]
@@ -529,10 +579,24 @@ def apply_case(
 
 
 def _robot_value(robot: Any, name: str) -> Any:
-    base, _, index = name.partition("[")
+    """The robot's parameter ``name`` (``group.field`` or ``group.field[i]``).
+
+    Raises:
+        ConfigError: an unknown name, or an element index that is not an integer in range
+            of a tuple parameter.
+    """
+    base, bracket, index = name.partition("[")
     rows = {row.name: row.value for row in robot.parameters()}
+    if base not in rows:
+        raise ConfigError(str(UnknownNameError("robot parameter", base, sorted(rows))))
     value = rows[base]
-    return value[int(index[:-1])] if index else value
+    if not bracket:
+        return value
+    count = len(value) if isinstance(value, tuple) else 0
+    if not (index.endswith("]") and index[:-1].isdigit() and int(index[:-1]) < count):
+        valid = f"[0] to [{count - 1}]" if count else "none: it is a single value"
+        raise ConfigError(f"robot parameter {name!r}: no such element (its elements: {valid})")
+    return value[int(index[:-1])]
 
 
 # ------------------------------------------------------------------------------- one run
@@ -740,6 +804,44 @@ def one_thread_per_worker() -> Iterator[None]:
                 os.environ[k] = v
 
 
+SCHEDULER_ADDRESS = re.compile(r"^([a-z][a-z0-9+.-]*://)?[^\s:/]+(:\d+)?$")
+"""A Dask scheduler address: ``tcp://host:8786``, ``host:8786`` (a URL's scheme optional)."""
+
+
+def check_executor(workers: int = 1, dask: str | None = None) -> int | None:
+    """Check :func:`executor`'s arguments without starting anything.
+
+    Returns:
+        The worker count of ``dask="local"`` / ``"local:N"``, else None.
+
+    Raises:
+        ConfigError: a worker count that is not an integer >= 1, a ``local:N`` without a
+            positive integer N, or an address that is not a scheduler's (it is not reached:
+            only its form is checked).
+    """
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ConfigError(f"workers must be an integer >= 1, got {workers!r}")
+    if dask is None:
+        return None
+    if not isinstance(dask, str) or not dask:
+        raise ConfigError(f"dask must be a scheduler address or local:N, got {dask!r}")
+    if dask == "local" or dask.startswith("local:"):
+        n = workers if dask == "local" else dask.partition(":")[2]
+        try:
+            count = int(n)
+        except ValueError:
+            raise ConfigError(f"--dask local:N needs an integer N, got {dask!r}") from None
+        if count < 1:
+            raise ConfigError(f"--dask local:N needs N >= 1 workers, got {dask!r}")
+        return count
+    if not SCHEDULER_ADDRESS.match(dask):
+        raise ConfigError(
+            f"--dask must be a scheduler address (tcp://host:8786, host:8786) or local:N, "
+            f"got {dask!r}"
+        )
+    return None
+
+
 @contextlib.contextmanager
 def executor(workers: int = 1, dask: str | None = None) -> Iterator[Executor]:
     """A ``concurrent.futures`` executor: a spawned local pool, or a Dask cluster's.
@@ -752,8 +854,7 @@ def executor(workers: int = 1, dask: str | None = None) -> Iterator[Executor]:
     Raises:
         ConfigError: a bad worker count or address.
     """
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ConfigError(f"workers must be an integer >= 1, got {workers!r}")
+    count = check_executor(workers, dask)
     if dask is None:
         with one_thread_per_worker():
             pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
@@ -762,16 +863,7 @@ def executor(workers: int = 1, dask: str | None = None) -> Iterator[Executor]:
         return
     from distributed import Client, LocalCluster
 
-    if not isinstance(dask, str) or not dask:
-        raise ConfigError(f"dask must be a scheduler address or local:N, got {dask!r}")
-    if dask == "local" or dask.startswith("local:"):
-        n = workers if dask == "local" else dask.partition(":")[2]
-        try:
-            count = int(n)
-        except ValueError:
-            raise ConfigError(f"--dask local:N needs an integer N, got {dask!r}") from None
-        if count < 1:
-            raise ConfigError(f"--dask local:N needs N >= 1 workers, got {dask!r}")
+    if count is not None:
         with one_thread_per_worker():
             cluster = LocalCluster(
                 n_workers=count, threads_per_worker=1, processes=True, dashboard_address=None
@@ -834,6 +926,7 @@ def run_sweep(
         raise ConfigError(f"workers must be an integer >= 1, got {workers!r}")
     if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1):
         raise ConfigError(f"chunk must be an integer >= 1, got {chunk!r}")
+    check_executor(workers, dask)  # before the folder is touched
     folder = Path(out)
     store = ResultStore(folder, definition)
     tic = time.perf_counter()

@@ -366,3 +366,17 @@ def test_references_share_one_interface(robot):
     assert wrapped.contact_plan(0.0, None) is None and wrapped.phase is None
     with pytest.raises(ConfigError, match="not a Reference nor a function"):
         HQPController(robot, [], 5)
+
+
+@pytest.mark.parametrize(
+    "kind, section",
+    [("nullspace", "limits"), ("nullspace", "solver"), ("hold", "solver"), ("hqp", "hold")],
+)
+def test_a_section_the_kind_does_not_read_is_refused_not_ignored(kind, section):
+    from raven_wbc.config import read_toml
+    from raven_wbc.resources import resolve
+
+    table = read_toml(resolve("controllers", kind))
+    table[section] = {"verify": True} if section == "solver" else {}
+    with pytest.raises(ConfigError, match=rf"\[{section}\] does not apply to a '{kind}'"):
+        ControllerDefinition.from_dict(table, source="test")

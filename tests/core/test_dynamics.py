@@ -500,7 +500,8 @@ def test_solve_kkt_rejects_zero_rows(planar):
 
 def test_nearly_dependent_rows_with_regular_looking_pivots_get_the_minimum_norm_forces():
     """A Delassus matrix the simulator met (the 3D stance on two footprint soles after a
-    0.82 N push): its Cholesky pivots are 2e-6 apart, its eigenvalues 1.5e-11. Solved as
+    0.82 N push): its smallest-to-largest Cholesky pivot ratio is 2e-6, its singular value
+    ratio 1.5e-11. Solved as
     regular it gave forces of 6e6 N and a KKT residual of 5e-8; it is treated as dependent,
     with forces of the robot's weight's order."""
     from pathlib import Path
@@ -509,8 +510,8 @@ def test_nearly_dependent_rows_with_regular_looking_pivots_get_the_minimum_norm_
 
     table = np.loadtxt(Path(__file__).parent / "data" / "near_dependent_delassus.txt")
     delassus, rhs = table[:, :8], table[:, 8]
-    eigenvalues = np.linalg.eigvalsh(delassus)
-    assert eigenvalues[0] < DEPENDENCE_TOLERANCE * eigenvalues[-1]
+    singular = np.linalg.svd(delassus, compute_uv=False)
+    assert singular[-1] < DEPENDENCE_TOLERANCE * singular[0]
     pivots = np.linalg.cholesky(delassus).diagonal() ** 2
     assert pivots.min() > 1e-6 * pivots.max()  # what the pivots alone would have accepted
     assert regular_cholesky(delassus) is None

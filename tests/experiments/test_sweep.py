@@ -34,6 +34,15 @@ path = "controller.tasks.com.kp"
 values = [100.0, 400.0]
 """
 TIMING = ("wall_s", "control_step_us.")
+ONE_PAIR_FAILS = MINI.replace(
+    'path = "scenario.sim.duration_s"\nvalues = [0.05, 0.1, 0.15]',
+    'path = "scenario.sim.dt"\nvalues = [5e-4, 1e-3]',
+).replace(
+    'path = "controller.tasks.com.kp"\nvalues = [100.0, 400.0]',
+    'path = "scenario.sim.control_period"\nvalues = [1e-3, 1.5e-3]',
+)
+"""A grid whose values each load in the first run, but whose (1 ms, 1.5 ms) pair does not:
+the control period is no whole multiple of the step."""
 
 
 def definition(tmp_path: Path, text: str = MINI) -> SweepDefinition:
@@ -108,14 +117,59 @@ def test_a_killed_sweep_resumes_without_redoing_its_rows(tmp_path):
 
 
 def test_a_run_that_raises_is_a_failed_row_not_a_stopped_sweep(tmp_path):
-    text = MINI.replace(
-        'path = "scenario.sim.duration_s"\nvalues = [0.05, 0.1, 0.15]',
-        'path = "scenario.sim.dt"\nvalues = [5e-4, 0.5]',
-    )
-    result = run_sweep(definition(tmp_path, text), tmp_path / "out")
+    """Each value loads in the first run (checked at load), but one pair does not: the
+    control period 1.5 ms is no whole multiple of the 1 ms step."""
+    result = run_sweep(definition(tmp_path, ONE_PAIR_FAILS), tmp_path / "out")
     statuses = sorted(r["status"] for r in result.rows)
-    assert statuses == ["failed", "failed", "ok", "ok"]
-    assert all("dt" in r["error"] for r in result.failed)
+    assert statuses == ["failed", "ok", "ok", "ok"]
+    assert all("multiple of dt" in r["error"] for r in result.failed)
+
+
+def test_every_value_is_checked_before_the_sweep_runs(tmp_path):
+    """A bad value that is not the first run's is refused at load, naming it (it used to
+    start the sweep and end as a failed row)."""
+    with pytest.raises(ConfigError, match=r"scenario.sim.dt = 0.5 makes a run's inputs invalid"):
+        definition(
+            tmp_path,
+            MINI.replace(
+                'path = "scenario.sim.duration_s"\nvalues = [0.05, 0.1, 0.15]',
+                'path = "scenario.sim.dt"\nvalues = [5e-4, 0.5]',
+            ),
+        )
+    with pytest.raises(ConfigError, match="controller.tasks.com.kp = 'x'"):
+        definition(tmp_path, MINI.replace("values = [100.0, 400.0]", 'values = [100.0, "x"]'))
+
+
+@pytest.mark.parametrize(
+    "change, word",
+    [
+        (("values = [100.0, 400.0]", "low = 1.0\nhigh = 2.0\nsteps = 1000000000"), "steps"),
+        (('x = "P"', 'x = ["scenario.sim.duration_s"]'), r"\[plot\] x must be"),
+    ],
+)
+def test_sizes_and_plot_types_are_checked(tmp_path, change, word):
+    text = MINI + '[plot]\nx = "P"\n' if 'x = "P"' in change[0] else MINI
+    with pytest.raises(ConfigError, match=word):
+        definition(tmp_path, text.replace(*change))
+
+
+def test_an_element_of_a_robot_parameter_is_checked_before_an_op_reads_it(tmp_path):
+    base = MINI.replace('scenario = "solo12_stand"', 'scenario = "jumping_takeoff"').replace(
+        'path = "controller.tasks.com.kp"\nvalues = [100.0, 400.0]',
+        'path = "robot.body.com_from_hip[PATH]"\nvalues = [1.0, 1.1]\nop = "scale"',
+    )
+    for index, word in (("7", r"elements: \[0\] to \[2\]"), ("x", "no such element")):
+        with pytest.raises(ConfigError, match=word):
+            definition(tmp_path, base.replace("PATH", index))
+    with pytest.raises(ConfigError, match="a single value"):
+        definition(tmp_path, base.replace("body.com_from_hip[PATH]", "body.mass[0]"))
+
+
+def test_a_bad_dask_address_leaves_no_folder(tmp_path):
+    for address in ("bogus value", "local:0", "local:x"):
+        with pytest.raises(ConfigError, match="dask"):
+            run_sweep(definition(tmp_path), tmp_path / "out", dask=address)
+        assert not (tmp_path / "out").exists()
 
 
 def test_an_unknown_path_lists_the_valid_ones(tmp_path):
@@ -248,14 +302,10 @@ def test_more_bad_definitions_are_refused_at_load(tmp_path):
 
 
 def test_failed_rows_are_retried_and_a_random_sweep_can_grow(tmp_path):
-    text = MINI.replace(
-        'path = "scenario.sim.duration_s"\nvalues = [0.05, 0.1, 0.15]',
-        'path = "scenario.sim.dt"\nvalues = [5e-4, 0.5]',
-    )
     out = tmp_path / "out"
-    first = run_sweep(definition(tmp_path, text), out)
-    again = run_sweep(definition(tmp_path, text), out)
-    assert len(first.failed) == 2 and again.ran == 2 and len(again.rows) == 4  # no duplicates
+    first = run_sweep(definition(tmp_path, ONE_PAIR_FAILS), out)
+    again = run_sweep(definition(tmp_path, ONE_PAIR_FAILS), out)
+    assert len(first.failed) == 1 and again.ran == 1 and len(again.rows) == 4  # no duplicates
     grow = (
         'name = "grow"\nscenario = "solo12_stand"\n[design]\nkind = "random"\nruns = 2\n'
         '[[parameter]]\npath = "scenario.sim.duration_s"\nlow = 0.02\nhigh = 0.05\n'

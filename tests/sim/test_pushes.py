@@ -306,3 +306,18 @@ def test_non_finite_push_force_raises_config_error():
     table["push"] = [{"force_n": [math.nan, 0.3, 0.0]}]
     with pytest.raises(ConfigError, match="force"):
         Scenario.from_dict(table, source="case.toml")
+
+
+def test_a_sideways_push_on_the_planar_model_is_refused_not_lost():
+    """The planar model moves in x-z only: a push along y would have a zero generalized
+    force (it used to run as if there were no push). On the 3D model it is a push."""
+    table = read_toml(resolve("sim", "jumping_takeoff"))
+    table["push"] = [
+        {"frame": "body_com", "force_n": [0.0, 1000.0, 0.0], "start_s": 0.0, "duration_s": 0.05}
+    ]
+    with pytest.raises(ConfigError, match=r"along y, an axis the robot 'raven' \(planar\) cannot"):
+        Scenario.from_dict(copy.deepcopy(table), source="test")
+    table["robot"] = "raven_3d"
+    table["controller"] = "hqp_3d"
+    (push,) = Scenario.from_dict(table, source="test").pushes
+    assert push.force_world == (0.0, 1000.0, 0.0)

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from raven_wbc.controllers.base import ControlCommand, RobotState
+from raven_wbc.controllers.base import ControlCommand, RobotState, checked_state
 from raven_wbc.controllers.diagnostics import StepDiagnostics, contact_force_figures
 from raven_wbc.controllers.hqp.limits import HardLimit, Limits, build_limits
 from raven_wbc.controllers.hqp.problem import ProblemWorkspace, WholeBodyProblem, check_problem
@@ -347,8 +347,10 @@ class HQPController:
     def compute(self, state: RobotState, t: float) -> ControlCommand:
         """Torques, expected accelerations and contact forces for ``state`` at ``t``."""
         tic = time.perf_counter()
+        state = checked_state(self.robot, state, t, arrays=False)  # q, v: by the model pass
         model = compute_model_pass(self.robot, self.data, self.forces, state.q, state.v, t)
         q, v, terms, ext = model.q, model.v, model.terms, model.external
+        state = RobotState(q, v, state.contact)
         t_model = time.perf_counter()
         raw = self.reference.references(t, state, model)  # advances the reference's phase
         self._stack = self._stacks.get(self.reference.phase or "", self._default_stack)

@@ -26,7 +26,7 @@ from raven_wbc.controllers.base import RobotState
 from raven_wbc.controllers.hqp.limits import AffineBounds, HardLimit, LimitRows, stack_affine
 from raven_wbc.controllers.hqp.space import DecisionSpace
 from raven_wbc.core.contact import ContactConstraints
-from raven_wbc.core.dynamics import DynamicsTerms, regular_cholesky, solve_delassus
+from raven_wbc.core.dynamics import DynamicsTerms, solve_delassus
 from raven_wbc.exceptions import ConfigError, QPError
 from raven_wbc.tasks.base import TaskEquation
 
@@ -459,23 +459,18 @@ class ProblemWorkspace:
             # Baumgarte targets of dependent rows is dropped. A regular system is solved by
             # pivoted QR, the more accurate on ill-conditioned levels.
             symmetric = constraints.force_map is jac or np.array_equal(constraints.force_map, jac)
-            if symmetric and regular_cholesky(delassus) is not None:
+            try:
+                sol, inconsistent, dependent, contact_range = solve_delassus(
+                    delassus, drhs, symmetric=symmetric
+                )
+            except np.linalg.LinAlgError as exc:
+                raise QPError(f"contact rows: {exc}", level="hard") from None
+            if dependent:
+                target = target - inconsistent[:, 0]
+            else:
                 sol = np.asarray(eigenpy.ColPivHouseholderQR(delassus).solve(drhs)).reshape(
                     m, 1 + na
                 )
-            else:
-                try:
-                    sol, inconsistent, dependent, contact_range = solve_delassus(
-                        delassus, drhs, symmetric=symmetric
-                    )
-                except np.linalg.LinAlgError as exc:
-                    raise QPError(f"contact rows: {exc}", level="hard") from None
-                if dependent:
-                    target = target - inconsistent[:, 0]
-                else:
-                    sol = np.asarray(eigenpy.ColPivHouseholderQR(delassus).solve(drhs)).reshape(
-                        m, 1 + na
-                    )
             forces_p, forces_z = sol[:, 0], sol[:, 1:]
             np.add(a0, a_g @ forces_p, out=layout.x_p_motion)
             np.add(a_s, a_g @ forces_z, out=layout.Z0_motion)

@@ -66,6 +66,39 @@ TAKEOFF_KEYS = frozenset(
 """Keys of the ``[takeoff]`` table."""
 
 
+def parse_takeoff(
+    table: Mapping[str, Any], source: str | None, section: str = "takeoff"
+) -> TakeoffSpec:
+    """The take-off's keys of a ``[takeoff]`` or ``[hop]`` table as a :class:`TakeoffSpec`.
+
+    ``section`` names the table in the errors (its keys are checked by the caller).
+    """
+    kwargs: dict[str, Any] = {}
+    if "speed_mps" in table:
+        kwargs["speed"] = get_number(
+            table, "speed_mps", 2.5, section, source, minimum=0, maximum=MAX_TAKEOFF_SPEED
+        )
+    if "angle_deg" in table:
+        kwargs["angle_deg"] = get_number(table, "angle_deg", 15.0, section, source)
+    if "push_distance_m" in table:
+        kwargs["push_distance"] = get_number(
+            table, "push_distance_m", 0.15, section, source, minimum=1e-6
+        )
+    for key in ("release_brake_s", "release_unload_s", "push_bounce_s"):
+        if key in table:
+            kwargs[key] = get_number(table, key, 0.0, section, source, minimum=0)
+    for key in ("legs", "flight_posture"):
+        if key in table:
+            kwargs[key] = str(table[key])
+    if "stretch_back_deg" in table:
+        sb = get_numbers(table, "stretch_back_deg", (), section, source, length=2)
+        kwargs["stretch_back"] = (math.radians(sb[0]), math.radians(sb[1]))
+    try:
+        return TakeoffSpec(**kwargs)
+    except ConfigError as exc:
+        raise ConfigError(str(exc), source=source) from None
+
+
 class Takeoff(Behaviour):
     """The jumping take-off: push off along a direction, release, fly."""
 
@@ -76,30 +109,7 @@ class Takeoff(Behaviour):
     def parse(self, table: Mapping[str, Any], source: str | None = None) -> TakeoffSpec:
         """The ``[takeoff]`` table as a :class:`TakeoffSpec`."""
         check_keys(table, TAKEOFF_KEYS, "takeoff", source)
-        kwargs: dict[str, Any] = {}
-        if "speed_mps" in table:
-            kwargs["speed"] = get_number(
-                table, "speed_mps", 2.5, "takeoff", source, minimum=0, maximum=MAX_TAKEOFF_SPEED
-            )
-        if "angle_deg" in table:
-            kwargs["angle_deg"] = get_number(table, "angle_deg", 15.0, "takeoff", source)
-        if "push_distance_m" in table:
-            kwargs["push_distance"] = get_number(
-                table, "push_distance_m", 0.15, "takeoff", source, minimum=1e-6
-            )
-        for key in ("release_brake_s", "release_unload_s", "push_bounce_s"):
-            if key in table:
-                kwargs[key] = get_number(table, key, 0.0, "takeoff", source, minimum=0)
-        for key in ("legs", "flight_posture"):
-            if key in table:
-                kwargs[key] = str(table[key])
-        if "stretch_back_deg" in table:
-            sb = get_numbers(table, "stretch_back_deg", (), "takeoff", source, length=2)
-            kwargs["stretch_back"] = (math.radians(sb[0]), math.radians(sb[1]))
-        try:
-            return TakeoffSpec(**kwargs)
-        except ConfigError as exc:
-            raise ConfigError(str(exc), source=source) from None
+        return parse_takeoff(table, source, "takeoff")
 
     def check(self, robot: RobotModel, spec: Any, source: str | None = None) -> None:
         """The take-off needs RAVEN's legs (hip, ankle, passive spring toe)."""
@@ -218,7 +228,9 @@ class Hop(Behaviour):
     def parse(self, table: Mapping[str, Any], source: str | None = None) -> HopSpec:
         """The ``[hop]`` table as a :class:`HopSpec`."""
         check_keys(table, TAKEOFF_KEYS | LANDING_KEYS, "hop", source)
-        takeoff = TAKEOFF.parse({k: v for k, v in table.items() if k in TAKEOFF_KEYS}, source)
+        takeoff = parse_takeoff(
+            {k: v for k, v in table.items() if k in TAKEOFF_KEYS}, source, "hop"
+        )
         kwargs: dict[str, Any] = {}
         if "settle_s" in table:
             kwargs["settle_s"] = get_number(table, "settle_s", 0.1, "hop", source, minimum=0)

@@ -26,7 +26,7 @@ from raven_wbc.core.forces import (
     ExternalForces,
     point_force_to_generalized,
 )
-from raven_wbc.exceptions import StateError
+from raven_wbc.exceptions import ModelError, StateError
 from raven_wbc.robots.raven.model import RavenFoot, RavenModel
 
 
@@ -459,6 +459,8 @@ class RavenForces(ExternalForceModel):
         self.throttle: ThrottleSchedule = (
             throttle if callable(throttle) else constant_throttle(throttle)
         )
+        if not isinstance(aero, bool | np.bool_):
+            raise ModelError(f"aero must be True or False, got {aero!r}")
         self.aero = bool(aero)
         self.wind = wind
         self._frames = _RavenFrames.of(robot)

@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from raven_wbc.core.values import GRAVITY
+from raven_wbc.core.values import GRAVITY, finite_number
 from raven_wbc.exceptions import ConfigError
 
 if TYPE_CHECKING:
@@ -72,21 +72,23 @@ class LandingSpec:
     rest_speed: float = 0.05
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.settle_s) and MIN_SETTLE_S <= self.settle_s <= MAX_SETTLE_S):
+        if not (finite_number(self.settle_s) and MIN_SETTLE_S <= self.settle_s <= MAX_SETTLE_S):
             raise ConfigError(
                 f"landing settle_s must be in [{MIN_SETTLE_S}, {MAX_SETTLE_S}] s, got "
                 f"{self.settle_s}"
             )
         if self.rest_height is not None and not (
-            math.isfinite(self.rest_height) and self.rest_height > 0
+            finite_number(self.rest_height) and self.rest_height > 0
         ):
             raise ConfigError(f"landing rest_height_m must be > 0, got {self.rest_height}")
         if self.posture is not None and (
-            len(self.posture) != 2 or not all(math.isfinite(a) for a in self.posture)
+            not isinstance(self.posture, tuple | list)
+            or len(self.posture) != 2
+            or not all(finite_number(a) for a in self.posture)
         ):
             raise ConfigError(f"landing posture must be two finite angles, got {self.posture}")
 
-        if not (math.isfinite(self.rest_speed) and self.rest_speed > 0):
+        if not (finite_number(self.rest_speed) and self.rest_speed > 0):
             raise ConfigError(f"landing rest_speed_mps must be > 0, got {self.rest_speed}")
 
 

@@ -15,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from raven_wbc.core.values import GRAVITY
-from raven_wbc.experiments.summary import base_tilts, started_on_the_ground
+from raven_wbc.experiments.summary import base_tilts, feet_on_ground, started_on_the_ground
 from raven_wbc.robots.raven.model import RavenModel
 from raven_wbc.robots.raven.summary import limit_excesses
 from raven_wbc.sim.log import SimLog
@@ -30,13 +30,16 @@ class LandingMetrics:
             the air, at all).
         touchdown_time_s: the first touchdown of a foot after the take-off (s).
         flight_time_s: from the take-off (or the start of a drop) to that touchdown (s).
-        touchdown_feet_ahead_m: how far the feet's middles are ahead of the CoM at that
-            touchdown (m; the last logged state before it, the flight's end).
+        touchdown_feet_ahead_m: how far the feet's middles are ahead of the CoM at the
+            landing's touchdown (m): the first touchdown after the take-off that a foot
+            stays down from for :data:`LASTING_TOUCHDOWN_S` (a graze that lifts off sooner
+            is skipped), read in the last logged state before it (the flight's end).
         capture_point_ahead_m: where they would have had to be: the capture point's
             distance ahead of the CoM at that instant, v_x sqrt(h / g), with v_x the CoM's
             forward speed and h its height above the feet's middles (m). The CoM of an
             inverted pendulum of height h on a foot this far ahead comes to rest above it;
-            on a foot nearer the CoM passes over it. None without a touchdown.
+            on a foot nearer the CoM passes over it. Both None without such a touchdown,
+            this one also with the CoM not above the feet (h <= 0).
         apex_height_m: the CoM's highest point after the take-off, above its start (m).
         hop_distance_m: how far the feet moved forward, middle to middle, from the start
             to the end (m); per foot in ``feet_displacement_m``.
@@ -80,6 +83,11 @@ class LandingMetrics:
     max_torque_ratio: float
     joint_limit_excess_deg: float
     slip_events: int
+
+
+LASTING_TOUCHDOWN_S = 0.01
+"""How long a foot must stay down after a touchdown for it to count as the landing's (s):
+the box jump's first touchdown is a 2 ms graze of a toe tip, its landing 36 ms later."""
 
 
 def foot_points(robot: RavenModel, q: np.ndarray) -> dict[str, np.ndarray]:
@@ -145,12 +153,13 @@ def landing_metrics(
     excess, beyond = limit_excesses(robot, log)
     apex = float(log.com[after_off, 2].max() - log.com[0, 2]) if after_off.any() else None
     feet_ahead = capture_ahead = None
-    if t_td is not None:
-        k = max(int(np.searchsorted(t, t_td)) - 1, 0)  # the last state before the touchdown
+    k = _landing_touchdown(log, after_off) if t_td is not None else None
+    if k is not None:
         feet, com = feet_middle(robot, log.q[k]), log.com[k]
         height = float(com[2] - feet[2])
         feet_ahead = float(feet[0] - com[0])
-        capture_ahead = float(log.com_velocity[k, 0]) * math.sqrt(max(height, 0.0) / GRAVITY)
+        if height > 0:
+            capture_ahead = float(log.com_velocity[k, 0]) * math.sqrt(height / GRAVITY)
     return LandingMetrics(
         landed=t_td is not None,
         touchdown_time_s=t_td,
@@ -175,3 +184,19 @@ def landing_metrics(
         joint_limit_excess_deg=float(beyond[after_off].max(initial=0.0)),
         slip_events=sum(1 for e in log.events_of("slip") if t_td is not None and e.time_s >= t_td),
     )
+
+
+def _landing_touchdown(log: SimLog, airborne: np.ndarray) -> int | None:
+    """The last logged index before the landing's touchdown, or None.
+
+    The landing's touchdown is defined in :attr:`LandingMetrics.touchdown_feet_ahead_m`;
+    a foot still down at the run's end counts as lasting. ``airborne``: the instants from
+    the take-off on (bool, len(log)).
+    """
+    t, down = log.t, feet_on_ground(log)
+    starts = np.flatnonzero(down[1:] & ~down[:-1] & airborne[1:]) + 1
+    for i in starts:
+        j = int(np.searchsorted(t, t[i] + LASTING_TOUCHDOWN_S))
+        if down[i:j].all():
+            return int(i) - 1
+    return None

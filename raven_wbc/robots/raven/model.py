@@ -16,8 +16,9 @@ Both come from the same URDF (:mod:`raven_wbc.robots.raven.urdf`).
 from __future__ import annotations
 
 import functools
+import math
 import typing
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,7 +30,7 @@ from raven_wbc.core.actuators import DCMotorPower
 from raven_wbc.core.feet import ContactElement, Element, Foot, JointStop, SolePoint
 from raven_wbc.core.forces import ExternalForceModel
 from raven_wbc.core.model import KINDS, RobotModel
-from raven_wbc.exceptions import FrameNotFoundError, ModelError, UnknownNameError
+from raven_wbc.exceptions import FrameNotFoundError, ModelError, StateError, UnknownNameError
 from raven_wbc.robots.raven.params import RavenParams
 from raven_wbc.robots.raven.urdf import LEG_SIDES, raven_urdf
 
@@ -245,7 +246,15 @@ class RavenModel(RobotModel):
             hip: hip angle (rad).
             ankle: ankle angle (rad).
             toe: toe deflection (rad).
+
+        Raises:
+            StateError: a value that is not a finite number.
         """
+        values = {"x": x, "z": z, "pitch": pitch, "hip": hip, "ankle": ankle, "toe": toe}
+        for name, value in values.items():
+            number = isinstance(value, int | float | np.floating) and not isinstance(value, bool)
+            if not (number and math.isfinite(value)):
+                raise StateError(name, f"must be a finite number, got {value!r}")
         if self.kind == "planar":
             return np.array([x, z, pitch, hip, ankle, toe], dtype=float)
         # Nose-up pitch is a rotation about -y.
@@ -299,6 +308,8 @@ class RavenModel(RobotModel):
         """Map a planar state to the symmetric 3D state (both legs alike)."""
         if self.kind != "planar":
             raise ModelError("to_3d() is for the planar model")
+        q = self.check_configuration(q, limits=False)
+        v = None if v is None else self.check_velocity(v)
         robot3d = load_raven("3d", self.params)
         q3 = robot3d.configuration(*q)
         v3 = None if v is None else robot3d.velocity(q3, *v)
@@ -422,14 +433,29 @@ def load_raven(
         ModelError: the URDF is missing, malformed, or not a RAVEN description; the
             footprint asked of the planar model.
     """
-    if kind not in KINDS:
-        raise UnknownNameError("model kind", kind, KINDS)
+    if not isinstance(kind, str) or kind not in KINDS:
+        raise UnknownNameError("model kind", str(kind), KINDS)
+    if params is not None and not isinstance(params, RavenParams):
+        raise ModelError(
+            f"params must be a RavenParams (RavenParams().with_values({{'body.mass': 0.5}}) "
+            f"changes some), got {type(params).__name__}"
+        )
+    if not isinstance(footprint, bool):
+        raise ModelError(f"footprint must be True or False, got {footprint!r}")
+    if torque_scale is not None and not isinstance(torque_scale, Mapping):
+        raise ModelError(
+            "torque_scale must map actuated joint names to fractions in (0, 1], got "
+            f"{torque_scale!r}"
+        )
     params = params or RavenParams()
     if urdf_path is not None:
         path = Path(urdf_path)
         if not path.is_file():
             raise ModelError(f"URDF file not found: {path}")
-        urdf_text = path.read_text()
+        try:
+            urdf_text = path.read_text()
+        except UnicodeDecodeError as exc:
+            raise ModelError(f"URDF file {path} is not UTF-8 text: {exc}") from None
     else:
         urdf_text = raven_urdf(params)
     model3d = _build_3d(urdf_text)

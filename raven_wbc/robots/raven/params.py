@@ -373,6 +373,11 @@ class RavenParams:
             ConfigError: an unknown name (the message lists the valid ones), a value of the
                 wrong type, or a value out of its physical range.
         """
+        if not isinstance(values, Mapping):
+            raise ConfigError(
+                f"parameter values must map dotted names to values ({{'body.mass': 0.6}}), got "
+                f"{type(values).__name__}"
+            )
         groups: dict[str, dict[str, Any]] = {}
         for name, new in values.items():
             group, field_name, index = _split_name(str(name), self.names())
@@ -406,9 +411,13 @@ _POSITIVE = (
     "width",
     "height",
     "wingspan",
+    "stall",
+    "exponent",
 )
 _FRACTION = ("efficiency", "figure_of_merit", "oswald")
-_NON_NEGATIVE = ("stiffness", "friction", "thrust")
+_NON_NEGATIVE = ("stiffness", "friction", "thrust", "drag_coefficient", "cd0", "normal_force")
+_SEGMENTS = ("l1", "l2", "l3", "l4")
+"""The legs' segment lengths (m): > 0 like every other length."""
 
 
 def _split_name(name: str, valid: list[str]) -> tuple[str, str, int | None]:
@@ -448,9 +457,11 @@ def _coerce(name: str, current: Any, new: Any) -> Any:
 def check_parameters(params: RavenParams) -> None:
     """Every parameter finite, physical quantities in their range, limits ordered.
 
-    Masses, lengths, areas, densities, speeds, powers, ratios > 0; efficiencies in (0, 1];
-    stiffnesses, friction and thrust >= 0; every ``*_limits`` pair with lower < upper; the
-    side toes' angle in (0, pi/2).
+    Masses, lengths (the legs' l1-l4 too), areas, densities, speeds, powers, ratios, the
+    stall angle and blend, the thrust exponent > 0; efficiencies in (0, 1]; stiffnesses,
+    friction, thrust, drag coefficients and the least normal force >= 0; every ``*_limits``
+    pair with lower < upper, and the toe's lower limit below its stop; the side toes' angle
+    in (0, pi/2).
 
     Raises:
         ConfigError: naming the parameter (``group.name``), its value and the valid range.
@@ -467,7 +478,8 @@ def check_parameters(params: RavenParams) -> None:
                 for x in items
             ):
                 raise ConfigError(f"parameter {name} must be finite numbers, got {value!r}")
-            if any(key in f.name for key in _POSITIVE) and min(items) <= 0.0:
+            positive = f.name in _SEGMENTS or any(key in f.name for key in _POSITIVE)
+            if positive and min(items) <= 0.0:
                 raise ConfigError(f"parameter {name} must be > 0, got {value!r}")
             if any(key in f.name for key in _FRACTION) and not all(0.0 < x <= 1.0 for x in items):
                 raise ConfigError(f"parameter {name} must be in (0, 1], got {value!r}")
@@ -477,7 +489,13 @@ def check_parameters(params: RavenParams) -> None:
                 raise ConfigError(
                     f"parameter {name} must be (lower, upper) with lower < upper, got {value!r}"
                 )
-    side = params.leg.side_toe_angle
+    leg = params.leg
+    if not leg.toe_lower_limit < leg.toe_stop:
+        raise ConfigError(
+            f"parameters leg.toe_lower_limit ({leg.toe_lower_limit!r} rad) and leg.toe_stop "
+            f"({leg.toe_stop!r} rad) must be ordered: the toe's range is lower limit < stop"
+        )
+    side = leg.side_toe_angle
     if not 0.0 < side < math.pi / 2:
         raise ConfigError(
             f"parameter leg.side_toe_angle must be in (0, pi/2) rad (each side toe ahead of the "

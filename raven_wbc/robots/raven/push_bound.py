@@ -50,12 +50,34 @@ def _sagittal(vector: np.ndarray) -> np.ndarray:
     return np.array([vector[0], vector[2]])
 
 
+def _checked_vector(name: str, value: np.ndarray) -> np.ndarray:
+    """``value`` as a finite world vector (3,), else StateError naming it."""
+    try:
+        vector = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        vector = np.empty(0)
+    if vector.shape != (3,) or not np.isfinite(vector).all():
+        raise StateError(name, f"must be 3 finite numbers (a world vector), got {value!r}")
+    return vector
+
+
+def _sagittal_direction(direction: np.ndarray) -> np.ndarray:
+    """The unit sagittal (x, z) part of a world ``direction``, else StateError."""
+    d = _sagittal(_checked_vector("direction", direction))
+    norm = float(np.linalg.norm(d))
+    if norm < 1e-12:
+        raise StateError("direction", f"has no sagittal (x, z) part, got {direction!r}")
+    return d / norm
+
+
 def push_reach(robot: RavenModel, q0: np.ndarray, direction: np.ndarray) -> float:
     """Hip travel (m) along the world ``direction`` (3,) from ``q0`` until the leg is straight.
 
     The toe joint point stays; the hip may be anywhere within the straight leg's length of it
     (the leg's distance from the hip to the toe joint with the ankle at its straight stop).
     """
+    q0 = robot.check_configuration(q0, name="q0", limits=False)
+    d = _sagittal_direction(direction)
     model = robot.model
     foot = robot.feet[0]
     data = model.createData()
@@ -73,8 +95,6 @@ def push_reach(robot: RavenModel, q0: np.ndarray, direction: np.ndarray) -> floa
             )
         )
     )
-    d = _sagittal(np.asarray(direction, dtype=float))
-    d = d / np.linalg.norm(d)
     along = float(offset @ d)
     return -along + math.sqrt(max(along**2 - float(offset @ offset) + radius**2, 0.0))
 
@@ -94,11 +114,21 @@ def push_friction_bound(
         direction: the take-off direction in the world (3,).
         speed: the take-off speed (m/s).
         thrust_world: the propeller's world force during the push (3,), N.
+
+    Raises:
+        StateError: q0 malformed, a direction without a sagittal part, a speed not > 0, a
+            thrust that is not a finite (3,) vector, or a start whose leg is already straight
+            along the direction (no reach).
     """
+    number = isinstance(speed, int | float) and not isinstance(speed, bool)
+    if not (number and math.isfinite(speed) and speed > 0):
+        raise StateError("speed", f"must be a take-off speed > 0 in m/s, got {speed!r}")
+    thrust_world = _checked_vector("thrust_world", thrust_world)
     reach = push_reach(robot, q0, direction)
+    if not reach > 0.0:
+        raise StateError("q0", f"leaves no reach along the direction ({reach:.3g} m)")
     accel = speed**2 / (2.0 * reach)
-    d = _sagittal(np.asarray(direction, dtype=float))
-    d = d / np.linalg.norm(d)
+    d = _sagittal_direction(direction)
     mass = robot.total_mass
     ground = mass * accel * d + np.array([0.0, mass * GRAVITY]) - _sagittal(thrust_world)
     ratio = abs(ground[0]) / ground[1] if ground[1] > 0.0 else math.inf
@@ -137,13 +167,15 @@ def lateral_push_bound(
     point_forces: np.ndarray,
     frame: str = "body_com",
     side: int = 1,
+    ground_height: float = 0.0,
 ) -> LateralPushBound:
     r"""The largest steady sideways push (N) at ``frame`` that the feet's soles carry.
 
     For the 3D model standing on its footprints (``footprint=True``), at rest at ``q`` with
     the ground's forces on each foot's points ``point_forces`` (n_feet, P, 3; N, world; e.g.
     a log's :meth:`~raven_wbc.sim.log.SimLog.foot_point_forces` at one step), for a push
-    along +y (``side = 1``) or -y (``side = -1``). Both soles flat lock the robot sideways,
+    along +y (``side = 1``) or -y (``side = -1``), the soles on the ground at
+    ``ground_height`` (m). Both soles flat lock the robot sideways,
     so a push F at height h moves nothing until the contact forces can no longer balance
     its roll moment F h. The ground's horizontal forces act at the ground and carry none of
     it; the normal forces carry it by moving their centres of pressure sideways. Each leg's
@@ -163,18 +195,23 @@ def lateral_push_bound(
         ModelError: a foot without a footprint (its line has no lateral extent).
         StateError: ``q`` malformed; ``point_forces`` not (n_feet, >= 4, 3) finite forces;
             a point pulling, a foot not loaded, a sole point off the ground (the soles must
-            be flat on it), or ``frame`` not above the soles; ``side`` not +-1.
+            be flat on it, to 0.1 mm), or ``frame`` not at least 1 mm above the soles;
+            ``side`` not the integer +1 or -1.
     """
     if not all(f.many_points for f in robot.feet):
         raise ModelError(
             "lateral_push_bound needs the feet's footprints (load_raven('3d', footprint=True)): "
             "a two-point foot's line carries no roll moment"
         )
-    if side not in (1, -1):
+    if isinstance(side, bool) or not isinstance(side, int) or side not in (1, -1):
         raise StateError("side", f"must be +1 (push along +y) or -1 (along -y), got {side!r}")
     q = robot.check_configuration(q)
     n_points = max(len(f.points) for f in robot.feet)
-    forces = np.asarray(point_forces, dtype=float)
+    try:
+        forces = np.asarray(point_forces, dtype=float)
+    except (TypeError, ValueError):
+        message = f"must be an array of forces, got {point_forces!r}"
+        raise StateError("point_forces", message) from None
     if forces.ndim != 3 or forces.shape[0] != len(robot.feet) or forces.shape[1] < n_points:
         raise StateError(
             "point_forces",
@@ -200,11 +237,11 @@ def lateral_push_bound(
                 f"foot {foot.name!r}: its normal forces {fz.tolist()} N must push and carry "
                 "a load (the robot standing on both soles)",
             )
-        if np.ptp(placed[:, 2]) > 1e-4:
+        if np.abs(placed[:, 2] - ground_height).max() > 1e-4:
             raise StateError(
                 "q",
-                f"foot {foot.name!r}: its sole is not flat on the ground (heights "
-                f"{placed[:, 2].round(5).tolist()} m)",
+                f"foot {foot.name!r}: its sole is not flat on the ground at {ground_height} m "
+                f"(heights {placed[:, 2].round(5).tolist()} m)",
             )
         heights.extend(float(z) for z in placed[:, 2])
         cop = fz @ pts / fz.sum()
@@ -216,6 +253,8 @@ def lateral_push_bound(
     cop = np.asarray(loads) @ np.vstack(cops) / total
     whole = total * (_upper_edge(np.vstack(ground_points), float(cop[0])) - float(cop[1]))
     height = float(data.oMf[robot.frame_id(frame)].translation[2] - np.mean(heights))
-    if height <= 0.0:
-        raise StateError("frame", f"{frame!r} is {height:.4g} m above the soles: it must be above")
+    if height < 1e-3:
+        raise StateError(
+            "frame", f"{frame!r} is {height:.4g} m above the soles: it must be 1 mm above or more"
+        )
     return LateralPushBound(fixed / height, whole / height, height)

@@ -40,6 +40,7 @@ from raven_wbc.core.contact import ContactState, contact_constraints, initial_co
 from raven_wbc.core.dynamics import compute_terms
 from raven_wbc.core.forces import ExternalForceModel
 from raven_wbc.core.lqr import LqrGain, lqr
+from raven_wbc.core.values import finite_number
 from raven_wbc.exceptions import ConfigError, ControlDesignError, DynamicsError
 from raven_wbc.robots.raven.model import RavenModel
 
@@ -360,11 +361,15 @@ def check_state_weights(weights: tuple[float, ...] | list[float]) -> None:
     Raises:
         ConfigError: otherwise, naming the rule.
     """
-    ok = len(weights) == 6 and all(math.isfinite(w) for w in weights)
+    ok = (
+        isinstance(weights, tuple | list)
+        and len(weights) == 6
+        and all(finite_number(w) for w in weights)
+    )
     if not ok or not (all(w > 0 for w in weights[:3]) and all(w >= 0 for w in weights[3:])):
         raise ConfigError(
             "state_weights must be 6 finite numbers: the hip, ankle and toe angles' > 0, "
-            f"their rates' >= 0; got {list(weights)}"
+            f"their rates' >= 0; got {weights!r}"
         )
 
 

@@ -27,6 +27,7 @@ import pinocchio as pin
 from raven_wbc.controllers.base import RobotState
 from raven_wbc.core.contact import ContactState, Phase
 from raven_wbc.core.forces import ExternalForceModel
+from raven_wbc.core.values import finite_number
 from raven_wbc.exceptions import ConfigError, ModelError
 from raven_wbc.references.base import Reference
 from raven_wbc.robots.raven.model import RavenModel, planar_twin
@@ -88,26 +89,30 @@ class StandSpec:
             raise ConfigError(
                 f"[stand] balance must be one of {list(BALANCE_MODES)}, got {self.balance!r}"
             )
-        if not (math.isfinite(self.support_fraction) and 0.05 <= self.support_fraction <= 0.95):
+        if not (finite_number(self.support_fraction) and 0.05 <= self.support_fraction <= 0.95):
             raise ConfigError(
                 f"[stand] support_fraction must be in [0.05, 0.95], got {self.support_fraction}"
             )
         if self.rest_pitch is not None and not (
-            math.isfinite(self.rest_pitch) and abs(self.rest_pitch) < math.pi / 2
+            finite_number(self.rest_pitch) and abs(self.rest_pitch) < math.pi / 2
         ):
             raise ConfigError(
-                f"[stand] rest_pitch_deg must be within +-90 deg, got "
-                f"{math.degrees(self.rest_pitch)}"
+                "[stand] rest_pitch_deg must be within +-90 deg, got "
+                + (
+                    f"{math.degrees(self.rest_pitch)}"
+                    if isinstance(self.rest_pitch, float | int)
+                    else repr(self.rest_pitch)
+                )
             )
         try:
             check_state_weights(self.state_weights)
         except ConfigError as exc:
             raise ConfigError(f"[stand] {exc}") from None
-        if not (math.isfinite(self.input_weight) and self.input_weight > 0):
+        if not (finite_number(self.input_weight) and self.input_weight > 0):
             raise ConfigError(f"[stand] input_weight must be > 0, got {self.input_weight}")
-        if not (math.isfinite(self.pitch_weight) and self.pitch_weight >= 0):
+        if not (finite_number(self.pitch_weight) and self.pitch_weight >= 0):
             raise ConfigError(f"[stand] pitch_weight must be >= 0, got {self.pitch_weight}")
-        if not (math.isfinite(self.rest_speed) and self.rest_speed > 0):
+        if not (finite_number(self.rest_speed) and self.rest_speed > 0):
             raise ConfigError(f"[stand] rest_speed_mps must be > 0, got {self.rest_speed}")
 
 

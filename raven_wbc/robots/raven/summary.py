@@ -66,7 +66,7 @@ class TakeoffMetrics:
     torque_limit_excess_Nm: float
     joint_limit_excess_deg: float
     joint_limit_excess_run_deg: float
-    min_normal_force_N: float
+    min_normal_force_N: float | None
     max_friction_ratio: float
     energy_out_J: float | None
     energy_in_J: float
@@ -150,7 +150,7 @@ def takeoff_metrics(
     flight_codes = {log.phase_names.index(p) for p in ("FLIGHT", "FLIGHT_STOP")}
     in_contact = ~np.isin(codes, list(flight_codes))
     contact_rows = in_contact.any(axis=1) & upto
-    min_normal = float(normal.sum(axis=1)[contact_rows].min()) if contact_rows.any() else 0.0
+    min_normal = float(normal.sum(axis=1)[contact_rows].min()) if contact_rows.any() else None
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(normal > 1e-9, tangential / normal, 0.0)
     max_ratio = float(ratio[in_contact & upto[:, None]].max(initial=0.0))

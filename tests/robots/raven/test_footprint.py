@@ -183,6 +183,16 @@ def test_the_lateral_bound_checks_its_input(robot, calm):
         lateral_push_bound(robot, tilted, forces)
     with pytest.raises(StateError, match="q"):
         lateral_push_bound(robot, q[:-1], forces)
+    with pytest.raises(StateError, match="side"):
+        lateral_push_bound(robot, q, forces, side=True)  # type: ignore[arg-type]
+    with pytest.raises(StateError, match="point_forces"):
+        lateral_push_bound(robot, q, "abc")  # type: ignore[arg-type]
+    lifted = q.copy()
+    lifted[2] += 0.5  # both soles flat, 0.5 m up: the same bound would be a wrong answer
+    with pytest.raises(StateError, match="not flat on the ground at 0.0 m"):
+        lateral_push_bound(robot, lifted, forces)
+    with pytest.raises(StateError, match="1 mm above"):  # a frame in the sole: F h with h 0
+        lateral_push_bound(robot, q, forces, frame="left_toe_tip")
 
 
 def test_the_lateral_bound_is_the_same_both_ways_on_the_symmetric_robot(robot, calm):

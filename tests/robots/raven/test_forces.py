@@ -328,3 +328,11 @@ def test_propeller_power_momentum_theory(planar):
     expected = ideal / (a.propeller_figure_of_merit * a.propulsion_motor_efficiency)
     assert propeller_power(planar, thrust) == pytest.approx(expected, rel=1e-12)
     assert propeller_power(planar, 0.0) == 0.0
+
+
+def test_aero_must_be_a_boolean():
+    from raven_wbc.exceptions import ModelError
+    from raven_wbc.robots.raven.model import load_raven
+
+    with pytest.raises(ModelError, match="aero must be True or False"):
+        load_raven("planar").external_force_model(aero="no")  # type: ignore[arg-type]

@@ -22,6 +22,7 @@ from raven_wbc.robots.raven.landing import (
     placement_posture,
     settle_profile,
 )
+from raven_wbc.robots.raven.landing_summary import LASTING_TOUCHDOWN_S, landing_metrics
 from raven_wbc.robots.raven.model import load_raven
 from raven_wbc.robots.raven.takeoff import TakeoffReference, TakeoffSpec
 
@@ -112,6 +113,11 @@ def test_placement_reaches_further_for_faster_landings_and_clips(robot):
         ({"rest_height": -0.1}, "rest_height"),
         ({"rest_speed": 0.0}, "rest_speed"),
         ({"posture": (1.0, math.inf)}, "posture"),
+        ({"settle_s": "x"}, "settle_s"),  # values of the wrong type: ConfigError, not TypeError
+        ({"rest_height": "1"}, "rest_height"),
+        ({"rest_speed": None}, "rest_speed"),
+        ({"posture": 5}, "posture"),
+        ({"posture": ("a", "b")}, "posture"),
     ],
 )
 def test_landing_spec_refuses_bad_values(kwargs, match):
@@ -128,6 +134,8 @@ def test_hop_table_is_validated():
         hop.parse({"settle": 0.2})
     with pytest.raises(ConfigError, match="legs must be 'push'"):
         hop.check(load_raven("planar"), hop.parse({"legs": "hold"}))
+    with pytest.raises(ConfigError, match=r"\[hop\] speed_mps must be a number"):  # its table
+        hop.parse({"speed_mps": "x"})
 
 
 # ------------------------------------------------------------------ the state machine
@@ -246,13 +254,11 @@ def test_height_jump_comes_to_rest_on_its_feet(height_jump):
     assert landing.at_rest and not height_jump.summary.fell and not landing.body_touched
 
 
-def test_the_touchdown_figures_are_the_flights_last_state(height_jump):
-    """The feet's distance ahead of the CoM and the capture point's, recomputed from the
-    logged configuration and velocity just before the first touchdown."""
-    landing = height_jump.summary.metrics.landing
-    robot, log = height_jump.robot, height_jump.log
-    k = int(np.searchsorted(log.t, landing.touchdown_time_s)) - 1
-    assert log.t[k] < landing.touchdown_time_s <= log.t[k + 1]
+def touchdown_figures(run, touchdown_time):
+    """(feet's middles ahead of the CoM, capture point ahead) recomputed with Pinocchio from
+    the logged q and v just before ``touchdown_time`` (m)."""
+    robot, log = run.robot, run.log
+    k = int(np.searchsorted(log.t, touchdown_time)) - 1
     data = robot.model.createData()
     pin.centerOfMass(robot.model, data, log.q[k], log.v[k])
     pin.updateFramePlacements(robot.model, data)
@@ -262,18 +268,53 @@ def test_the_touchdown_figures_are_the_flights_last_state(height_jump):
     ]
     feet = np.mean(middles, axis=0)
     com, vcom = data.com[0], data.vcom[0]
-    assert landing.touchdown_feet_ahead_m == pytest.approx(feet[0] - com[0], abs=1e-12)
-    expected = vcom[0] * np.sqrt((com[2] - feet[2]) / GRAVITY)
-    assert landing.capture_point_ahead_m == pytest.approx(expected, rel=1e-9)
+    return feet[0] - com[0], vcom[0] * np.sqrt((com[2] - feet[2]) / GRAVITY)
+
+
+def test_the_touchdown_figures_are_the_flights_last_state(height_jump):
+    """The height jump's first touchdown lasts (the foot stays down), so the figures are
+    those of the flight's last state before it."""
+    landing = height_jump.summary.metrics.landing
+    log = height_jump.log
+    first = int(np.searchsorted(log.t, landing.touchdown_time_s))
+    later = int(np.searchsorted(log.t, landing.touchdown_time_s + 0.01))
+    assert all(p not in ("FLIGHT", "FLIGHT_STOP") for p in log.phases()[first:later])  # lasts
+    ahead, capture = touchdown_figures(height_jump, landing.touchdown_time_s)
+    assert landing.touchdown_feet_ahead_m == pytest.approx(ahead, abs=1e-12)
+    assert landing.capture_point_ahead_m == pytest.approx(capture, rel=1e-9)
     assert landing.touchdown_feet_ahead_m > 0.0  # the legs reached forward
+
+
+def test_a_graze_is_not_the_landings_touchdown():
+    """The box jump's first touchdown is a toe tip's 2 ms graze: the figures are read before
+    the next touchdown, the one the foot stays down from."""
+    jump = run("obstacle_jump")
+    landing = jump.summary.metrics.landing
+    off = jump.summary.metrics.takeoff.takeoff_time_s
+    touchdowns = [e.time_s for e in jump.log.events_of("touchdown") if e.time_s > off]
+    lifts = [e.time_s for e in jump.log.events_of("liftoff") if e.time_s > touchdowns[0]]
+    assert touchdowns[0] == landing.touchdown_time_s
+    assert lifts[0] - touchdowns[0] < LASTING_TOUCHDOWN_S  # the graze
+    ahead, capture = touchdown_figures(jump, touchdowns[1])
+    assert landing.touchdown_feet_ahead_m == pytest.approx(ahead, abs=1e-12)
+    assert landing.capture_point_ahead_m == pytest.approx(capture, rel=1e-9)
+    graze_ahead, _ = touchdown_figures(jump, touchdowns[0])
+    assert abs(graze_ahead - ahead) > 0.01
+
+
+def test_a_take_off_that_never_lands_has_no_touchdown_figures():
+    flight = run("jumping_takeoff")
+    takeoff = flight.summary.metrics.takeoff_time_s
+    landing = landing_metrics(flight.robot, flight.log, takeoff, rest_speed=0.05)
+    assert not landing.landed
+    assert landing.touchdown_feet_ahead_m is None and landing.capture_point_ahead_m is None
 
 
 @pytest.mark.xfail(
     strict=True,
-    reason="the flat foot's reach falls short of the capture point at the hop's forward "
-    "speed: 1.3 m/s from 0.22 m needs the feet 0.2 m ahead; the placement posture reaches "
-    "about 0.16 m at 10 deg of pitch, and the legs, swung forward in flight, pitch the body "
-    "nose down",
+    reason="the feet land 0.074 m ahead of the CoM, where its 1.35 m/s at 0.24 m of height "
+    "needs them 0.21 m ahead: beyond the flat foot's reach too (about 0.16 m at 10 deg of "
+    "pitch)",
 )
 def test_height_jump_lands_its_feet_at_the_capture_point(height_jump):
     landing = height_jump.summary.metrics.landing

@@ -400,3 +400,31 @@ def test_non_unit_quaternion(robot3d):
     q[3:7] = 0.0
     with pytest.raises(rw.StateError, match="norm 0"):
         robot3d.check_configuration(q)
+
+
+@pytest.mark.parametrize(
+    "kwargs, error, word",
+    [
+        ({"kind": "planar", "params": {"body.mass": 1.0}}, "ModelError", "must be a RavenParams"),
+        ({"kind": "3d", "footprint": "no"}, "ModelError", "True or False"),
+        ({"kind": "planar", "torque_scale": [0.5]}, "ModelError", "must map actuated joint"),
+        ({"kind": 3}, "UnknownNameError", "valid model kinds: 3d, planar"),
+    ],
+)
+def test_load_raven_refuses_arguments_of_the_wrong_type(kwargs, error, word):
+    with pytest.raises(getattr(rw, error), match=word):
+        load_raven(**kwargs)
+
+
+def test_a_urdf_that_is_not_text_is_a_model_error(tmp_path):
+    path = tmp_path / "binary.urdf"
+    path.write_bytes(b"\xff\xfe\x00\x01")
+    with pytest.raises(rw.ModelError, match="not UTF-8 text"):
+        load_raven("planar", urdf_path=path)
+
+
+def test_parameter_values_must_be_a_mapping():
+    from raven_wbc.robots.raven.params import RavenParams
+
+    with pytest.raises(rw.ConfigError, match="must map dotted names"):
+        RavenParams().with_values([("body.mass", 1.0)])  # type: ignore[arg-type]

@@ -142,3 +142,26 @@ def test_assumptions_markdown_lists_exactly_the_assumptions():
     for row in parameter_table():
         assert (f"`{row.name}`" in text) == (row.origin == "assumption"), row.name
     assert "(50 deg)" in text  # the toe stop, shown in degrees
+
+
+@pytest.mark.parametrize(
+    "name, value, word",
+    [
+        ("aero.stall_blend", 0.0, "must be > 0"),  # the stall blend divides by it
+        ("aero.stall_angle", -0.2, "must be > 0"),
+        ("aero.thrust_exponent", 0.0, "must be > 0"),
+        ("aero.wing_cd0", -1.0, "must be >= 0"),  # a drag that pushes
+        ("aero.leg_drag_coefficient", -100.0, "must be >= 0"),
+        ("contact.min_normal_force", -1.0, "must be >= 0"),  # a ground that pulls
+        ("leg.l1", -0.12, "must be > 0"),
+        ("leg.l4", 0.0, "must be > 0"),
+        ("leg.toe_stop", -1.0, "toe's range is lower limit < stop"),
+    ],
+)
+def test_unphysical_parameters_are_refused_by_name(name, value, word):
+    from raven_wbc.exceptions import ConfigError
+    from raven_wbc.robots.raven.params import RavenParams
+
+    with pytest.raises(ConfigError, match=word) as info:
+        RavenParams().with_values({name: value})
+    assert name.split(".")[1] in str(info.value)

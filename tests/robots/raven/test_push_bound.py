@@ -73,3 +73,33 @@ def test_the_hqp_never_plans_beyond_the_bound(robot):
     )
     assert run.summary.metrics.takeoff_speed_mps == pytest.approx(2.5, rel=0.02)
     assert run.summary.max_friction_ratio >= bound.friction_ratio
+
+
+@pytest.mark.parametrize(
+    "change, word",
+    [
+        ({"direction": np.zeros(3)}, "no sagittal"),
+        ({"direction": np.array([0.0, 1.0, 0.0])}, "no sagittal"),
+        ({"direction": np.array([1.0, 0.0])}, "3 finite numbers"),
+        ({"q0": "short"}, "shape"),
+        ({"speed": float("nan")}, "speed > 0"),
+        ({"speed": -2.5}, "speed > 0"),
+        ({"thrust_world": np.array([np.nan, 0.0, 0.0])}, "3 finite numbers"),
+    ],
+)
+def test_the_friction_bound_checks_its_input(change, word):
+    """Each used to give NaN or a plausible number (a negative speed the positive one's)."""
+    from raven_wbc.exceptions import StateError
+
+    robot = load_raven("planar")
+    args = {
+        "q0": robot.q0,
+        "direction": np.array([math.cos(0.52), 0.0, math.sin(0.52)]),
+        "speed": 2.5,
+        "thrust_world": np.zeros(3),
+        **change,
+    }
+    if isinstance(args["q0"], str):
+        args["q0"] = robot.q0[:2]
+    with pytest.raises(StateError, match=word):
+        push_friction_bound(robot, **args)

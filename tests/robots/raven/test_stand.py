@@ -169,3 +169,23 @@ def test_the_3d_stance_needs_the_body_com_on_the_centre_line():
     table["robot"] = {**table["robot"], "body_com_offset_m": [0.0, 0.001, 0.0]}
     with pytest.raises(ConfigError, match="centre line"):
         Scenario.from_dict(table, source="offset (test)")
+
+
+@pytest.mark.parametrize(
+    "kwargs, word",
+    [
+        ({"support_fraction": "x"}, "support_fraction"),
+        ({"rest_pitch": "x"}, "rest_pitch_deg"),
+        ({"rest_pitch": 2.0}, "within"),
+        ({"input_weight": "x"}, "input_weight"),
+        ({"state_weights": None}, "state_weights"),
+        ({"state_weights": (1.0,) * 5}, "state_weights"),
+        ({"rest_speed": float("nan")}, "rest_speed"),
+    ],
+)
+def test_the_stand_spec_refuses_bad_values_of_any_type(kwargs, word):
+    from raven_wbc.exceptions import ConfigError
+    from raven_wbc.robots.raven.stand import StandSpec
+
+    with pytest.raises(ConfigError, match=word):
+        StandSpec(**kwargs)
