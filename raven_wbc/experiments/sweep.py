@@ -182,6 +182,12 @@ class SweepDefinition:
         """
         path = resolve("sweeps", name_or_path)
         table = read_toml(path)
+        if runs is not None and table.get("design", {}).get("kind", "grid") == "grid":
+            raise ConfigError(
+                f"runs = {runs!r} given for a grid: a grid's runs are the product of its "
+                "parameters' values (runs is for a random or lhs design)",
+                source=str(path),
+            )
         if runs is not None:
             table = {**table, "design": {**table.get("design", {}), "runs": runs}}
         return cls.from_dict(table, source=str(path))
@@ -384,6 +390,12 @@ def _parameter(raw: Any, index: int, design: str, source: str | None) -> SweepPa
     if design != "grid" and kind != "seed" and not values and low is None:
         raise ConfigError(
             f"[{where}] a {design} design needs low and high, or values", source=source
+        )
+    if kind == "seed" and not path_key(path).endswith("seed"):
+        raise ConfigError(
+            f"[{where}] a seed parameter draws random integers for a seed's path (e.g. "
+            f"truth.noise_seed), got {path!r}",
+            source=source,
         )
     if kind == "seed" and (design == "grid" or low is not None or values):
         raise ConfigError(

@@ -173,6 +173,11 @@ class SimSettings:
             raise SimulationError(
                 f"duration ({self.duration} s) is shorter than one step dt ({self.dt} s)"
             )
+        if self.control_period > self.duration + 1e-12:
+            raise SimulationError(
+                f"control_period ({self.control_period} s) must not exceed the run's duration "
+                f"({self.duration} s): the controller would act once, at t = 0"
+            )
         steps = self.duration / self.dt
         if steps > MAX_STEPS:
             raise SimulationError(

@@ -334,3 +334,18 @@ def test_two_processes_cannot_write_one_sweep(tmp_path):
     out = tmp_path / "out"
     with OutputLock(out, check=False), pytest.raises(OutputError, match="another run"):
         run_sweep(definition(tmp_path), out)
+
+
+def test_runs_for_a_grid_and_a_seed_on_another_path_are_refused(tmp_path):
+    path = tmp_path / "sweep.toml"
+    path.write_text(MINI)
+    with pytest.raises(ConfigError, match="given for a grid"):
+        SweepDefinition.load(path, runs=3)  # a grid's runs are its values' product
+    seeded = (
+        MINI.replace('kind = "grid"', 'kind = "random"\nruns = 2').replace(
+            "values = [0.05, 0.1, 0.15]", "low = 0.05\nhigh = 0.1"
+        )
+        + '[[parameter]]\npath = "scenario.sim.dt"\nkind = "seed"\n'
+    )
+    with pytest.raises(ConfigError, match="for a seed's path"):
+        definition(tmp_path, seeded)

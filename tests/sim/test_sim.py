@@ -532,6 +532,7 @@ def test_bad_initial_states_raise_state_errors(robot):
         ({"log_every": True}, "log_every must be an integer >= 1"),
         ({"dt": 1e-9, "control_period": 1e-9, "duration": 0.3}, "at most"),
         ({"dt": 1.0, "control_period": 1.0, "duration": 0.3}, "shorter than one step"),
+        ({"dt": 1e-3, "control_period": 0.5, "duration": 0.3}, "must not exceed the run's"),
         ({"dt": 0.05, "control_period": 0.05}, "too coarse for the contact drift"),
         ({"dt": 5e-3, "control_period": 5e-3}, r"<= 0.1 / kd"),
     ],

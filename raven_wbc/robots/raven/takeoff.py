@@ -58,6 +58,7 @@ from raven_wbc.references.base import Reference
 from raven_wbc.robots.raven.forces import toe_spring_energy
 from raven_wbc.robots.raven.landing import LandingSpec, placement_posture, settle_profile
 from raven_wbc.robots.raven.model import RavenModel
+from raven_wbc.robots.raven.push_bound import push_reach
 from raven_wbc.tasks.base import TaskReference, constant_reference
 
 TAKEOFF_TASKS = (
@@ -259,6 +260,14 @@ class TakeoffReference(Reference):
             raise UnknownNameError("take-off reference task", unknown[0], TAKEOFF_TASKS)
         self.tasks = frozenset(names)
         self._base_id = robot.frame_id("base")
+        if spec.legs == "push":
+            reach = push_reach(robot, q0, spec.direction)
+            if spec.push_distance > reach:
+                raise ConfigError(
+                    f"push_distance_m {spec.push_distance:g} exceeds what the leg can travel "
+                    f"along {spec.angle_deg:g} deg from this start: the hip reaches "
+                    f"{reach:.3f} m before the leg is straight"
+                )
         self._direction = spec.direction
         self._normal = spec.normal
         self._s0 = float(self._direction @ self.com0)

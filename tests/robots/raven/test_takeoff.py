@@ -238,3 +238,18 @@ def test_log_every_thins_the_file_not_the_summary(hqp_run, tmp_path):
     saved = SimLog.load(path)
     assert len(saved) == pytest.approx(len(run.log) / 10, abs=2)
     assert saved.t[-1] == run.log.t[-1]
+
+
+def test_a_push_longer_than_the_leg_can_travel_is_refused_before_the_run():
+    """The hip reaches 0.197 m along 30 deg from the crouch before the leg is straight; a
+    push planned over more would ask an acceleration the stroke cannot give."""
+    from raven_wbc.config import read_toml
+    from raven_wbc.exceptions import ConfigError
+    from raven_wbc.experiments.run import run
+    from raven_wbc.experiments.scenario import Scenario
+    from raven_wbc.resources import resolve
+
+    table = read_toml(resolve("sim", "jumping_takeoff"))
+    table["takeoff"]["push_distance_m"] = 0.25
+    with pytest.raises(ConfigError, match=r"the hip reaches 0.197 m"):
+        run(Scenario.from_dict(table, source="test"))
