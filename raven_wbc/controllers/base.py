@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple, Protocol
 import numpy as np
 
 from raven_wbc.controllers.diagnostics import StepDiagnostics
-from raven_wbc.core.contact import ContactState
+from raven_wbc.core.contact import ContactState, FootContact
 from raven_wbc.exceptions import StateError
 
 if TYPE_CHECKING:
@@ -45,14 +45,19 @@ def checked_state(
 
     Raises:
         StateError: t not a finite number, q or v malformed, or a contact state that is not
-            a :class:`~raven_wbc.core.contact.ContactState` with one entry per foot (or per
-            foot and body contact, as the simulator gives it).
+            a :class:`~raven_wbc.core.contact.ContactState` of one
+            :class:`~raven_wbc.core.contact.FootContact` per foot (what the simulator gives
+            a controller: ``ContactState.for_controller``).
     """
     if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
         raise StateError("t", f"must be a finite time in s, got {t!r}")
     contact = state.contact
-    groups = (len(robot.feet), len(robot.contact_groups))
-    if not isinstance(contact, ContactState) or len(contact.feet) not in groups:
+    n_feet = len(robot.feet)
+    if (
+        not isinstance(contact, ContactState)
+        or len(contact.feet) != n_feet
+        or not all(isinstance(f, FootContact) for f in contact.feet)
+    ):
         got = (
             f"{len(contact.feet)} entries"
             if isinstance(contact, ContactState)
@@ -60,8 +65,7 @@ def checked_state(
         )
         raise StateError(
             "contact",
-            f"must be a ContactState with one entry per foot ({groups[0]}) or per contact "
-            f"group ({groups[1]}), got {got}",
+            f"must be a ContactState of one FootContact per foot ({n_feet}), got {got}",
         )
     if not arrays:
         return state

@@ -150,8 +150,10 @@ def regular_cholesky(delassus: np.ndarray) -> eigenpy.LLT | None:
     """The Cholesky factor of a clearly regular symmetric Delassus matrix, else None.
 
     Regular means positive definite, its smallest Cholesky pivot above 1e-6 of its largest
-    and its smallest singular value above :data:`DEPENDENCE_TOLERANCE` of its largest (the
-    rank cut of :func:`minimum_norm_solve`, on the same singular values). The pivots alone
+    and its smallest eigenvalue above :data:`DEPENDENCE_TOLERANCE` of its largest (the rank
+    cut of :func:`minimum_norm_solve`: a symmetric matrix's eigenvalues are its singular
+    values; eigvalsh reads one triangle, so the two agree to the round-off of D's symmetry,
+    about 1e-6 relative at the cut, and at half the SVD's cost). The pivots alone
     do not tell: a footprint's nearly dependent rows (the 3D stance on two soles, after a
     0.82 N push) gave a smallest-to-largest pivot ratio of 2e-6 but a singular value ratio
     of 1.5e-11, and, solved as regular, forces of 6e6 N whose round-off failed the KKT
@@ -163,8 +165,8 @@ def regular_cholesky(delassus: np.ndarray) -> eigenpy.LLT | None:
     pivots = np.asarray(chol.matrixL()).diagonal() ** 2
     if pivots.min() <= 1e-6 * pivots.max():
         return None
-    singular = np.linalg.svd(delassus, compute_uv=False)  # descending
-    return chol if singular[-1] > DEPENDENCE_TOLERANCE * singular[0] else None
+    eigenvalues = np.linalg.eigvalsh(delassus)  # ascending; a symmetric D's singular values
+    return chol if eigenvalues[0] > DEPENDENCE_TOLERANCE * eigenvalues[-1] else None
 
 
 def solve_delassus(delassus: np.ndarray, rhs: np.ndarray, *, symmetric: bool) -> DelassusSolution:
@@ -181,6 +183,15 @@ def solve_delassus(delassus: np.ndarray, rhs: np.ndarray, *, symmetric: bool) ->
         if chol is not None:
             sol = np.asarray(chol.solve(rhs)).reshape(rhs.shape)
             return DelassusSolution(sol, np.zeros_like(rhs), False)
+    return dependent_solve(delassus, rhs)
+
+
+def dependent_solve(delassus: np.ndarray, rhs: np.ndarray) -> DelassusSolution:
+    """:func:`solve_delassus` for a D that is not clearly regular (its minimum-norm part).
+
+    For a caller that has already tested :func:`regular_cholesky` (the HQP, which solves a
+    regular D by QR instead): the same forces as the simulator's, without a second test.
+    """
     forces, inconsistent, basis = minimum_norm_solve(delassus, rhs)
     dependent = basis.shape[1] < delassus.shape[0]
     return DelassusSolution(forces, inconsistent, dependent, basis if dependent else None)

@@ -8,8 +8,11 @@ one-line rationale); the assumptions document is generated from those declaratio
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import field
 from typing import Any
+
+import numpy as np
 
 GRAVITY = 9.81
 """Standard gravity (m/s^2)."""
@@ -26,5 +29,12 @@ def assumed(value: Any, rationale: str, unit: str = "") -> Any:
 
 
 def finite_number(value: Any) -> bool:
-    """True if ``value`` is a real, finite number (an int or a float; not a bool, not NaN)."""
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    """True if ``value`` is a real, finite number.
+
+    A Python or NumPy integer or float; not a bool, not NaN or inf.
+    """
+    return (
+        isinstance(value, numbers.Real)
+        and not isinstance(value, bool | np.bool_)
+        and math.isfinite(value)
+    )

@@ -40,20 +40,17 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-import pinocchio as pin
-
 from raven_wbc.config import check_keys, get_number, read_toml
 from raven_wbc.controllers.definition import BASE
 from raven_wbc.core.model import RobotModel
 from raven_wbc.core.terrain import FLAT_GROUND, Terrain
-from raven_wbc.exceptions import ConfigError, RavenError
+from raven_wbc.exceptions import ConfigError, RavenError, SimulationError
 from raven_wbc.experiments.behaviour import Behaviour, behaviour
 from raven_wbc.experiments.behaviour import behaviour as behaviour_named
 from raven_wbc.resources import resolve
 from raven_wbc.robots.registry import ModelSetup, RobotSetup, robot_name, robot_plugin
 from raven_wbc.sim.scenario import parse_friction, parse_pushes, parse_settings, parse_terrain
-from raven_wbc.sim.simulator import ExternalPush, SimSettings
+from raven_wbc.sim.simulator import ExternalPush, SimSettings, check_push_axes
 
 TOP_KEYS = frozenset(
     {
@@ -178,21 +175,14 @@ def resolve_push_frames(
             models' y): its generalized force would be zero, the push silently lost.
     """
     out = []
-    data = robot.model.createData() if pushes else None
     for push in pushes:
         frame = robot.base_frame if push.frame == BASE else push.frame
-        fid = robot.frame_id(frame)
-        jacobian = pin.computeFrameJacobian(
-            robot.model, data, robot.q0, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        )[:3]
-        for axis, name in enumerate("xyz"):
-            if push.force_world[axis] != 0.0 and not np.abs(jacobian[axis]).any():
-                raise ConfigError(
-                    f"push on {frame!r}: its force has {push.force_world[axis]:g} N along {name}, "
-                    f"an axis the robot {robot.name!r} ({robot.kind}) cannot move along (a planar "
-                    "model moves in x-z): it would do nothing; give 0 there or use a 3D model"
-                )
+        robot.frame_id(frame)
         out.append(replace(push, frame=frame))
+    try:
+        check_push_axes(robot, out)
+    except SimulationError as exc:
+        raise ConfigError(str(exc)) from None
     return tuple(out)
 
 

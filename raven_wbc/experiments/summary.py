@@ -6,10 +6,10 @@ dataclass: take-off speed and direction, apex, recovery...). Helpers shared by b
 (take-off instant, lift-offs, step-time statistics) live here too.
 
 The fall verdict (:func:`fall_verdict`): the robot fell if its base frame went below the
-ground, or if it ends the run on the ground (its last step touching it) with its base lower
-than :data:`FALL_HEIGHT_FRACTION` of its standing height or tilted more than
-:data:`FALL_TILT_DEG` from its standing orientation (those of the start, or of the nominal
-pose for a run that starts in the air).
+ground it started on (the lowest under its contacts at t = 0), or if it ends the run on the
+ground (its last step touching it) with its base lower than :data:`FALL_HEIGHT_FRACTION` of
+its standing height or tilted more than :data:`FALL_TILT_DEG` from its standing orientation
+(those of the start, or of the nominal pose for a run that starts in the air).
 """
 
 from __future__ import annotations

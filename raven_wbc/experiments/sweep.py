@@ -182,12 +182,6 @@ class SweepDefinition:
         """
         path = resolve("sweeps", name_or_path)
         table = read_toml(path)
-        if runs is not None and table.get("design", {}).get("kind", "grid") == "grid":
-            raise ConfigError(
-                f"runs = {runs!r} given for a grid: a grid's runs are the product of its "
-                "parameters' values (runs is for a random or lhs design)",
-                source=str(path),
-            )
         if runs is not None:
             table = {**table, "design": {**table.get("design", {}), "runs": runs}}
         return cls.from_dict(table, source=str(path))
@@ -210,6 +204,13 @@ class SweepDefinition:
         kind = design.get("kind", "grid")
         if kind not in DESIGNS:
             raise ConfigError(str(UnknownNameError("design", str(kind), DESIGNS)), source=source)
+        if kind == "grid" and "runs" in design:
+            raise ConfigError(
+                f"[design] runs = {design['runs']!r} given for a grid (or --runs): a grid's "
+                "runs are the product of its parameters' values (runs is for a random or lhs "
+                "design)",
+                source=source,
+            )
         runs = design.get("runs", 1)
         seed = design.get("seed", 0)
         for key, value in (("runs", runs), ("seed", seed)):
@@ -816,8 +817,11 @@ def one_thread_per_worker() -> Iterator[None]:
                 os.environ[k] = v
 
 
-SCHEDULER_ADDRESS = re.compile(r"^([a-z][a-z0-9+.-]*://)?[^\s:/]+(:\d+)?$")
-"""A Dask scheduler address: ``tcp://host:8786``, ``host:8786`` (a URL's scheme optional)."""
+SCHEDULER_ADDRESS = re.compile(
+    r"^([a-z][a-z0-9+.-]*://)?(\[[0-9a-f:.]+\]|[^\s:/\[\]]+)(:\d+)?$", re.IGNORECASE
+)
+"""A Dask scheduler address: ``tcp://host:8786``, ``host:8786``, ``tcp://[::1]:8786`` (a
+URL's scheme optional)."""
 
 
 def check_executor(workers: int = 1, dask: str | None = None) -> int | None:

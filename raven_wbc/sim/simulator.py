@@ -201,6 +201,34 @@ class SimSettings:
         return int(round(self.control_period / self.dt))
 
 
+def check_push_axes(robot: RobotModel, pushes: Sequence[ExternalPush]) -> None:
+    """Each push's force only along world axes its frame can move along.
+
+    Raises:
+        SimulationError: a force component along an axis the frame's Jacobian has no row
+            for (the planar models' y): its generalized force would be zero, the push lost.
+    """
+    if not pushes:
+        return
+    data = robot.model.createData()
+    for push in pushes:
+        jacobian = pin.computeFrameJacobian(
+            robot.model,
+            data,
+            robot.q0,
+            robot.frame_id(push.frame),
+            pin.ReferenceFrame.LOCAL_WORLD_ALIGNED,
+        )[:3]
+        for axis, name in enumerate("xyz"):
+            if push.force_world[axis] != 0.0 and not np.abs(jacobian[axis]).any():
+                raise SimulationError(
+                    f"push on {push.frame!r}: its force has {push.force_world[axis]:g} N along "
+                    f"{name}, an axis the robot {robot.name!r} ({robot.kind}) cannot move along "
+                    "(a planar model moves in x-z): it would do nothing; give 0 there or use a "
+                    "3D model"
+                )
+
+
 @dataclass(frozen=True)
 class ExternalPush:
     """A force on one frame that the controller does not know about: a push, a gust.
@@ -392,6 +420,7 @@ class Simulator:
         self.disturbance = torque_disturbance
         self.pushes = tuple(pushes)
         self._push_frames = [robot.frame_id(p.frame) for p in self.pushes]
+        check_push_axes(robot, self.pushes)
         self.data = robot.model.createData()
         self._row_cache: dict = {}
         # Per contact group, (index among all the points, element, frame id) of each point.

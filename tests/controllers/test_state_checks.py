@@ -35,7 +35,9 @@ def test_a_list_state_is_read_as_arrays(controlled):
         ({"q": "nan"}, "q"),
         ({"v": "short"}, "v"),
         ({"contact": None}, "ContactState"),
-        ({"contact": "3 feet"}, "one entry per foot"),
+        ({"contact": "3 feet"}, "one FootContact per foot"),
+        ({"contact": "every group"}, "one FootContact per foot"),  # the body contacts too
+        ({"contact": "not feet"}, "one FootContact per foot"),
         ({"t": "x"}, "finite time"),
         ({"t": float("nan")}, "finite time"),
     ],

@@ -341,6 +341,8 @@ def test_runs_for_a_grid_and_a_seed_on_another_path_are_refused(tmp_path):
     path.write_text(MINI)
     with pytest.raises(ConfigError, match="given for a grid"):
         SweepDefinition.load(path, runs=3)  # a grid's runs are its values' product
+    with pytest.raises(ConfigError, match="given for a grid"):
+        definition(tmp_path, MINI.replace('kind = "grid"', 'kind = "grid"\nruns = 50'))
     seeded = (
         MINI.replace('kind = "grid"', 'kind = "random"\nruns = 2').replace(
             "values = [0.05, 0.1, 0.15]", "low = 0.05\nhigh = 0.1"

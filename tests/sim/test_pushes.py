@@ -321,3 +321,14 @@ def test_a_sideways_push_on_the_planar_model_is_refused_not_lost():
     table["controller"] = "hqp_3d"
     (push,) = Scenario.from_dict(table, source="test").pushes
     assert push.force_world == (0.0, 1000.0, 0.0)
+
+
+def test_the_simulator_refuses_a_sideways_push_on_the_planar_model_too():
+    """The same check where a push enters the simulation (a scenario changed with
+    dataclasses.replace, or a Simulator built by hand, skips the scenario's)."""
+    robot = load_raven("planar")
+    push = ExternalPush("body_com", (0.5, 1.0, 0.0), 0.0, 0.1)
+    with pytest.raises(SimulationError, match="along y"):
+        Simulator(robot, SimSettings(duration=0.01), pushes=(push,))
+    forward = ExternalPush("body_com", (0.5, 0.0, 0.0), 0.0, 0.1)
+    assert Simulator(robot, SimSettings(duration=0.01), pushes=(forward,)).pushes == (forward,)

@@ -26,7 +26,7 @@ from raven_wbc.controllers.base import RobotState
 from raven_wbc.controllers.hqp.limits import AffineBounds, HardLimit, LimitRows, stack_affine
 from raven_wbc.controllers.hqp.space import DecisionSpace
 from raven_wbc.core.contact import ContactConstraints
-from raven_wbc.core.dynamics import DynamicsTerms, solve_delassus
+from raven_wbc.core.dynamics import DynamicsTerms, dependent_solve, regular_cholesky
 from raven_wbc.exceptions import ConfigError, QPError
 from raven_wbc.tasks.base import TaskEquation
 
@@ -459,12 +459,12 @@ class ProblemWorkspace:
             # Baumgarte targets of dependent rows is dropped. A regular system is solved by
             # pivoted QR, the more accurate on ill-conditioned levels.
             symmetric = constraints.force_map is jac or np.array_equal(constraints.force_map, jac)
-            try:
-                sol, inconsistent, dependent, contact_range = solve_delassus(
-                    delassus, drhs, symmetric=symmetric
-                )
-            except np.linalg.LinAlgError as exc:
-                raise QPError(f"contact rows: {exc}", level="hard") from None
+            dependent = False
+            if not (symmetric and regular_cholesky(delassus) is not None):
+                try:
+                    sol, inconsistent, dependent, contact_range = dependent_solve(delassus, drhs)
+                except np.linalg.LinAlgError as exc:
+                    raise QPError(f"contact rows: {exc}", level="hard") from None
             if dependent:
                 target = target - inconsistent[:, 0]
             else:

@@ -28,7 +28,10 @@ class LandingMetrics:
     Attributes:
         landed: a foot touched the ground after the take-off (or, for a run that starts in
             the air, at all).
-        touchdown_time_s: the first touchdown of a foot after the take-off (s).
+        touchdown_time_s: the first touchdown of a foot after the take-off (s), a graze
+            included; the flight time, the time to rest and the slips count from it. The
+            capture figures below are read at the landing's touchdown instead (the first a
+            foot stays down from).
         flight_time_s: from the take-off (or the start of a drop) to that touchdown (s).
         touchdown_feet_ahead_m: how far the feet's middles are ahead of the CoM at the
             landing's touchdown (m): the first touchdown after the take-off that a foot

@@ -16,7 +16,6 @@ Both come from the same URDF (:mod:`raven_wbc.robots.raven.urdf`).
 from __future__ import annotations
 
 import functools
-import math
 import typing
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -30,6 +29,7 @@ from raven_wbc.core.actuators import DCMotorPower
 from raven_wbc.core.feet import ContactElement, Element, Foot, JointStop, SolePoint
 from raven_wbc.core.forces import ExternalForceModel
 from raven_wbc.core.model import KINDS, RobotModel
+from raven_wbc.core.values import finite_number
 from raven_wbc.exceptions import FrameNotFoundError, ModelError, StateError, UnknownNameError
 from raven_wbc.robots.raven.params import RavenParams
 from raven_wbc.robots.raven.urdf import LEG_SIDES, raven_urdf
@@ -252,8 +252,7 @@ class RavenModel(RobotModel):
         """
         values = {"x": x, "z": z, "pitch": pitch, "hip": hip, "ankle": ankle, "toe": toe}
         for name, value in values.items():
-            number = isinstance(value, int | float | np.floating) and not isinstance(value, bool)
-            if not (number and math.isfinite(value)):
+            if not finite_number(value):
                 raise StateError(name, f"must be a finite number, got {value!r}")
         if self.kind == "planar":
             return np.array([x, z, pitch, hip, ankle, toe], dtype=float)

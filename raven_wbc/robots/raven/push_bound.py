@@ -71,32 +71,35 @@ def _sagittal_direction(direction: np.ndarray) -> np.ndarray:
 
 
 def push_reach(robot: RavenModel, q0: np.ndarray, direction: np.ndarray) -> float:
-    """Hip travel (m) along the world ``direction`` (3,) from ``q0`` until the leg is straight.
+    """Hip travel (m) along the world ``direction`` (3,) from ``q0`` until a leg is straight.
 
-    The toe joint point stays; the hip may be anywhere within the straight leg's length of it
-    (the leg's distance from the hip to the toe joint with the ankle at its straight stop).
+    Each foot's toe joint point stays; the hip may be anywhere within the straight leg's
+    length of it (the leg's distance from the hip to the toe joint with the ankle at its
+    straight stop). With several legs (3D) the shortest reach: the first leg to straighten
+    ends the push (on a step the lower foot's).
     """
     q0 = robot.check_configuration(q0, name="q0", limits=False)
     d = _sagittal_direction(direction)
     model = robot.model
-    foot = robot.feet[0]
     data = model.createData()
     pin.framesForwardKinematics(model, data, q0)
-    hip = _sagittal(data.oMf[robot.frame_id("base")].translation)
-    offset = hip - _sagittal(data.oMf[foot.toe_joint_frame].translation)
+    base = robot.frame_id("base")
+    hip = _sagittal(data.oMf[base].translation)
+    offsets = [hip - _sagittal(data.oMf[foot.toe_joint_frame].translation) for foot in robot.feet]
     straight = q0.copy()
-    straight[foot.ankle_q] = model.lowerPositionLimit[foot.ankle_q]
+    for foot in robot.feet:
+        straight[foot.ankle_q] = model.lowerPositionLimit[foot.ankle_q]
     pin.framesForwardKinematics(model, data, straight)
-    radius = float(
-        np.linalg.norm(
-            _sagittal(
-                data.oMf[foot.toe_joint_frame].translation
-                - data.oMf[robot.frame_id("base")].translation
+    reaches = []
+    for foot, offset in zip(robot.feet, offsets, strict=True):
+        radius = float(
+            np.linalg.norm(
+                _sagittal(data.oMf[foot.toe_joint_frame].translation - data.oMf[base].translation)
             )
         )
-    )
-    along = float(offset @ d)
-    return -along + math.sqrt(max(along**2 - float(offset @ offset) + radius**2, 0.0))
+        along = float(offset @ d)
+        reaches.append(-along + math.sqrt(max(along**2 - float(offset @ offset) + radius**2, 0.0)))
+    return min(reaches)
 
 
 def push_friction_bound(

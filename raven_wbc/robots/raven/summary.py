@@ -38,6 +38,8 @@ class TakeoffMetrics:
     that left first (``both`` within 1 ms). Excesses (torque envelope, joint limits) count up
     to the take-off; ``joint_limit_excess_run_deg`` over the whole run, flight included (the
     simulator's joint stops keep both at the level of their drift correction).
+    ``min_normal_force_N`` is the smallest total normal force of the feet on the ground up
+    to the take-off, None if no foot touched it.
 
     A run that does not take off (it never leaves the ground, or it starts in the air: the
     bounces of a drop are landings) reports ``took_off = false``, every take-off quantity

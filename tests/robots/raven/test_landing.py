@@ -105,6 +105,11 @@ def test_placement_reaches_further_for_faster_landings_and_clips(robot):
 
 
 # ------------------------------------------------------------------ the spec
+def test_landing_spec_takes_numpy_numbers():
+    spec = LandingSpec(settle_s=np.float32(0.2), posture=(np.int64(4), 1.0))
+    assert spec.settle_s == pytest.approx(0.2)
+
+
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
