@@ -11,6 +11,7 @@ import numpy as np
 
 from raven_wbc.controllers.diagnostics import StepDiagnostics
 from raven_wbc.core.contact import ContactState, FootContact
+from raven_wbc.core.model import MEASURED_LIMIT_TOLERANCE
 from raven_wbc.exceptions import StateError
 
 if TYPE_CHECKING:
@@ -40,8 +41,9 @@ def checked_state(
         robot: the controlled robot.
         state: what the controller was given.
         t: the time it was given (s).
-        arrays: also check q and v (shape, finite, the base quaternion); False when the
-            caller's model pass checks them.
+        arrays: also check q and v (shape, finite, the base quaternion, the joints within
+            :data:`~raven_wbc.core.model.MEASURED_LIMIT_TOLERANCE` of their limits); False
+            when the caller's model pass checks them.
 
     Raises:
         StateError: t not a finite number, q or v malformed, or a contact state that is not
@@ -69,7 +71,7 @@ def checked_state(
         )
     if not arrays:
         return state
-    q = robot.check_configuration(state.q, limits=False)
+    q = robot.check_configuration(state.q, tolerance=MEASURED_LIMIT_TOLERANCE)
     return RobotState(q, robot.check_velocity(state.v), contact)
 
 

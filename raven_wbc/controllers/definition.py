@@ -46,7 +46,14 @@ import numpy as np
 
 from raven_wbc.config import check_keys, get_number, get_numbers, read_toml
 from raven_wbc.controllers.hold import JointHold
-from raven_wbc.controllers.hqp import BACKENDS, POLICIES, HQPController, Limits, Regularization
+from raven_wbc.controllers.hqp import (
+    BACKENDS,
+    MAX_EPS_ABS,
+    POLICIES,
+    HQPController,
+    Limits,
+    Regularization,
+)
 from raven_wbc.controllers.nullspace import RECURSIONS, NullSpaceController
 from raven_wbc.core.contact import ContactState
 from raven_wbc.core.dynamics import static_torques
@@ -55,6 +62,7 @@ from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import ConfigError, FrameNotFoundError, UnknownNameError
 from raven_wbc.resources import resolve
 from raven_wbc.tasks import (
+    MAX_GAINS,
     AngularMomentumTask,
     ComTask,
     FramePositionTask,
@@ -280,7 +288,7 @@ class ControllerDefinition:
             names.add(task["name"])
             for gain in ("kp", "kd"):
                 if gain in task:
-                    get_number(task, gain, 0.0, where, source, minimum=0.0)
+                    get_number(task, gain, 0.0, where, source, minimum=0.0, maximum=MAX_GAINS[gain])
         kwargs: dict[str, Any] = {}
         solver = table.get("solver", {})
         check_keys(solver, TABLE_KEYS["solver"], "solver", source)
@@ -297,7 +305,9 @@ class ControllerDefinition:
                 raise UnknownNameError("QP back-end", str(solver["backend"]), BACKENDS)
             kwargs["backend"] = solver["backend"]
         if "eps_abs" in solver:
-            kwargs["eps_abs"] = get_number(solver, "eps_abs", 1e-9, "solver", source, minimum=1e-14)
+            kwargs["eps_abs"] = get_number(
+                solver, "eps_abs", 1e-9, "solver", source, minimum=1e-14, maximum=MAX_EPS_ABS
+            )
         if "max_iter" in solver:
             max_iter = solver["max_iter"]
             if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:

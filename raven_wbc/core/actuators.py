@@ -11,7 +11,11 @@ torque-speed envelope at the joint is the motor's linear line through the no-loa
     \\qquad |\\tau| \\le \\tau_s,
 
 i.e. the full stall torque is available when braking, and the motoring torque falls to zero
-at the no-load speed. In a model whose joints lump several legs' motors
+at the no-load speed. A joint back-driven beyond twice the no-load speed (|omega| > 2 omega_0,
+by an impact or a push) leaves no torque within the current limit: the driver saturates in
+voltage, and the motor delivers the end of its voltage line nearest the limit,
+-tau_s (1 + omega / omega_0) (a braking torque above tau_s) for omega < -2 omega_0 and
+tau_s (1 - omega / omega_0) for omega > 2 omega_0. In a model whose joints lump several legs' motors
 (``leg_multiplicity``) the bounds are that many times one motor's.
 
 Without motor data: a box ``|tau| <= tau_limit`` at any speed below the speed limit.
@@ -104,12 +108,19 @@ class ActuatorModel:
         )
 
     def bounds(self, v: np.ndarray) -> TorqueBounds:
-        """Torque bounds at the velocity ``v`` (nv,) of the robot."""
+        """Torque bounds at the velocity ``v`` (nv,) of the robot.
+
+        Beyond twice the no-load speed the envelope is the single torque the voltage-limited
+        motor delivers (lower = upper; see the module's docstring).
+        """
         stall = self.stall_torque
         if not self.speed_droop:
             return TorqueBounds(-stall, stall.copy())
         drop = stall * v[self.actuated_v] / self.speed_limit
-        return TorqueBounds(np.maximum(-stall, -stall - drop), np.minimum(stall, stall - drop))
+        low, high = -stall - drop, stall - drop  # the voltage line's window
+        return TorqueBounds(
+            np.minimum(np.maximum(-stall, low), high), np.maximum(np.minimum(stall, high), low)
+        )
 
     def saturate(self, tau: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Clip ``tau`` into the envelope at ``v`` (what the motor drivers physically deliver)."""

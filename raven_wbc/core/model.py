@@ -32,6 +32,11 @@ from raven_wbc.core.forces import ExternalForceModel
 from raven_wbc.exceptions import FrameNotFoundError, ModelError, StateError, UnknownNameError
 
 KINDS = ("planar", "3d")
+MEASURED_LIMIT_TOLERANCE = 0.1
+"""How far (rad, or m for a prismatic joint) a configuration given to a controller may lie
+beyond a joint limit: a measured pose carries sensor noise (the robustness study's is up to
+1e-3 rad) and the simulator's stops drift correction, but a joint 0.1 rad (5.7 deg) past its
+stop is no pose the robot can be in, and a controller would plan plausible torques for it."""
 """Model kinds: a sagittal-plane model or a 3D free flyer."""
 
 
@@ -154,6 +159,7 @@ class RobotModel:
         self.torque_limit = self._limits(torque_limit, model.effortLimit, "torque_limit")
         self.speed_limit = self._limits(speed_limit, model.velocityLimit, "speed_limit")
         self.speed_droop = speed_droop
+        self._limits_by_tolerance: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self.torque_scale = self._torque_scale(torque_scale or {})
         """Fraction (na,) of the stall torque each actuator has (1: nominal; a weak motor < 1)."""
         self.q0 = np.asarray(q0, dtype=float).copy()
@@ -307,17 +313,33 @@ class RobotModel:
             if abs(norm - 1.0) > 1e-6:
                 raise StateError(name, f"base quaternion q[3:7] has norm {norm:.6g}, must be 1")
         if limits:
-            lo, hi = self.model.lowerPositionLimit, self.model.upperPositionLimit
-            bad = np.flatnonzero((q < lo - tolerance) | (q > hi + tolerance))
-            if self.free_flyer:  # the base's position and quaternion have no limits
-                bad = bad[bad >= 7]
-            if bad.size:
-                i = int(bad[0])
+            lo, hi = self._widened_limits(tolerance)
+            outside = (q < lo) | (q > hi)
+            if outside.any():
+                i = int(np.flatnonzero(outside)[0])
                 raise StateError(
                     name,
-                    f"q[{i}] = {q[i]:.6g} is outside its joint limits [{lo[i]:.6g}, {hi[i]:.6g}]",
+                    f"q[{i}] = {q[i]:.6g} is outside its joint limits "
+                    f"[{lo[i] + tolerance:.6g}, {hi[i] - tolerance:.6g}]",
                 )
         return q
+
+    def _widened_limits(self, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
+        """(lower - tolerance, upper + tolerance) of q, the free flyer's seven unbounded.
+
+        Kept per tolerance: a controller checks every tick's configuration (2 us instead of
+        5 us).
+        """
+        cached = self._limits_by_tolerance.get(tolerance)
+        if cached is None:
+            lo = np.array(self.model.lowerPositionLimit, dtype=float) - tolerance
+            hi = np.array(self.model.upperPositionLimit, dtype=float) + tolerance
+            if self.free_flyer:  # the base's position and quaternion have no limits
+                lo[:7], hi[:7] = -np.inf, np.inf
+            lo.setflags(write=False)
+            hi.setflags(write=False)
+            cached = self._limits_by_tolerance[tolerance] = (lo, hi)
+        return cached
 
     def check_velocity(self, v: np.ndarray, *, name: str = "v") -> np.ndarray:
         """Validate a velocity (or acceleration) vector: shape nv, finite."""

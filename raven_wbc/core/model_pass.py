@@ -16,7 +16,7 @@ import pinocchio as pin
 
 from raven_wbc.core.dynamics import DynamicsTerms, compute_terms
 from raven_wbc.core.forces import ExternalForceModel, ExternalForces
-from raven_wbc.core.model import RobotModel
+from raven_wbc.core.model import MEASURED_LIMIT_TOLERANCE, RobotModel
 
 
 class ModelPass(NamedTuple):
@@ -86,10 +86,11 @@ def compute_model_pass(
         The :class:`ModelPass` at (q, v, t).
 
     Raises:
-        StateError: q or v of the wrong size, not finite or an invalid base quaternion, or
-            ``data`` of another model.
+        StateError: q or v of the wrong size, not finite or an invalid base quaternion, a
+            joint further than :data:`~raven_wbc.core.model.MEASURED_LIMIT_TOLERANCE` beyond
+            its limit, or ``data`` of another model.
     """
-    q = robot.check_configuration(q, limits=False)
+    q = robot.check_configuration(q, tolerance=MEASURED_LIMIT_TOLERANCE)
     v = robot.check_velocity(v)
     terms = compute_terms(robot, data, q, v, checked=True)
     return ModelPass(robot, data, q, v, t, terms, forces, forces.compute(data, q, t))

@@ -62,6 +62,16 @@ class Behaviour:
     def check(self, robot: RobotModel, spec: Any, source: str | None = None) -> None:
         """Raise :class:`ConfigError` if ``robot`` cannot perform the behaviour."""
 
+    def check_start(
+        self, robot: RobotModel, spec: Any, q0: np.ndarray, source: str | None = None
+    ) -> None:
+        """Raise :class:`ConfigError` if the behaviour cannot be done from the start ``q0``.
+
+        Called when a scenario loads, after :meth:`check`, with the scenario's initial
+        configuration (a start that cannot stand is the run's
+        :class:`~raven_wbc.exceptions.StateError`, not checked here). Default: any start.
+        """
+
     def reference(
         self,
         robot: RobotModel,

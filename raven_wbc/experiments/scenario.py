@@ -44,7 +44,7 @@ from raven_wbc.config import check_keys, get_number, read_toml
 from raven_wbc.controllers.definition import BASE
 from raven_wbc.core.model import RobotModel
 from raven_wbc.core.terrain import FLAT_GROUND, Terrain
-from raven_wbc.exceptions import ConfigError, RavenError, SimulationError
+from raven_wbc.exceptions import ConfigError, RavenError, SimulationError, StateError
 from raven_wbc.experiments.behaviour import Behaviour, behaviour
 from raven_wbc.experiments.behaviour import behaviour as behaviour_named
 from raven_wbc.resources import resolve
@@ -162,6 +162,23 @@ class RobotCache:
         if key not in self._robots:
             self._robots[key] = setup.build(friction)
         return self._robots[key]
+
+
+def _check_start(
+    act: Behaviour, robot: RobotModel, setup: RobotSetup, spec: Any, source: str | None
+) -> None:
+    """The behaviour's :meth:`~Behaviour.check_start` on the scenario's initial configuration.
+
+    Only for a behaviour that checks its start (the initial state is not computed for the
+    others); a start that cannot stand is left to the run (its StateError).
+    """
+    if type(act).check_start is Behaviour.check_start:
+        return
+    try:
+        q0 = setup.initial_state(robot)[0]
+    except StateError:
+        return
+    act.check_start(robot, spec, q0, source)
 
 
 def resolve_push_frames(
@@ -293,6 +310,7 @@ class Scenario:
             robot = (robot_builder or default_build)(setup, scenario.friction)
             scenario = replace(scenario, pushes=resolve_push_frames(robot, pushes))
             chosen.check(robot, spec, source)
+            _check_start(chosen, robot, setup, spec, source)
         except ConfigError:
             raise
         except RavenError as exc:
@@ -376,6 +394,7 @@ class Scenario:
         try:
             scenario = replace(scenario, pushes=resolve_push_frames(robot, scenario.pushes))
             act.check(robot, spec)
+            _check_start(act, robot, setup, spec, None)
         except ConfigError:
             raise
         except RavenError as exc:

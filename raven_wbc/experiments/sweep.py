@@ -730,11 +730,11 @@ class ResultStore:
         self.rows_folder = folder / "rows"
         self.definition = definition
 
-    def prepare(self) -> None:
-        """Create the folder (or accept the same sweep's), write the definition beside it.
+    def check(self) -> None:
+        """Refuse a folder this sweep cannot write into, without touching it.
 
         Raises:
-            OutputError: the folder holds something else, or another sweep's rows.
+            OutputError: the folder is a file, holds something else, or another sweep's rows.
         """
         folder = self.folder
         if folder.exists() and not folder.is_dir():
@@ -743,10 +743,6 @@ class ResultStore:
             raise OutputError(
                 str(folder), "holds other files, not a sweep's rows: choose another folder"
             )
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise OutputError(str(folder), f"cannot be created ({exc.strerror})") from None
         meta = folder / "sweep.json"
         if meta.exists():
             old = json.loads(meta.read_text())
@@ -756,6 +752,21 @@ class ResultStore:
                     f"holds the rows of another sweep definition (digest {old.get('digest')}, "
                     f"this one {self.definition.digest}); choose another folder or remove it",
                 )
+
+    def prepare(self) -> None:
+        """Create the folder (or accept the same sweep's), write the definition beside it.
+
+        Raises:
+            OutputError: the folder holds something else, or another sweep's rows, or cannot
+                be created.
+        """
+        self.check()
+        folder = self.folder
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OutputError(str(folder), f"cannot be created ({exc.strerror})") from None
+        meta = folder / "sweep.json"
         self.rows_folder.mkdir(exist_ok=True)
         (folder / MARKER).write_text(self.definition.digest + "\n")
         write_json_atomic(
@@ -951,12 +962,16 @@ def run_sweep(
         where = "is a file" if existing == folder else f"is under the file {existing}"
         raise OutputError(str(folder), f"{where}, not a folder")
     with OutputLock(folder, check=False):  # one process writes a sweep's rows at a time
-        store.prepare()
+        store.check()
         every = jobs(definition)
         done = store.finished()
         todo = [j for j in every if j.run_id not in done]
-        if todo:
+        if not todo:
+            store.prepare()
+        else:
+            # The workers first: an unreachable scheduler leaves the folder untouched.
             with executor(workers, dask) as pool:
+                store.prepare()
                 slots = _worker_count(pool, workers)
                 size = chunk or max(1, min(8, math.ceil(len(todo) / (4 * slots))))
                 chunks = [todo[i : i + size] for i in range(0, len(todo), size)]

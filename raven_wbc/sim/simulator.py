@@ -62,6 +62,7 @@ from raven_wbc.core.feet import point_slot
 from raven_wbc.core.forces import ExternalForceModel, ExternalForces, check_force_model
 from raven_wbc.core.model import RobotModel
 from raven_wbc.core.terrain import FLAT_GROUND, Terrain, TerrainPiece
+from raven_wbc.core.values import GRAVITY
 from raven_wbc.exceptions import SimulationError, StateError, TerrainCollisionError
 from raven_wbc.sim.log import Event, SimLog
 
@@ -201,17 +202,32 @@ class SimSettings:
         return int(round(self.control_period / self.dt))
 
 
+MAX_PUSH_WEIGHTS = 1000.0
+"""Largest push accepted, in robot weights (m g): a thousand times the weight on the whole
+robot is no disturbance a controller meets but a typo (1e30 N used to end the run in the
+contact solve's KKT check)."""
+
+
 def check_push_axes(robot: RobotModel, pushes: Sequence[ExternalPush]) -> None:
-    """Each push's force only along world axes its frame can move along.
+    """Each push's force only along world axes its frame can move along, and not absurd.
 
     Raises:
         SimulationError: a force component along an axis the frame's Jacobian has no row
-            for (the planar models' y): its generalized force would be zero, the push lost.
+            for (the planar models' y): its generalized force would be zero, the push lost;
+            or a force above :data:`MAX_PUSH_WEIGHTS` times the robot's weight.
     """
     if not pushes:
         return
     data = robot.model.createData()
+    weight = robot.total_mass * GRAVITY
     for push in pushes:
+        magnitude = float(np.linalg.norm(push.force_world))
+        if magnitude > MAX_PUSH_WEIGHTS * weight:
+            raise SimulationError(
+                f"push on {push.frame!r}: its force of {magnitude:g} N is "
+                f"{magnitude / weight:.3g} times the robot's weight ({weight:.3g} N); at most "
+                f"{MAX_PUSH_WEIGHTS:g} times it is accepted"
+            )
         jacobian = pin.computeFrameJacobian(
             robot.model,
             data,

@@ -62,6 +62,13 @@ class TaskEquation(NamedTuple):
         return self.desired_acceleration - self.drift
 
 
+MAX_GAINS = {"kp": 1e6, "kd": 2e3}
+"""Largest task gains accepted (kp in 1/s^2, kd in 1/s): a PD of natural frequency
+sqrt(kp) = 1000 rad/s, critically damped, already asks a controller sampled at 1 kHz to act
+within one period per radian, and accelerations beyond any motor's; beyond, a typo (1e30
+used to end the run in a QPError)."""
+
+
 class Task(abc.ABC):
     """A task on the robot's state.
 
@@ -89,6 +96,10 @@ class Task(abc.ABC):
             ) from None
         if not np.all(np.isfinite(arr)) or np.any(arr < 0):
             raise ConfigError(f"task {self.name!r}: {label} must be finite and >= 0, got {value!r}")
+        if np.any(arr > MAX_GAINS[label]):
+            raise ConfigError(
+                f"task {self.name!r}: {label} must be <= {MAX_GAINS[label]:g}, got {value!r}"
+            )
         return arr
 
     @abc.abstractmethod

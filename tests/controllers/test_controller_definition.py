@@ -252,6 +252,36 @@ def test_bad_gains(gain, value):
     expect(mutated("nullspace", lambda t: t["tasks"][1].update({gain: value})), ConfigError, gain)
 
 
+def test_values_beyond_their_upper_bounds_are_refused_at_load():
+    """Gains, the solver's tolerance and the joint look-aheads have upper bounds: beyond
+    them a run used to end in a QPError mid-way (kp 1e30, eps_abs 0.1)."""
+    from raven_wbc.controllers.hqp import MAX_EPS_ABS
+    from raven_wbc.controllers.hqp.limits import MAX_HORIZON_S
+    from raven_wbc.tasks import MAX_GAINS, PitchTask
+
+    for gain in ("kp", "kd"):
+        too_high = 1.5 * MAX_GAINS[gain]
+        expect(
+            mutated("hqp", lambda t, g=gain, x=too_high: t["tasks"][0].update({g: x})),
+            ConfigError,
+            f"{gain} must be <= {MAX_GAINS[gain]}",
+        )
+        with pytest.raises(ConfigError, match=f"{gain} must be <= "):
+            PitchTask("pitch", **{gain: too_high})
+    PitchTask("pitch", kp=MAX_GAINS["kp"], kd=MAX_GAINS["kd"])  # the bounds themselves pass
+    expect(
+        mutated("hqp", lambda t: t["solver"].update(eps_abs=0.1)),
+        ConfigError,
+        f"eps_abs must be <= {MAX_EPS_ABS}",
+    )
+    for key in ("horizon", "speed_horizon"):
+        expect(
+            mutated("hqp", lambda t, k=key: t["limits"].update({k: 2 * MAX_HORIZON_S})),
+            ConfigError,
+            f"{key} must be in (0, {MAX_HORIZON_S:g}] s",
+        )
+
+
 def test_other_malformed_definitions(robot):
     expect(
         mutated("nullspace", lambda t: t["nullspace"].update(damping=-1e-4)), ConfigError, "damping"
@@ -319,7 +349,7 @@ def test_from_dict_round_trip_of_every_shipped_file():
         ("hqp", lambda t: t["solver"].update(max_iter=2.7), ["max_iter must be an integer"]),
         ("hqp", lambda t: t["solver"].update(max_iter=True), ["max_iter must be an integer"]),
         ("hqp", lambda t: t["solver"].update(verify=1), ["verify must be true or false"]),
-        ("hqp", lambda t: t["limits"].update(horizon=0.0), ["horizon must be > 0"]),
+        ("hqp", lambda t: t["limits"].update(horizon=0.0), ["horizon must be in (0, 1] s"]),
         (
             "nullspace",
             lambda t: t["nullspace"].update(flight_hold=["a", 1.0]),

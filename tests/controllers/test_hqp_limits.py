@@ -22,6 +22,7 @@ from raven_wbc.controllers.hqp import (
 from raven_wbc.core.actuators import ActuatorModel
 from raven_wbc.core.contact import initial_contact
 from raven_wbc.core.dynamics import compute_terms
+from raven_wbc.core.model import MEASURED_LIMIT_TOLERANCE
 from raven_wbc.exceptions import ConfigError
 from raven_wbc.robots.raven.forces import force_parts
 from raven_wbc.robots.raven.model import load_raven
@@ -326,17 +327,24 @@ def test_a_definition_sets_the_torque_rate_and_refuses_a_bad_one():
 
 
 def test_a_joint_beyond_its_limit_gets_one_braking_acceleration(robot):
-    """Hip far below its lower limit and moving up at 99 % of its speed limit: the position
-    row asks for more acceleration than the speed row allows. The two rows of that joint are
-    set to their midpoint (one braking acceleration) instead of making the hard level
-    infeasible."""
+    """Hip below its lower limit and moving up at 99 % of its speed limit: the position row
+    asks for more acceleration than the speed row allows. The two rows of that joint are set
+    to their midpoint (one braking acceleration) instead of making the hard level
+    infeasible. With 1 ms look-aheads this happens 0.096 rad below the limit, within what a
+    controller accepts of a measured pose (MEASURED_LIMIT_TOLERANCE); with the default 50 ms
+    position look-ahead it would take 5.7 rad, a pose the controllers refuse."""
     q = robot.q0.copy()
     hip_q, hip_v = robot.feet[0].hip_q, robot.feet[0].hip_v
-    h, hs = Limits().horizon, Limits().speed_horizon
+    limits = Limits(
+        torque=False, unilateral=False, friction=False, horizon=1e-3, speed_horizon=1e-3
+    )
+    h, hs = limits.horizon, limits.speed_horizon
     speed = 0.99 * robot.speed_limit[0]
     speed_upper = (robot.speed_limit[0] - speed) / hs  # the speed row's upper bound
     # far enough below the limit that the position row's lower bound exceeds it
-    q[hip_q] = robot.model.lowerPositionLimit[hip_q] - (h * speed + speed_upper * h**2 / 2 + 0.1)
+    beyond = h * speed + speed_upper * h**2 / 2 + 0.005
+    assert beyond < MEASURED_LIMIT_TOLERANCE
+    q[hip_q] = robot.model.lowerPositionLimit[hip_q] - beyond
     v = np.zeros(robot.nv)
     v[hip_v] = speed
     refs = pushing_refs(robot, q)
@@ -346,7 +354,7 @@ def test_a_joint_beyond_its_limit_gets_one_braking_acceleration(robot):
         lambda t, s: refs,
         forces=robot.external_force_model(aero=False),
         on_infeasible="raise",
-        limits=Limits(torque=False, unilateral=False, friction=False),
+        limits=limits,
     )
     state = RobotState(q, v, initial_contact(robot, q, "FLIGHT"))
     problem = assemble(ctl, state, refs)

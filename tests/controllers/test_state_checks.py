@@ -55,3 +55,24 @@ def test_a_malformed_state_is_a_state_error(controlled, change, word):
     controller.reset()
     with pytest.raises(StateError, match=word):
         controller.compute(RobotState(q, v, contact), t)
+
+
+def test_a_joint_far_beyond_its_stop_is_a_state_error(controlled):
+    """A measured joint may sit a little past its stop (noise, the stops' drift correction:
+    accepted up to MEASURED_LIMIT_TOLERANCE), but 0.2 rad past it is no pose the robot can be
+    in: refused, where every controller used to plan torques for it."""
+    from raven_wbc.core.model import MEASURED_LIMIT_TOLERANCE
+
+    controller, robot, q0, contact0 = controlled
+    ankle = robot.feet[0].ankle_q
+    upper = robot.model.upperPositionLimit[ankle]
+    for beyond, refused in ((0.5 * MEASURED_LIMIT_TOLERANCE, False), (0.2, True)):
+        q = q0.copy()
+        q[ankle] = upper + beyond
+        controller.reset()
+        state = RobotState(q, np.zeros(robot.nv), contact0)
+        if refused:
+            with pytest.raises(StateError, match=rf"q\[{ankle}\] = .* outside its joint limits"):
+                controller.compute(state, 0.0)
+        else:
+            assert np.isfinite(controller.compute(state, 0.0).tau).all()

@@ -160,3 +160,28 @@ def test_bounds_type(planar):
     bounds = ActuatorModel(planar).bounds(np.zeros(6))
     assert isinstance(bounds, rw.TorqueBounds)
     assert bounds.lower is bounds[0]
+
+
+def test_beyond_twice_the_no_load_speed_the_envelope_is_the_voltage_lines_end(robot):
+    """A joint back-driven beyond 2 w0 (an impact, a push) leaves no torque within the
+    current limit: the envelope is the one torque the voltage line reaches nearest to it,
+    -tau_s (1 + w / w0) > tau_s when spun backward, tau_s (1 - w / w0) < -tau_s forward. It
+    used to be empty (lower > upper), and the HQP's torque rows refused it (a QPError on a
+    1 kN push)."""
+    act = ActuatorModel(robot)
+    n = len(robot.actuated_v)
+    tau_s = act.stall_torque
+    for ratio in (2.45, 3.0, 10.0):
+        for sign in (-1.0, 1.0):
+            v = velocity_with_joint_speeds(robot, np.full(n, sign * ratio * NO_LOAD_JOINT_SPEED))
+            lo, hi = act.bounds(v)
+            point = tau_s * (1 - sign * ratio) if sign > 0 else -tau_s * (1 + sign * ratio)
+            np.testing.assert_allclose(lo, point, rtol=1e-12)
+            np.testing.assert_allclose(hi, point, rtol=1e-12)
+            assert np.all(np.abs(point) > tau_s)  # beyond the current limit
+            np.testing.assert_allclose(act.saturate(np.zeros(n), v), point, rtol=1e-12)
+    # At exactly 2 w0 the two windows touch: the stall torque, braking.
+    v = velocity_with_joint_speeds(robot, np.full(n, -2.0 * NO_LOAD_JOINT_SPEED))
+    lo, hi = act.bounds(v)
+    np.testing.assert_allclose(lo, tau_s, rtol=1e-12)
+    np.testing.assert_allclose(hi, tau_s, rtol=1e-12)

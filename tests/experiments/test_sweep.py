@@ -351,3 +351,16 @@ def test_runs_for_a_grid_and_a_seed_on_another_path_are_refused(tmp_path):
     )
     with pytest.raises(ConfigError, match="for a seed's path"):
         definition(tmp_path, seeded)
+
+
+def test_an_unreachable_scheduler_leaves_no_folder(tmp_path):
+    """A well-formed address with no scheduler behind it (a closed local port) is refused
+    before the folder is created: the workers are reached first."""
+    import socket
+
+    with socket.socket() as probe:  # a port nothing listens on once it is closed
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    with pytest.raises(ConfigError, match="cannot reach the Dask scheduler"):
+        run_sweep(definition(tmp_path), tmp_path / "out", dask=f"tcp://127.0.0.1:{port}")
+    assert not (tmp_path / "out").exists()

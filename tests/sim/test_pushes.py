@@ -228,6 +228,33 @@ def test_unknown_push_frame_raises_at_construction(raven3d):
     assert "body_com" in info.value.valid  # lists the valid frames
 
 
+def test_an_absurd_push_is_refused_at_construction_and_at_load(raven3d, tmp_path):
+    """A push above a thousand weights (1e30 N used to end the run in the contact solve's
+    KKT check) is a SimulationError at construction, a ConfigError naming it at load."""
+    from raven_wbc.sim.simulator import MAX_PUSH_WEIGHTS
+
+    weight = raven3d.total_mass * 9.81
+    forces = raven3d.external_force_model(aero=False)
+    just = ExternalPush("body_com", (0.0, 0.99e3 * weight, 0.0), 0.0, 0.1)
+    Simulator(raven3d, SimSettings(), pushes=[just], forces=forces)
+    with pytest.raises(SimulationError, match=r"1\.01e\+03 times the robot's weight"):
+        Simulator(
+            raven3d,
+            SimSettings(),
+            pushes=[ExternalPush("body_com", (0.0, 1.01e3 * weight, 0.0), 0.0, 0.1)],
+            forces=forces,
+        )
+    assert MAX_PUSH_WEIGHTS == 1000.0
+    table = {
+        "name": "absurd",
+        "behaviour": "balance",
+        "robot": {"name": "raven_3d", "footprint": True},
+        "push": [{"frame": "body_com", "force_n": [0.0, 1e30, 0.0], "duration_s": 0.1}],
+    }
+    with pytest.raises(ConfigError, match="at most 1000 times it is accepted"):
+        Scenario.from_dict(table, source="test")
+
+
 def test_push_on_the_planar_model(planar):
     """The planar model: a vertical push is the force on its (x, z) CoM."""
     settings = SimSettings(dt=DT, control_period=DT, duration=32 * DT)

@@ -30,6 +30,12 @@ from raven_wbc.exceptions import ConfigError, QPError, UnknownNameError
 from raven_wbc.references.base import Reference, as_reference
 from raven_wbc.tasks.base import Task, TaskReference, check_references
 
+MAX_EPS_ABS = 1e-4
+"""Loosest level-solver tolerance accepted (absolute, on the scaled rows): each solution is
+checked against its rows to 1e-6 in physical units, and a looser solver returns plans that
+check refuses mid-run (measured on the take-off: 1e-3 passes, 1e-1 violates a contact row by
+1.5e-3 in its first ticks); 1e-4 keeps a decade of margin below the loosest that passed."""
+
 ReferenceSource = Reference | Callable[[float, RobotState], dict[str, TaskReference]]
 
 
@@ -148,6 +154,14 @@ class HQPController:
         if len(set(names)) != len(names):
             raise ConfigError(f"task names must be unique, got {names}")
         self.reference = as_reference(reference)
+        if not (
+            isinstance(eps_abs, int | float)
+            and not isinstance(eps_abs, bool)
+            and 0.0 < eps_abs <= MAX_EPS_ABS
+        ):
+            raise ConfigError(f"eps_abs must be a number in (0, {MAX_EPS_ABS:g}], got {eps_abs!r}")
+        if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
+            raise ConfigError(f"max_iter must be an integer >= 1, got {max_iter!r}")
         self.backend = backend
         self.limits = limits or Limits()
         self.reg = regularization or Regularization()

@@ -35,6 +35,11 @@ from raven_wbc.core.contact import ContactConstraints, max_support_rows
 from raven_wbc.core.model import RobotModel
 from raven_wbc.exceptions import ConfigError
 
+MAX_HORIZON_S = 1.0
+"""Longest look-ahead accepted for the joint limits (s): a thousand 1 ms control periods.
+Over a longer one the bounds read where the joint's present speed would carry it seconds
+from now, a limit binding from anywhere (the shipped look-aheads are 20-50 ms and 1 ms)."""
+
 
 @dataclass(frozen=True)
 class Limits:
@@ -82,8 +87,8 @@ class Limits:
                 raise ConfigError(f"limits {name} must be in (0, 1], got {value}")
         for name in ("horizon", "speed_horizon"):
             value = getattr(self, name)
-            if not value > 0.0:
-                raise ConfigError(f"limits {name} must be > 0 s, got {value}")
+            if not 0.0 < value <= MAX_HORIZON_S:
+                raise ConfigError(f"limits {name} must be in (0, {MAX_HORIZON_S:g}] s, got {value}")
 
 
 class LimitRows(NamedTuple):
@@ -105,7 +110,11 @@ class LimitRows(NamedTuple):
 class AffineBounds(NamedTuple):
     """Bounds affine in the actuated joints' positions and speeds, z = (q_a, v_a).
 
-    ``lower = max(L z + l0, floor)`` and ``upper = min(U z + u0, ceil)`` (per row).
+    ``lower = max(L z + l0, floor)`` and ``upper = min(U z + u0, ceil)`` (per row), except
+    where the floor or the ceiling empties the window: then the end of the affine window
+    nearest to the cap, ``[L z + l0, L z + l0]`` above the ceiling or ``[U z + u0, U z + u0]``
+    below the floor (a motor back-driven beyond twice its no-load speed: see
+    :meth:`~raven_wbc.core.actuators.ActuatorModel.bounds`).
 
     Attributes:
         L, l0, floor: lower bound rows (k, 2 na), offsets and floors (k,).
@@ -121,8 +130,10 @@ class AffineBounds(NamedTuple):
 
     def evaluate(self, z: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
         """Write the bounds at z into ``lower`` and ``upper``."""
-        np.maximum(self.L @ z + self.l0, self.floor, out=lower)
-        np.minimum(self.U @ z + self.u0, self.ceil, out=upper)
+        low = self.L @ z + self.l0
+        high = self.U @ z + self.u0
+        np.minimum(np.maximum(low, self.floor), high, out=lower)
+        np.maximum(np.minimum(high, self.ceil), low, out=upper)
 
 
 def stack_affine(parts: list[AffineBounds]) -> AffineBounds:
@@ -214,7 +225,9 @@ class TorqueEnvelope(HardLimit):
     """``tau_min(v) <= tau <= tau_max(v)``: the torque-speed envelope at the tick's speed (N m).
 
     With a speed droop the bounds are ``max(-tau_s, -tau_s (1 + w / w0))`` and
-    ``min(tau_s, tau_s (1 - w / w0))``; otherwise the box ``|tau| <= tau_s``.
+    ``min(tau_s, tau_s (1 - w / w0))`` (beyond twice the no-load speed the one torque the
+    motor delivers, as :meth:`~raven_wbc.core.actuators.ActuatorModel.bounds`); otherwise
+    the box ``|tau| <= tau_s``.
     """
 
     name = "tau"

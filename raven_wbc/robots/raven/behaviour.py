@@ -42,7 +42,12 @@ from raven_wbc.robots.raven.stand import (
     stand_metrics,
 )
 from raven_wbc.robots.raven.summary import TakeoffMetrics, takeoff_metrics
-from raven_wbc.robots.raven.takeoff import TAKEOFF_TASKS, TakeoffReference, TakeoffSpec
+from raven_wbc.robots.raven.takeoff import (
+    TAKEOFF_TASKS,
+    TakeoffReference,
+    TakeoffSpec,
+    check_push_distance,
+)
 from raven_wbc.sim.log import SimLog
 
 if TYPE_CHECKING:
@@ -119,6 +124,16 @@ class Takeoff(Behaviour):
                 "cannot perform it (use balance or jump)",
                 source=source,
             )
+
+    def check_start(
+        self, robot: RobotModel, spec: Any, q0: np.ndarray, source: str | None = None
+    ) -> None:
+        """A push no longer than the hip can travel along its direction from ``q0``."""
+        assert isinstance(robot, RavenModel)  # checked by check()
+        try:
+            check_push_distance(robot, spec, q0)
+        except ConfigError as exc:
+            raise ConfigError(f"[takeoff] {exc}", source=source) from None
 
     def reference(
         self,
@@ -260,6 +275,29 @@ class Hop(Behaviour):
             )
         if spec.takeoff.legs != "push":
             raise ConfigError("[hop] legs must be 'push': a hop pushes off", source=source)
+        if spec.landing.posture is not None:
+            foot = robot.feet[0]
+            lower, upper = robot.model.lowerPositionLimit, robot.model.upperPositionLimit
+            for angle, index, joint in zip(
+                spec.landing.posture, (foot.hip_q, foot.ankle_q), ("hip", "ankle"), strict=True
+            ):
+                if not lower[index] <= angle <= upper[index]:
+                    raise ConfigError(
+                        f"[hop] landing_posture_deg: the {joint} angle {math.degrees(angle):g} "
+                        f"deg is outside the joint's range [{math.degrees(lower[index]):g}, "
+                        f"{math.degrees(upper[index]):g}] deg",
+                        source=source,
+                    )
+
+    def check_start(
+        self, robot: RobotModel, spec: Any, q0: np.ndarray, source: str | None = None
+    ) -> None:
+        """The take-off's push no longer than the hip can travel from ``q0``."""
+        assert isinstance(robot, RavenModel)  # checked by check()
+        try:
+            check_push_distance(robot, spec.takeoff, q0)
+        except ConfigError as exc:
+            raise ConfigError(f"[hop] {exc}", source=source) from None
 
     def reference(
         self,

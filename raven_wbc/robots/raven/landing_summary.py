@@ -145,7 +145,7 @@ def landing_metrics(
     after_td = t >= (t_td if t_td is not None else math.inf)
     time_to_rest = None if t_td is None else log.time_to_rest(t_td, rest_speed)
     final_speed = float(np.linalg.norm(log.com_velocity[-1]))
-    middles = np.mean([np.mean(x) for x in end_x.values()])
+    middles = float(feet_middle(robot, log.q[-1])[0])
     pitch = base_tilts(robot, log.q)[:, 1]
     body_rows = np.linalg.norm(log.body_forces.reshape(len(t), -1, 3), axis=2).max(
         axis=1, initial=0.0

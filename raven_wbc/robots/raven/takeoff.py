@@ -260,14 +260,7 @@ class TakeoffReference(Reference):
             raise UnknownNameError("take-off reference task", unknown[0], TAKEOFF_TASKS)
         self.tasks = frozenset(names)
         self._base_id = robot.frame_id("base")
-        if spec.legs == "push":
-            reach = push_reach(robot, q0, spec.direction)
-            if spec.push_distance > reach:
-                raise ConfigError(
-                    f"push_distance_m {spec.push_distance:g} exceeds what the leg can travel "
-                    f"along {spec.angle_deg:g} deg from this start: the hip reaches "
-                    f"{reach:.3f} m before the leg is straight"
-                )
+        check_push_distance(robot, spec, q0)
         self._direction = spec.direction
         self._normal = spec.normal
         self._s0 = float(self._direction @ self.com0)
@@ -702,6 +695,23 @@ class TakeoffReference(Reference):
                 refs[name] = _scalar_reference(
                     start[axis] + d[axis] * travel, d[axis] * vel, d[axis] * acc
                 )
+
+
+def check_push_distance(robot: RavenModel, spec: TakeoffSpec, q0: np.ndarray) -> None:
+    """Refuse a push longer than the hip can travel along its direction from ``q0``.
+
+    Raises:
+        ConfigError: ``spec.push_distance`` exceeds :func:`push_reach` (legs that push only).
+    """
+    if spec.legs != "push":
+        return
+    reach = push_reach(robot, q0, spec.direction)
+    if spec.push_distance > reach:
+        raise ConfigError(
+            f"push_distance_m {spec.push_distance:g} exceeds what the leg can travel along "
+            f"{spec.angle_deg:g} deg from this start: the hip reaches {reach:.3f} m before "
+            "the leg is straight"
+        )
 
 
 @dataclass(frozen=True)

@@ -141,6 +141,14 @@ def test_hop_table_is_validated():
         hop.check(load_raven("planar"), hop.parse({"legs": "hold"}))
     with pytest.raises(ConfigError, match=r"\[hop\] speed_mps must be a number"):  # its table
         hop.parse({"speed_mps": "x"})
+    planar = load_raven("planar")
+    hop.check(planar, spec)  # within the joints' ranges
+    for posture, word in (
+        ([1e6, 90], r"hip angle 1e\+06 deg is outside .*\[60, 300\]"),
+        ([215, 170], r"ankle angle 170 deg is outside .*\[0, 160\]"),
+    ):
+        with pytest.raises(ConfigError, match=word):
+            hop.check(planar, hop.parse({"landing_posture_deg": posture}))
 
 
 # ------------------------------------------------------------------ the state machine

@@ -1,5 +1,6 @@
 """The jumping take-off end to end: summary keys and units, limits, outputs, atomicity."""
 
+import dataclasses
 import json
 import math
 
@@ -251,5 +252,29 @@ def test_a_push_longer_than_the_leg_can_travel_is_refused_before_the_run():
 
     table = read_toml(resolve("sim", "jumping_takeoff"))
     table["takeoff"]["push_distance_m"] = 0.25
+    with pytest.raises(ConfigError, match=r"\[takeoff\] push_distance_m 0.25 .* 0.197 m"):
+        Scenario.from_dict(table, source="test")  # at load: the start is known there
+    hop = read_toml(resolve("sim", "height_jump"))
+    hop["hop"]["push_distance_m"] = 0.3
+    with pytest.raises(ConfigError, match=r"\[hop\] push_distance_m 0.3 exceeds"):
+        Scenario.from_dict(hop, source="test")
+    # A scenario object built without the load's checks still fails before the run.
+    good = Scenario.from_dict(read_toml(resolve("sim", "jumping_takeoff")), source="test")
+    spec = dataclasses.replace(good.spec, push_distance=0.25)
     with pytest.raises(ConfigError, match=r"the hip reaches 0.197 m"):
-        run(Scenario.from_dict(table, source="test"))
+        run(dataclasses.replace(good, spec=spec))
+
+
+def test_a_sweep_over_the_push_distance_refuses_a_value_beyond_the_stroke(tmp_path):
+    """Every value of a sweep loads before any run, and the load now checks the push against
+    the start: 0.5 m is refused, naming the parameter, before the folder is made."""
+    from raven_wbc.exceptions import ConfigError
+    from raven_wbc.experiments.sweep import SweepDefinition
+
+    path = tmp_path / "sweep.toml"
+    path.write_text(
+        'name = "push"\nscenario = "jumping_takeoff"\n[design]\nkind = "grid"\n'
+        '[[parameter]]\npath = "scenario.takeoff.push_distance_m"\nvalues = [0.15, 0.5]\n'
+    )
+    with pytest.raises(ConfigError, match=r"push_distance_m = 0.5 makes .* 0.197 m"):
+        SweepDefinition.load(path)

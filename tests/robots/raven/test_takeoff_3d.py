@@ -594,11 +594,16 @@ def test_parsing_errors_are_raven_errors():
 
 
 def test_a_step_too_high_for_the_legs_is_a_config_error():
-    """No roll within +-0.5 rad stands both feet on grounds 0.3 m apart in height."""
+    """No roll within +-0.5 rad stands both feet on grounds 0.3 m apart in height: refused at
+    load (the take-off checks its push against the start there), and by the start itself."""
     from raven_wbc.experiments.scenario import Scenario
 
     table = copy.deepcopy(read_toml(resolve("sim", "jumping_takeoff_3d")))
     table["contact"] = {"ground_height": [0.3, 0.0]}
+    with pytest.raises(ConfigError, match="ground_height"):
+        Scenario.from_dict(table, source="step.toml")
+    table["behaviour"] = "balance"  # no start check at load
+    del table["takeoff"]
     scenario = Scenario.from_dict(table, source="step.toml")
     with pytest.raises(ConfigError, match="ground_height"):
         scenario.setup.initial_state(scenario.setup.build(None))
