@@ -49,6 +49,7 @@ from raven_wbc.controllers.hold import JointHold
 from raven_wbc.controllers.hqp import (
     BACKENDS,
     MAX_EPS_ABS,
+    MIN_EPS_ABS,
     POLICIES,
     HQPController,
     Limits,
@@ -306,7 +307,7 @@ class ControllerDefinition:
             kwargs["backend"] = solver["backend"]
         if "eps_abs" in solver:
             kwargs["eps_abs"] = get_number(
-                solver, "eps_abs", 1e-9, "solver", source, minimum=1e-14, maximum=MAX_EPS_ABS
+                solver, "eps_abs", 1e-9, "solver", source, minimum=MIN_EPS_ABS, maximum=MAX_EPS_ABS
             )
         if "max_iter" in solver:
             max_iter = solver["max_iter"]

@@ -309,13 +309,22 @@ class QPSolversLevelSolver:
     def solve(
         self, H: np.ndarray, g: np.ndarray, C: np.ndarray, lower: np.ndarray, upper: np.ndarray
     ) -> LevelSolution:
-        """Solve with two-sided rows turned into G w <= h (infinite sides dropped)."""
-        up = np.isfinite(upper)
-        lo = np.isfinite(lower)
+        """Solve with two-sided rows turned into G w <= h (infinite sides dropped).
+
+        A row whose two bounds are equal (a motor's envelope beyond twice its no-load speed,
+        a joint's braking acceleration) is an equality A w = b: as two opposite inequalities
+        it leaves one feasible point, which quadprog reports inconsistent.
+        """
+        eq = np.isfinite(upper) & (lower == upper)
+        up = np.isfinite(upper) & ~eq
+        lo = np.isfinite(lower) & ~eq
         G = np.vstack([C[up], -C[lo]])
         h = np.concatenate([upper[up], -lower[lo]])
+        A, b = (C[eq], upper[eq]) if eq.any() else (None, None)
         tic = time.perf_counter()
-        problem = qpsolvers.Problem(H, g, G if G.shape[0] else None, h if h.shape[0] else None)
+        problem = qpsolvers.Problem(
+            H, g, G if G.shape[0] else None, h if h.shape[0] else None, A, b
+        )
         solution = qpsolvers.solve_problem(problem, solver=self.solver, **self.settings)
         elapsed = (time.perf_counter() - tic) * 1e6
         x = solution.x
@@ -330,6 +339,12 @@ class QPSolversLevelSolver:
             n_up = int(up.sum())
             multipliers[up] += z[:n_up]
             multipliers[lo] -= z[n_up:]
+            if eq.any():
+                y = solution.y
+                if y is None or np.shape(y) != (int(eq.sum()),):
+                    multipliers = None
+                else:
+                    multipliers[eq] = y
         return LevelSolution(
             np.asarray(x, dtype=float),
             ok,

@@ -32,12 +32,14 @@ from raven_wbc.core.forces import ExternalForceModel
 from raven_wbc.exceptions import FrameNotFoundError, ModelError, StateError, UnknownNameError
 
 KINDS = ("planar", "3d")
+"""Model kinds: a sagittal-plane model or a 3D free flyer."""
 MEASURED_LIMIT_TOLERANCE = 0.1
 """How far (rad, or m for a prismatic joint) a configuration given to a controller may lie
-beyond a joint limit: a measured pose carries sensor noise (the robustness study's is up to
-1e-3 rad) and the simulator's stops drift correction, but a joint 0.1 rad (5.7 deg) past its
-stop is no pose the robot can be in, and a controller would plan plausible torques for it."""
-"""Model kinds: a sagittal-plane model or a 3D free flyer."""
+beyond a joint limit of the controller's model: a measured pose carries sensor noise (at most
+a tenth of this, ``[truth] sensor_noise_q``) and the simulator's stops project the joints
+back onto them, but a joint 0.1 rad (5.7 deg) past its stop is no pose the robot can be in,
+and a controller would plan plausible torques for it. A ``[truth]`` robot whose joint ranges
+reach further than the model's is refused at load for the same reason."""
 
 
 def check_vector(x: np.ndarray, size: int, name: str) -> np.ndarray:
@@ -159,6 +161,14 @@ class RobotModel:
         self.torque_limit = self._limits(torque_limit, model.effortLimit, "torque_limit")
         self.speed_limit = self._limits(speed_limit, model.velocityLimit, "speed_limit")
         self.speed_droop = speed_droop
+        lower, upper = model.lowerPositionLimit, model.upperPositionLimit
+        crossed = np.flatnonzero(lower > upper)
+        if crossed.size:
+            i = int(crossed[0])
+            raise ModelError(
+                f"joint {self.joint_name_of_q(i, model)!r}: position limits [{lower[i]:g}, "
+                f"{upper[i]:g}] (q[{i}]) must satisfy lower <= upper"
+            )
         self._limits_by_tolerance: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self.torque_scale = self._torque_scale(torque_scale or {})
         """Fraction (na,) of the stall torque each actuator has (1: nominal; a weak motor < 1)."""
@@ -317,12 +327,28 @@ class RobotModel:
             outside = (q < lo) | (q > hi)
             if outside.any():
                 i = int(np.flatnonzero(outside)[0])
+                lower, upper = lo[i] + tolerance, hi[i] - tolerance
+                beyond = max(lower - q[i], q[i] - upper)
+                allowed = (
+                    f" (a measured pose may lie up to {tolerance:g} beyond)"
+                    if tolerance > 1e-6
+                    else ""
+                )
                 raise StateError(
                     name,
-                    f"q[{i}] = {q[i]:.6g} is outside its joint limits "
-                    f"[{lo[i] + tolerance:.6g}, {hi[i] - tolerance:.6g}]",
+                    f"q[{i}] (joint {self.joint_name_of_q(i, self.model)!r}) = {q[i]:.6g} is "
+                    f"outside its joint limits [{lower:.6g}, {upper:.6g}] by {beyond:.3g}"
+                    + allowed,
                 )
         return q
+
+    @staticmethod
+    def joint_name_of_q(index: int, model: pin.Model) -> str:
+        """The name of the joint whose coordinates hold ``q[index]``."""
+        for joint, jname in zip(model.joints, model.names, strict=True):
+            if joint.idx_q <= index < joint.idx_q + joint.nq:
+                return str(jname)
+        return "?"
 
     def _widened_limits(self, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
         """(lower - tolerance, upper + tolerance) of q, the free flyer's seven unbounded.

@@ -40,9 +40,11 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from raven_wbc.config import check_keys, get_number, read_toml
 from raven_wbc.controllers.definition import BASE
-from raven_wbc.core.model import RobotModel
+from raven_wbc.core.model import MEASURED_LIMIT_TOLERANCE, RobotModel
 from raven_wbc.core.terrain import FLAT_GROUND, Terrain
 from raven_wbc.exceptions import ConfigError, RavenError, SimulationError, StateError
 from raven_wbc.experiments.behaviour import Behaviour, behaviour
@@ -86,7 +88,10 @@ class Truth:
             ``[contact] friction`` or the robot's).
         torque_scale: the simulated motors' torque envelope as a fraction of the model's.
         sensor_noise_q, sensor_noise_v: standard deviations of the Gaussian noise on the q
-            (m, rad) and v (m/s, rad/s) the controller sees.
+            (m, rad; at most a tenth of
+            :data:`~raven_wbc.core.model.MEASURED_LIMIT_TOLERANCE`, so that a joint on its
+            stop is not measured beyond what a controller accepts) and v (m/s, rad/s) the
+            controller sees.
         noise_seed: the seed of that noise.
     """
 
@@ -127,7 +132,15 @@ def parse_truth(table: Mapping[str, Any], source: str | None) -> Truth:
         if friction is None
         else get_number(table, "friction", 0.0, "truth", source, minimum=0.0),
         torque_scale=scale,
-        sensor_noise_q=get_number(table, "sensor_noise_q", 0.0, "truth", source, minimum=0.0),
+        sensor_noise_q=get_number(
+            table,
+            "sensor_noise_q",
+            0.0,
+            "truth",
+            source,
+            minimum=0.0,
+            maximum=MEASURED_LIMIT_TOLERANCE / 10.0,
+        ),
         sensor_noise_v=get_number(table, "sensor_noise_v", 0.0, "truth", source, minimum=0.0),
         noise_seed=seed,
     )
@@ -179,6 +192,33 @@ def _check_start(
     except StateError:
         return
     act.check_start(robot, spec, q0, source)
+
+
+def _check_truth_ranges(robot: RobotModel, truth: RobotModel, source: str | None) -> None:
+    """Refuse a simulated robot whose joints reach further than the controller's model's.
+
+    Its stops would let a joint lie beyond the model's range by more than a controller
+    accepts of a measured pose (:data:`~raven_wbc.core.model.MEASURED_LIMIT_TOLERANCE`).
+
+    Raises:
+        ConfigError: naming the joint and both ranges.
+    """
+    tolerance = MEASURED_LIMIT_TOLERANCE
+    lower, upper = robot.model.lowerPositionLimit, robot.model.upperPositionLimit
+    t_lower, t_upper = truth.model.lowerPositionLimit, truth.model.upperPositionLimit
+    first = 7 if robot.free_flyer else 0  # the base has no range
+    beyond = np.flatnonzero((t_lower < lower - tolerance) | (t_upper > upper + tolerance))
+    beyond = beyond[beyond >= first]
+    if beyond.size:
+        i = int(beyond[0])
+        raise ConfigError(
+            f"[truth] params: joint {robot.joint_name_of_q(i, robot.model)!r} reaches "
+            f"[{t_lower[i]:.6g}, {t_upper[i]:.6g}] in the simulated robot, more than "
+            f"{tolerance:g} beyond the controller's model's [{lower[i]:.6g}, {upper[i]:.6g}]: "
+            "the controllers refuse such a measured pose; give the model ([robot] params) "
+            "that range too",
+            source=source,
+        )
 
 
 def resolve_push_frames(
@@ -304,13 +344,15 @@ class Scenario:
             source=source,
             terrain=terrain,
         )
-        if truth.params:
-            setup.truth(dict(truth.params), source)  # names, types and ranges checked now
+        truth_setup = setup.truth(dict(truth.params), source) if truth.params else None
         try:  # the robot is built once here: frames, options and behaviour checked now
             robot = (robot_builder or default_build)(setup, scenario.friction)
             scenario = replace(scenario, pushes=resolve_push_frames(robot, pushes))
             chosen.check(robot, spec, source)
             _check_start(chosen, robot, setup, spec, source)
+            if truth_setup is not None:
+                truth_robot = (robot_builder or default_build)(truth_setup, scenario.friction)
+                _check_truth_ranges(robot, truth_robot, source)
         except ConfigError:
             raise
         except RavenError as exc:

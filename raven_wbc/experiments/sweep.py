@@ -869,6 +869,10 @@ def check_executor(workers: int = 1, dask: str | None = None) -> int | None:
     return None
 
 
+SCHEDULER_TIMEOUT_S = 10.0
+"""How long a sweep tries to reach a Dask scheduler before it gives up (s)."""
+
+
 @contextlib.contextmanager
 def executor(workers: int = 1, dask: str | None = None) -> Iterator[Executor]:
     """A ``concurrent.futures`` executor: a spawned local pool, or a Dask cluster's.
@@ -899,7 +903,7 @@ def executor(workers: int = 1, dask: str | None = None) -> Iterator[Executor]:
             yield client.get_executor()
         return
     try:
-        client = Client(dask, timeout=10)
+        client = Client(dask, timeout=SCHEDULER_TIMEOUT_S)
     except (OSError, ValueError, TypeError) as exc:
         raise ConfigError(
             f"cannot reach the Dask scheduler at {dask!r} (an address like tcp://host:8786, "

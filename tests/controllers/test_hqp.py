@@ -831,7 +831,10 @@ def test_proxqp_controller_survives_flat_to_pivot(robot):
     np.testing.assert_allclose(cmd.tau, fresh.tau, rtol=1e-5)
 
 
-def test_a_joint_back_driven_beyond_twice_its_no_load_speed_gets_the_one_torque_it_can(robot):
+@pytest.mark.parametrize("backend", ["proxqp", "qpsolvers:quadprog", "weighted", "daqp-native"])
+def test_a_joint_back_driven_beyond_twice_its_no_load_speed_gets_the_one_torque_it_can(
+    robot, backend
+):
     """The ankle spun backward at 3 w0 (as a 1 kN push or a fall does): the envelope is the
     single braking torque -tau_s (1 + w / w0) = 2 tau_s; the HQP plans it (the torque row a
     point, not an empty interval it used to refuse with a QPError) and the simulator's
@@ -844,7 +847,9 @@ def test_a_joint_back_driven_beyond_twice_its_no_load_speed_gets_the_one_torque_
     braking = 2.0 * actuator.stall_torque[1]
     # The envelope alone (with the contact's unilateral rows): planned exactly.
     exact = Limits(joint_speed=False, joint_position=False, friction=False)
-    ctl = HQPController(robot, stack(), lambda t, s: refs, limits=exact, verify=True)
+    ctl = HQPController(
+        robot, stack(), lambda t, s: refs, backend=backend, limits=exact, verify=True
+    )
     cmd = ctl.compute(state, 0.0)
     assert not cmd.info["relaxed"]
     assert cmd.tau[1] == pytest.approx(braking, rel=1e-6)
@@ -852,7 +857,13 @@ def test_a_joint_back_driven_beyond_twice_its_no_load_speed_gets_the_one_torque_
     # With every limit the state is beyond control (the speed and position look-aheads ask
     # 1e6 rad/s^2, the braking torque exceeds the foot's friction): relaxed, not refused.
     ctl = HQPController(
-        robot, stack(), lambda t, s: refs, limits=Limits(), on_infeasible="relax", verify=True
+        robot,
+        stack(),
+        lambda t, s: refs,
+        backend=backend,
+        limits=Limits(),
+        on_infeasible="relax",
+        verify=True,
     )
     cmd = ctl.compute(state, 0.0)
     assert cmd.info["relaxed"] and cmd.info["eom_residual"] <= 1e-8

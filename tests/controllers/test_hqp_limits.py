@@ -55,11 +55,13 @@ def test_torque_envelope_is_the_actuator_model(robot):
     actuator = ActuatorModel(robot)
     for _ in range(20):
         q, v = random_state(robot, rng)
-        v[robot.actuated_v] = rng.uniform(-1.2, 1.2, 2) * robot.speed_limit  # both sides of w0
+        # both sides of w0, and beyond 2 w0 (back-driven: the envelope a single torque)
+        v[robot.actuated_v] = rng.uniform(-3.0, 3.0, 2) * robot.speed_limit
         lower, upper = bounds_of(TorqueEnvelope(robot, actuator), robot, q, v)
         expected = actuator.bounds(v)
         np.testing.assert_allclose(lower, expected.lower, rtol=0, atol=1e-12)
         np.testing.assert_allclose(upper, expected.upper, rtol=0, atol=1e-12)
+        assert np.all(lower <= upper)
 
 
 def test_end_of_period_envelope_is_the_motor_line_after_one_period(robot):

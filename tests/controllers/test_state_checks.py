@@ -72,7 +72,7 @@ def test_a_joint_far_beyond_its_stop_is_a_state_error(controlled):
         controller.reset()
         state = RobotState(q, np.zeros(robot.nv), contact0)
         if refused:
-            with pytest.raises(StateError, match=rf"q\[{ankle}\] = .* outside its joint limits"):
+            with pytest.raises(StateError, match=rf"q\[{ankle}\] \(joint .ankle.\) = .* by 0.2 "):
                 controller.compute(state, 0.0)
         else:
             assert np.isfinite(controller.compute(state, 0.0).tau).all()

@@ -353,11 +353,14 @@ def test_runs_for_a_grid_and_a_seed_on_another_path_are_refused(tmp_path):
         definition(tmp_path, seeded)
 
 
-def test_an_unreachable_scheduler_leaves_no_folder(tmp_path):
+def test_an_unreachable_scheduler_leaves_no_folder(tmp_path, monkeypatch):
     """A well-formed address with no scheduler behind it (a closed local port) is refused
-    before the folder is created: the workers are reached first."""
+    before the folder is created: the workers are reached first (tried for 1 s here)."""
     import socket
 
+    import raven_wbc.experiments.sweep as sweep
+
+    monkeypatch.setattr(sweep, "SCHEDULER_TIMEOUT_S", 1.0)
     with socket.socket() as probe:  # a port nothing listens on once it is closed
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]

@@ -64,6 +64,11 @@ def test_sensor_noise_is_seeded_and_only_the_controller_sees_it():
         ({"torque_scale": 0.0}, ["torque_scale"]),
         ({"friction": -0.1}, ["friction"]),
         ({"sensor_noise_q": -1.0}, ["sensor_noise_q"]),
+        ({"sensor_noise_q": 0.05}, ["sensor_noise_q must be <= 0.01"]),
+        (
+            {"params": {"leg.toe_stop": 0.9774}},  # 56 deg against the model's 50
+            ["joint 'toe' reaches", "0.977", "more than 0.1 beyond", "0.872665"],
+        ),
         ({"noise_seed": 1.5}, ["noise_seed"]),
         ({"gravity": 9.0}, ["gravity", "torque_scale"]),
     ],
@@ -73,6 +78,14 @@ def test_bad_truth_tables_are_config_errors(truth, words):
         Scenario.from_dict(table(**truth), source="case.toml")
     for word in words:
         assert word in str(err.value)
+
+
+def test_a_true_joint_range_within_the_controllers_tolerance_runs():
+    """53 deg of toe stop against the model's 50 (0.05 rad further): the simulated toe may
+    go there, within what the controller accepts of a measured pose."""
+    result = run(Scenario.from_dict(table(params={"leg.toe_stop": 0.925})))
+    assert result.robot.params.leg.toe_stop == 0.925  # the simulated robot's
+    assert result.log.t[-1] == pytest.approx(0.1, abs=1e-9)  # to its end, no StateError
 
 
 def test_a_robot_without_parameters_refuses_true_ones():

@@ -75,6 +75,21 @@ def test_placeholder_limits_are_refused_unless_given() -> None:
     np.testing.assert_array_equal(robot.torque_limit, 2.7)
 
 
+def test_crossed_joint_limits_are_a_model_error() -> None:
+    """A joint whose lower position limit exceeds its upper one (a URDF typo) is refused
+    when the robot is made, naming the joint: the HQP's look-ahead rows would otherwise
+    bound its acceleration by an inverted window."""
+    model = example_robot_data.load("bolt").model.copy()
+    feet = {"FL": ["FL_FOOT"], "FR": ["FR_FOOT"]}
+    j = model.getJointId("FL_KFE")
+    i = model.joints[j].idx_q
+    lower, upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
+    lower[i], upper[i] = 1.0, -1.0
+    model.lowerPositionLimit, model.upperPositionLimit = lower, upper
+    with pytest.raises(ModelError, match=r"joint 'FL_KFE': position limits \[1, -1\]"):
+        legged_robot(model, feet, name="bolt", torque_limit=2.7, speed_limit=30.0)
+
+
 def test_a_urdf_robot_runs_from_its_scenario(tmp_path) -> None:
     """A scenario file naming a URDF and its feet, next to it."""
     urdf = tmp_path / "bolt.urdf"

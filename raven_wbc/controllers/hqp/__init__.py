@@ -52,7 +52,12 @@ Verification: cheap invariants (finite data, l <= u, solver status, the scaled h
 the solution) run every tick; ``verify=True`` also re-checks the unreduced problem.
 """
 
-from raven_wbc.controllers.hqp.controller import MAX_EPS_ABS, HQPController, Regularization
+from raven_wbc.controllers.hqp.controller import (
+    MAX_EPS_ABS,
+    MIN_EPS_ABS,
+    HQPController,
+    Regularization,
+)
 from raven_wbc.controllers.hqp.limits import (
     EndOfPeriodEnvelope,
     FrictionPyramid,
@@ -74,6 +79,7 @@ from raven_wbc.controllers.hqp.verification import Verification
 __all__ = [
     "BACKENDS",
     "MAX_EPS_ABS",
+    "MIN_EPS_ABS",
     "POLICIES",
     "DecisionSpace",
     "EndOfPeriodEnvelope",

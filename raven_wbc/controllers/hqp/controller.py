@@ -30,6 +30,8 @@ from raven_wbc.exceptions import ConfigError, QPError, UnknownNameError
 from raven_wbc.references.base import Reference, as_reference
 from raven_wbc.tasks.base import Task, TaskReference, check_references
 
+MIN_EPS_ABS = 1e-14
+"""Tightest level-solver tolerance accepted: below, round-off (1e-16 relative) on the rows."""
 MAX_EPS_ABS = 1e-4
 """Loosest level-solver tolerance accepted (absolute, on the scaled rows): each solution is
 checked against its rows to 1e-6 in physical units, and a looser solver returns plans that
@@ -157,9 +159,11 @@ class HQPController:
         if not (
             isinstance(eps_abs, int | float)
             and not isinstance(eps_abs, bool)
-            and 0.0 < eps_abs <= MAX_EPS_ABS
+            and MIN_EPS_ABS <= eps_abs <= MAX_EPS_ABS
         ):
-            raise ConfigError(f"eps_abs must be a number in (0, {MAX_EPS_ABS:g}], got {eps_abs!r}")
+            raise ConfigError(
+                f"eps_abs must be a number in [{MIN_EPS_ABS:g}, {MAX_EPS_ABS:g}], got {eps_abs!r}"
+            )
         if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
             raise ConfigError(f"max_iter must be an integer >= 1, got {max_iter!r}")
         self.backend = backend

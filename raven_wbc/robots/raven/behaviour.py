@@ -71,6 +71,17 @@ TAKEOFF_KEYS = frozenset(
 """Keys of the ``[takeoff]`` table."""
 
 
+def _check_push(
+    robot: RobotModel, spec: TakeoffSpec, q0: np.ndarray, section: str, source: str | None
+) -> None:
+    """:func:`check_push_distance` with its error naming the scenario's table."""
+    assert isinstance(robot, RavenModel)  # checked by the behaviour's check()
+    try:
+        check_push_distance(robot, spec, q0)
+    except ConfigError as exc:
+        raise ConfigError(f"[{section}] {exc}", source=source) from None
+
+
 def parse_takeoff(
     table: Mapping[str, Any], source: str | None, section: str = "takeoff"
 ) -> TakeoffSpec:
@@ -129,11 +140,7 @@ class Takeoff(Behaviour):
         self, robot: RobotModel, spec: Any, q0: np.ndarray, source: str | None = None
     ) -> None:
         """A push no longer than the hip can travel along its direction from ``q0``."""
-        assert isinstance(robot, RavenModel)  # checked by check()
-        try:
-            check_push_distance(robot, spec, q0)
-        except ConfigError as exc:
-            raise ConfigError(f"[takeoff] {exc}", source=source) from None
+        _check_push(robot, spec, q0, "takeoff", source)
 
     def reference(
         self,
@@ -293,11 +300,7 @@ class Hop(Behaviour):
         self, robot: RobotModel, spec: Any, q0: np.ndarray, source: str | None = None
     ) -> None:
         """The take-off's push no longer than the hip can travel from ``q0``."""
-        assert isinstance(robot, RavenModel)  # checked by check()
-        try:
-            check_push_distance(robot, spec.takeoff, q0)
-        except ConfigError as exc:
-            raise ConfigError(f"[hop] {exc}", source=source) from None
+        _check_push(robot, spec.takeoff, q0, "hop", source)
 
     def reference(
         self,

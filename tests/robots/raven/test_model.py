@@ -380,7 +380,9 @@ def test_state_validation_limits(robot):
     q = robot.q0.copy()
     toe = robot.feet[0].toe_q
     q[toe] = robot.params.leg.toe_stop + 0.1
-    with pytest.raises(rw.StateError, match=rf"q\[{toe}\] = .* is outside its joint limits"):
+    with pytest.raises(
+        rw.StateError, match=rf"q\[{toe}\] \(joint '\w*toe'\) = .* is outside its joint limits"
+    ):
         robot.check_configuration(q)
     robot.check_configuration(q, limits=False)
     q[toe] = robot.params.leg.toe_stop + 1e-8  # within the default tolerance
