@@ -235,16 +235,17 @@ def test_an_absurd_push_is_refused_at_construction_and_at_load(raven3d, tmp_path
 
     weight = raven3d.total_mass * 9.81
     forces = raven3d.external_force_model(aero=False)
-    just = ExternalPush("body_com", (0.0, 0.99e3 * weight, 0.0), 0.0, 0.1)
+    just = ExternalPush("body_com", (0.0, 0.99 * MAX_PUSH_WEIGHTS * weight, 0.0), 0.0, 0.1)
     Simulator(raven3d, SimSettings(), pushes=[just], forces=forces)
     with pytest.raises(SimulationError, match=r"1\.01e\+03 times the robot's weight"):
         Simulator(
             raven3d,
             SimSettings(),
-            pushes=[ExternalPush("body_com", (0.0, 1.01e3 * weight, 0.0), 0.0, 0.1)],
+            pushes=[
+                ExternalPush("body_com", (0.0, 1.01 * MAX_PUSH_WEIGHTS * weight, 0.0), 0.0, 0.1)
+            ],
             forces=forces,
         )
-    assert MAX_PUSH_WEIGHTS == 1000.0
     table = {
         "name": "absurd",
         "behaviour": "balance",
